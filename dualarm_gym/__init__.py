@@ -1,0 +1,6 @@
+"""dualarm_gym: the modular relative Jacobian dual-arm controllers of Jamisola et al. in MuJoCo."""
+
+from dualarm_gym.errors import DualArmError
+from dualarm_gym.model import SCENES, load_model
+
+__version__ = "0.1.0"

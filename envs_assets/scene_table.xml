@@ -1,0 +1,15 @@
+<!-- Experiment I: the dual-arm robot and a table for the tool to press on. -->
+<mujoco model="dualarm_table">
+  <include file="robot.xml"/>
+  <visual>
+    <global offwidth="640" offheight="480"/>
+  </visual>
+  <worldbody>
+    <light pos="0 -1.5 3" dir="0 0.5 -1" directional="true"/>
+    <geom name="floor" type="plane" size="3 3 0.1" rgba="0.85 0.85 0.85 1" contype="0" conaffinity="0"/>
+    <body name="table" pos="0 0.6 0.6">
+      <geom name="table_top" type="box" size="0.5 0.35 0.02" pos="0 0 -0.02" contype="1" conaffinity="2"
+            friction="0.3 0.005 0.0001" rgba="0.6 0.45 0.3 1"/>
+    </body>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,159 @@
+"""The relative Jacobians against finite differences of the relative pose, and the mounting."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from dualarm_gym import DualArmError, kinematics, load_model
+from dualarm_gym.model import arm_index
+
+H = 1e-6
+
+
+def _rot_z(deg):
+    a = np.deg2rad(deg)
+    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
+
+def _rot_y(deg):
+    a = np.deg2rad(deg)
+    return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model("table")
+
+
+def _random_config(model, rng):
+    data = mujoco.MjData(model)
+    lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
+    limited = model.jnt_limited.astype(bool)
+    q = np.zeros(model.nq)
+    q[limited] = rng.uniform(lo[limited], hi[limited])
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    return data
+
+
+def _fd_relative_twist(model, data, reference, dofs, qdot):
+    """Central difference of relative_pose along qdot: [²v₃; ²ω₃] in S2 coordinates."""
+    poses = []
+    for sign in (+1.0, -1.0):
+        d2 = mujoco.MjData(model)
+        d2.qpos[:] = data.qpos
+        vel = np.zeros(model.nv)
+        vel[dofs] = qdot
+        mujoco.mj_integratePos(model, d2.qpos, vel, sign * H)
+        mujoco.mj_kinematics(model, d2)
+        poses.append(kinematics.relative_pose(model, d2, reference))
+    (p_plus, r_plus), (p_minus, r_minus) = poses
+    v = (p_plus - p_minus) / (2 * H)
+    _, r_0 = kinematics.relative_pose(model, data, reference)
+    w_hat = (r_plus - r_minus) / (2 * H) @ r_0.T
+    w = np.array([w_hat[2, 1], w_hat[0, 2], w_hat[1, 0]])
+    return np.concatenate([v, w])
+
+
+@pytest.mark.parametrize("reference", ["left", "right"])
+def test_relative_jacobian_matches_finite_differences(model, reference):
+    rng = np.random.default_rng(7)
+    dofs = kinematics.relative_dofs(model, reference)
+    for _ in range(20):
+        data = _random_config(model, rng)
+        qdot = rng.normal(size=14)
+        jac = kinematics.relative_jacobian(model, data, reference)
+        assert jac.shape == (6, 14)
+        twist_fd = _fd_relative_twist(model, data, reference, dofs, qdot)
+        np.testing.assert_array_less(np.abs(jac @ qdot - twist_fd).max(), 1e-5)
+
+
+@pytest.mark.parametrize("reference", ["left", "right"])
+def test_jr_prime_is_not_the_relative_twist(model, reference):
+    """J'_R misses the S(p) ω_A term: it disagrees with finite differences (the paper's point)."""
+    rng = np.random.default_rng(8)
+    dofs = kinematics.relative_dofs(model, reference)
+    data = _random_config(model, rng)
+    qdot = rng.normal(size=14)
+    jac_prime = kinematics.relative_jacobian(model, data, reference, wrench_transform=False)
+    twist_fd = _fd_relative_twist(model, data, reference, dofs, qdot)
+    assert np.abs(jac_prime @ qdot - twist_fd).max() > 1e-2
+
+
+@pytest.mark.parametrize("reference", ["left", "right"])
+def test_jr_and_jr_prime_differ_by_psi_in_reference_columns(model, reference):
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        data = _random_config(model, rng)
+        jac = kinematics.relative_jacobian(model, data, reference, wrench_transform=True)
+        jac_prime = kinematics.relative_jacobian(model, data, reference, wrench_transform=False)
+        p_23, _ = kinematics.relative_pose(model, data, reference)
+        psi = kinematics.wrench_transformation_matrix(p_23)
+        np.testing.assert_array_equal(jac[:, 7:], jac_prime[:, 7:])
+        np.testing.assert_allclose(jac[:, :7], psi @ jac_prime[:, :7], atol=1e-12)
+        assert np.abs(jac[:, :7] - jac_prime[:, :7]).max() > 1e-3
+
+
+def test_arm_jacobian_matches_finite_differences_in_base_frame(model):
+    rng = np.random.default_rng(10)
+    for side in ("left", "right"):
+        data = _random_config(model, rng)
+        idx = arm_index(model, side)
+        jac = kinematics.arm_jacobian(model, data, side)
+        qdot = rng.normal(size=7)
+        ps = []
+        for sign in (1, -1):
+            d2 = mujoco.MjData(model)
+            d2.qpos[:] = data.qpos
+            d2.qpos[idx.qpos_adr] += sign * H * qdot
+            mujoco.mj_kinematics(model, d2)
+            ps.append(kinematics.ee_pose_in_base(model, d2, side)[0])
+        np.testing.assert_array_less(np.abs(jac[:3] @ qdot - (ps[0] - ps[1]) / (2 * H)).max(), 1e-5)
+
+
+def test_skew_psi_omega():
+    p = np.array([0.1, -0.2, 0.3])
+    x = np.array([1.0, 2.0, -0.5])
+    np.testing.assert_allclose(kinematics.skew(p) @ x, np.cross(p, x))
+    psi = kinematics.wrench_transformation_matrix(p)
+    f, m = np.array([1.0, 0, 2]), np.array([0.0, 1, 0])
+    # Ψᵀ [f; m] = [f; m + p × f]
+    np.testing.assert_allclose(psi.T @ np.r_[f, m], np.r_[f, m + np.cross(p, f)])
+    r = _rot_z(30) @ _rot_y(20)
+    om = kinematics.rotation_block(r)
+    np.testing.assert_allclose(om[:3, :3], r)
+    np.testing.assert_allclose(om[3:, 3:], r)
+    assert not om[:3, 3:].any() and not om[3:, :3].any()
+
+
+@pytest.mark.parametrize("scene", ["table", "cabinet"])
+def test_mounting_reproduces_eqs_7_to_10(scene):
+    model = load_model(scene)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    p_1, r_1 = kinematics.base_pose(model, data, "left")
+    p_4, r_4 = kinematics.base_pose(model, data, "right")
+    r_14 = _rot_z(-30) @ _rot_y(-120) @ _rot_z(150)
+    p_14 = _rot_z(-30) @ _rot_y(-150) @ np.array([0, 0, 0.22])
+    np.testing.assert_allclose(r_1.T @ r_4, r_14, atol=1e-9)
+    np.testing.assert_allclose(r_1.T @ (p_4 - p_1), p_14, atol=1e-9)
+    g = -model.opt.gravity
+    np.testing.assert_allclose(g, [0, 0, 9.81])
+    np.testing.assert_allclose(r_1.T @ g, [-7.36, 4.25, 4.91], atol=0.01)
+    np.testing.assert_allclose(r_4.T @ g, [-7.36, -4.25, 4.91], atol=0.01)
+
+
+def test_bad_input_is_a_clear_error(model):
+    data = mujoco.MjData(model)
+    with pytest.raises(DualArmError, match=r"unknown arm 'middle'.*\['left', 'right'\]"):
+        kinematics.relative_jacobian(model, data, reference="middle")
+    other = load_model("table")
+    with pytest.raises(DualArmError, match="another model"):
+        kinematics.relative_pose(other, data)
+    with pytest.raises(DualArmError, match=r"shape \(3,\)"):
+        kinematics.skew(np.zeros(4))
+    with pytest.raises(DualArmError, match=r"shape \(3, 3\)"):
+        kinematics.rotation_block(np.eye(4))
+    with pytest.raises(DualArmError, match=r"unknown scene 'kitchen'.*'cabinet'.*'table'"):
+        load_model("kitchen")
