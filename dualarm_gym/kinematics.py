@@ -11,11 +11,13 @@ Every function takes ``(model, data, ...)`` and reads the kinematics already in 
 
 from __future__ import annotations
 
+import weakref
+
 import mujoco
 import numpy as np
 
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.model import ArmIndex, arm_index, check_data, other_arm
+from dualarm_gym.model import N_ARM_JOINTS, ArmIndex, arm_index, check_data, other_arm
 
 
 def skew(p: np.ndarray) -> np.ndarray:
@@ -193,3 +195,165 @@ def _matrix(x, shape: tuple[int, int], name: str) -> np.ndarray:
     if arr.shape != shape:
         raise DualArmError(f"{name} must have shape {shape}, got {arr.shape}")
     return arr
+
+
+# --- Mobile bases: the relative Jacobian J_RT of eq. (4) -------------------------------------------
+#
+# S0 is the world frame. In a model with mobile bases (``load_model("mobile_table")``) each arm base
+# rides a holonomic platform with joints ``<arm>_base_x``, ``<arm>_base_y`` (slides along world x,
+# y) and ``<arm>_base_yaw`` (hinge about world z), in that order, so S1 and S4 move.
+
+BASE_JOINT_SUFFIXES = ("x", "y", "yaw")
+_MOBILE_BASE_SCENE = "mobile_table"
+_BASE_DOF_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def base_jacobian(
+    model: mujoco.MjModel, data: mujoco.MjData, arm: str, reference: str = "left"
+) -> np.ndarray:
+    """Jacobian ``J_bX`` of the mobile base under ``arm``, as eq. (4) needs it.
+
+    Definition: ``J_bX q̇_bX = [v; ω]`` is the twist of base X's rigid motion (the motion that the
+    base joints alone give the arm base and everything it carries), **taken at the point that is
+    momentarily at the origin of the reference end-effector frame S2** (the ``reference`` arm's
+    end-effector site, for the tool's base as well as the reference's), in world (S0) coordinates,
+    ``[linear; angular]``. ``ω`` is the base's angular velocity; ``v`` is the velocity of that
+    point as if it were fixed to the base.
+
+    Why this point: with only base X moving at ``[v_c; ω]`` taken at a point ``c``, a point ``p``
+    it carries moves at ``v_c + ω × (p - c)``, and the relative twist is
+    ``²v₃ = ⁰R₂ᵀ (ṗ₃ - ṗ₂ - ω₂ × (p₃ - p₂))``, ``²ω₃ = ⁰R₂ᵀ (ω₃ - ω₂)``. Base A carries S2
+    (``ṗ₂ = v_c + ω × (p₂ - c)``, ``ω₂ = ω``, S3 still), base B carries S3, so
+
+    - base A: ``[²v₃; ²ω₃] = -[⁰R₂ᵀ (v_c + ω × (p₃ - c)); ⁰R₂ᵀ ω]``,
+    - base B: ``[²v₃; ²ω₃] = +[⁰R₂ᵀ (v_c + ω × (p₃ - c)); ⁰R₂ᵀ ω]``,
+
+    while ``²Ψ₃ ²Ω₀ [v_c; ω] = [⁰R₂ᵀ (v_c + ω × (p₃ - p₂)); ⁰R₂ᵀ ω]`` (because
+    ``-S(²p₃) ⁰R₂ᵀ ω = ⁰R₂ᵀ (ω × (p₃ - p₂))``). Both base blocks of eq. (4),
+    ``-²Ψ₃ ²Ω₀ J_bA`` and ``+²Ψ₃ ²Ω₀ J_bB``, are therefore exact, with the signs as printed, if and
+    only if ``c = p₂`` for both bases. (Taking base B's twist at its own end-effector ``p₃``
+    instead would give the block ``²Ω₀ J_bB`` without ``²Ψ₃``; with the printed ``²Ψ₃`` that choice
+    is wrong by ``⁰R₂ᵀ ω × (p₃ - p₂)``.)
+
+    Columns, for joints x, y, yaw: ``[e_x; 0]``, ``[e_y; 0]``, ``[e_z × (p₂ - a); e_z]`` with ``a``
+    any point on the base's yaw axis.
+
+    Args:
+        model: a model with mobile bases (``load_model("mobile_table")``).
+        data: its data, kinematics up to date (``mj_kinematics`` and ``mj_comPos``).
+        arm: the arm whose base this is, ``"left"`` or ``"right"``.
+        reference: the reference arm, whose end-effector origin is the point the twist is taken at.
+
+    Returns:
+        (6, 3) Jacobian over ``<arm>_base_x`` [m], ``<arm>_base_y`` [m], ``<arm>_base_yaw`` [rad],
+        in world coordinates.
+    """
+    check_data(model, data)
+    base_dofs = mobile_base_dofs(model, arm)
+    ref = arm_index(model, reference)
+    jac = np.zeros((6, model.nv))
+    point = data.site_xpos[ref.ee_site].copy()
+    # Any body carried by the base gives the base's motion in the base dofs' columns.
+    mujoco.mj_jac(model, data, jac[:3], jac[3:], point, arm_index(model, arm).base_body)
+    return jac[:, base_dofs]
+
+
+def relative_jacobian_mobile(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    reference: str = "left",
+    wrench_transform: bool = True,
+) -> np.ndarray:
+    """The relative Jacobian ``J_RT`` of eq. (4) for arms on mobile bases, or ``J'_RT`` without ``Ψ``.
+
+    ``J_RT = [-²Ψ₃ ²Ω₀ J_bA, -²Ψ₃ ²Ω₁ J_A, ²Ψ₃ ²Ω₀ J_bB, ²Ω₄ J_B]`` with S0 the world frame,
+    ``²Ω₀ = blockdiag(⁰R₂ᵀ, ⁰R₂ᵀ)``, ``J_bA``, ``J_bB`` from :func:`base_jacobian` (both base twists
+    taken at the reference end-effector's origin: with that definition eq. (4) holds exactly with
+    its printed signs), and the arm blocks those of :func:`relative_jacobian` (eq. 1), whose
+    ``¹R₄``, ``R_A`` are read from the current, moving, base poses. ``J_RT q̇ = [²v₃; ²ω₃]`` as in
+    eq. (1). With ``wrench_transform=False`` every ``²Ψ₃`` is replaced by ``I`` (the mobile analogue
+    of ``J'_R``); it is then not the relative twist.
+
+    Args:
+        model: a model with mobile bases (``load_model("mobile_table")``).
+        data: its data, kinematics up to date (``mj_kinematics`` and ``mj_comPos``).
+        reference: the reference arm, ``"left"`` or ``"right"``.
+        wrench_transform: include ``²Ψ₃`` (``J_RT``) or not (``J'_RT``).
+
+    Returns:
+        (6, 20) Jacobian; columns as :func:`relative_jacobian_mobile_joints`: the reference base
+        (x, y, yaw), the reference arm's j1..j7, the tool base (x, y, yaw), the tool arm's j1..j7.
+    """
+    check_data(model, data)
+    tool = other_arm(reference)
+    jac_ba = base_jacobian(model, data, reference, reference)  # in S0, at p₂
+    jac_bb = base_jacobian(model, data, tool, reference)  # in S0, at p₂
+    jac_arms = relative_jacobian(model, data, reference, wrench_transform)  # eq. (1) blocks
+    r_02 = data.site_xmat[arm_index(model, reference).ee_site].reshape(3, 3)  # ⁰R₂
+    omega_20 = rotation_block(r_02.T)
+    if wrench_transform:
+        p_23, _ = relative_pose(model, data, reference)
+        psi = wrench_transformation_matrix(p_23)
+    else:
+        psi = np.eye(6)
+    n = N_ARM_JOINTS
+    return np.hstack([-psi @ omega_20 @ jac_ba, jac_arms[:, :n], psi @ omega_20 @ jac_bb, jac_arms[:, n:]])
+
+
+def relative_jacobian_mobile_joints(model: mujoco.MjModel, reference: str = "left") -> tuple[str, ...]:
+    """The 20 joint names in the column order of :func:`relative_jacobian_mobile`."""
+    names = ()
+    for arm in (reference, other_arm(reference)):
+        mobile_base_dofs(model, arm)  # raises if the model has no mobile bases
+        names += tuple(f"{arm}_base_{s}" for s in BASE_JOINT_SUFFIXES) + arm_index(model, arm).joint_names
+    return names
+
+
+def relative_mobile_dofs(model: mujoco.MjModel, reference: str = "left") -> np.ndarray:
+    """(20,) dof addresses in the column order of :func:`relative_jacobian_mobile`."""
+    return np.concatenate(
+        [
+            np.concatenate([mobile_base_dofs(model, arm), arm_index(model, arm).dof_adr])
+            for arm in (reference, other_arm(reference))
+        ]
+    )
+
+
+def mobile_base_dofs(model: mujoco.MjModel, arm: str) -> np.ndarray:
+    """(3,) dof addresses of the mobile base joints under ``arm``: x, y, yaw; computed once per model.
+
+    Raises:
+        DualArmError: unknown ``arm``, or a model without mobile bases (such as ``"table"``).
+    """
+    idx = arm_index(model, arm)
+    per_model = _BASE_DOF_CACHE.setdefault(model, {})
+    if arm in per_model:
+        return per_model[arm]
+    names = tuple(f"{arm}_base_{s}" for s in BASE_JOINT_SUFFIXES)
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
+    missing = [n for n, j in zip(names, ids, strict=True) if j < 0]
+    if missing:
+        raise DualArmError(
+            f"the model has no mobile base joints {missing}; a mobile-base Jacobian needs joints "
+            f"{list(names)} under {arm}_base, as in load_model({_MOBILE_BASE_SCENE!r})"
+        )
+    expected = (mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE)
+    for name, j, kind in zip(names, ids, expected, strict=True):
+        if model.jnt_type[j] != kind or not _is_ancestor(model, model.jnt_bodyid[j], idx.base_body):
+            raise DualArmError(
+                f"joint {name!r} must be a {kind.name.removeprefix('mjJNT_').lower()} joint that "
+                f"carries body {arm}_base; got a {mujoco.mjtJoint(model.jnt_type[j]).name} joint on "
+                f"body {model.body(model.jnt_bodyid[j]).name!r}"
+            )
+    dofs = np.array([model.jnt_dofadr[j] for j in ids])
+    dofs.setflags(write=False)  # shared by every caller through the cache
+    per_model[arm] = dofs
+    return dofs
+
+
+def _is_ancestor(model: mujoco.MjModel, ancestor: int, body: int) -> bool:
+    while body > 0:
+        if body == ancestor:
+            return True
+        body = model.body_parentid[body]
+    return ancestor == body

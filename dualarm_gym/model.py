@@ -14,6 +14,7 @@ from envs_assets import ASSETS_DIR
 SCENES = {
     "table": "scene_table.xml",
     "cabinet": "scene_cabinet.xml",
+    "mobile_table": "scene_mobile_table.xml",
 }
 ARMS = ("left", "right")
 N_ARM_JOINTS = 7
@@ -23,7 +24,8 @@ def load_model(scene: str = "table") -> mujoco.MjModel:
     """Compile the dual-arm robot in one of its scenes.
 
     Args:
-        scene: ``"table"`` (experiment I) or ``"cabinet"`` (experiment II).
+        scene: ``"table"`` (experiment I), ``"cabinet"`` (experiment II) or ``"mobile_table"``
+            (experiment I's table with each arm's base on a holonomic mobile platform, eq. 4).
 
     Returns:
         The compiled ``mujoco.MjModel``.
