@@ -31,34 +31,34 @@
     <default class="tip">
       <!-- the one colliding robot geom: contype 1 touches scene geoms (conaffinity 1) -->
       <geom type="sphere" contype="2" conaffinity="1" condim="3" friction="0.3 0.005 0.0001"
-            solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.1 0.1 0.1 1" group="0"/>
+            solref="0.01 1" solimp="0 0.9 0.005" rgba="0.1 0.1 0.1 1" group="0"/>
     </default>
     <default class="lwr_j1">
-      <joint range="-170 170" limited="true" armature="0.4" damping="3.0"/>
+      <joint range="-170 170" limited="true" armature="0.4" damping="20.0"/>
       <motor ctrlrange="-176 176" ctrllimited="true"/>
     </default>
     <default class="lwr_j2">
-      <joint range="-120 120" limited="true" armature="0.4" damping="3.0"/>
+      <joint range="-120 120" limited="true" armature="0.4" damping="20.0"/>
       <motor ctrlrange="-176 176" ctrllimited="true"/>
     </default>
     <default class="lwr_j3">
-      <joint range="-170 170" limited="true" armature="0.25" damping="1.5"/>
+      <joint range="-170 170" limited="true" armature="0.25" damping="10.0"/>
       <motor ctrlrange="-100 100" ctrllimited="true"/>
     </default>
     <default class="lwr_j4">
-      <joint range="-120 120" limited="true" armature="0.25" damping="1.5"/>
+      <joint range="-120 120" limited="true" armature="0.25" damping="10.0"/>
       <motor ctrlrange="-100 100" ctrllimited="true"/>
     </default>
     <default class="lwr_j5">
-      <joint range="-170 170" limited="true" armature="0.12" damping="0.6"/>
+      <joint range="-170 170" limited="true" armature="0.12" damping="5.0"/>
       <motor ctrlrange="-100 100" ctrllimited="true"/>
     </default>
     <default class="lwr_j6">
-      <joint range="-120 120" limited="true" armature="0.06" damping="0.3"/>
+      <joint range="-120 120" limited="true" armature="0.06" damping="2.0"/>
       <motor ctrlrange="-38 38" ctrllimited="true"/>
     </default>
     <default class="lwr_j7">
-      <joint range="-170 170" limited="true" armature="0.06" damping="0.3"/>
+      <joint range="-170 170" limited="true" armature="0.06" damping="2.0"/>
       <motor ctrlrange="-38 38" ctrllimited="true"/>
     </default>
   </default>

@@ -45,7 +45,7 @@
     <default class="tip">
       <!-- the one colliding robot geom: contype 1 touches scene geoms (conaffinity 1) -->
       <geom type="sphere" contype="2" conaffinity="1" condim="3" friction="0.3 0.005 0.0001"
-            solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.1 0.1 0.1 1" group="0"/>
+            solref="0.01 1" solimp="0 0.9 0.005" rgba="0.1 0.1 0.1 1" group="0"/>
     </default>
     <default class="lwr_j1">
       <joint range="-170 170" limited="true" armature="0.4" damping="20.0"/>

@@ -12,7 +12,7 @@
   <default>
     <default class="door">
       <geom type="box" contype="1" conaffinity="2" friction="0.3 0.005 0.0001" rgba="0.75 0.7 0.6 1"
-            solref="0.004 1" solimp="0.95 0.99 0.001"/>
+            solref="0.01 1" solimp="0 0.9 0.005"/>
       <joint type="hinge" limited="true" range="0 90" damping="2.0" armature="0.05"/>
     </default>
   </default>

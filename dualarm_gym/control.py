@@ -1,0 +1,348 @@
+"""The dual-arm controller of Jamisola et al. (eqs. 11-14) and the robot side that runs it.
+
+Two rates, stated once:
+
+* the **robot side** (eqs. 11-13) acts every physics step: it adds its dynamics compensation
+  (MuJoCo's bias forces ``qfrc_bias``: gravity, Coriolis and centrifugal) to the user torque, which
+  it holds between user updates (zero-order hold). Its joint damping ``D(d_c)`` is the joints'
+  MJCF ``damping``, which MuJoCo integrates implicitly every physics step (an explicit ``-D q̇``
+  torque held for 8 ms would be unstable on the light wrist links);
+* the **user side** (eq. 14 with a hybrid force/motion law ``F_R``) runs at the control rate
+  (125 Hz as in the paper; 250, 500, 1000 Hz too).
+
+Eq. (14) uses a **dynamically consistent** null-space projector ``N = I - J_Rᵀ Λ_R J_R M⁻¹``:
+a null-space torque ``N τ₀`` then produces no relative acceleration (``J_R M⁻¹ N τ₀ = 0``), which is
+what "the null space does not disturb the relative task" means for a torque-controlled robot. The
+static projector of eq. (14) as printed, ``I - J_Rᵀ J_R⁺ᵀ``, gives zero relative *force* but not
+zero relative acceleration (``tests/test_control.py`` measures both).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import mujoco
+import numpy as np
+
+from dualarm_gym.errors import DualArmError, choice_error
+from dualarm_gym.model import arm_index, other_arm
+
+
+class JacobianMode(enum.Enum):
+    """Which relative Jacobian the controller uses."""
+
+    JR = "JR"  # with the wrench transformation matrix Ψ (eq. 1)
+    JR_PRIME = "JR_prime"  # without it (Ψ = I), the earlier literature's J'_R
+
+    @classmethod
+    def parse(cls, value: str | JacobianMode) -> JacobianMode:
+        if isinstance(value, JacobianMode):
+            return value
+        for mode in cls:
+            if mode.value == value:
+                return mode
+        raise choice_error("jacobian", value, [m.value for m in cls])
+
+
+CONTROL_RATES_HZ = (125, 250, 500, 1000)
+
+
+def substeps_per_control(model: mujoco.MjModel, control_hz: float) -> int:
+    """Physics steps per control period; a period that is not a whole number of them is an error."""
+    if not isinstance(control_hz, (int, float)) or isinstance(control_hz, bool) or not control_hz > 0:
+        raise DualArmError(f"control_hz must be a positive number, got {control_hz!r}")
+    physics_hz = 1.0 / model.opt.timestep
+    ratio = physics_hz / control_hz
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * ratio:
+        divisors = [int(physics_hz / k) for k in range(1, 41) if physics_hz % k == 0]
+        raise DualArmError(
+            f"control_hz={control_hz!r} is not a whole fraction of the physics rate "
+            f"{physics_hz:g} Hz (timestep {model.opt.timestep} s); allowed rates include {divisors[:12]}"
+        )
+    return n
+
+
+@dataclasses.dataclass(frozen=True)
+class Gains:
+    """Gains of the hybrid force/motion law ``F_R`` and of the null-space law ``F_N``.
+
+    Axes are the relative frame's ``[x, y, z, rx, ry, rz]`` (S2 coordinates); the force axis's
+    entries of ``kp``/``kd`` are unused.
+
+    Attributes:
+        kp: motion stiffness. Without inertia shaping [N/m ×3, Nm/rad ×3]; with it, [1/s²].
+        kd: motion damping. Without inertia shaping [N s/m, Nm s/rad]; with it, [1/s].
+        kf: proportional force gain [-] on ``F_des - F_meas``.
+        kf_i: integral force gain [1/s].
+        force_feedforward: add ``F_des`` to the force command (the paper's law has none).
+        kd_force: damping along the force axis, [N s/m], or [1/s] with inertia shaping.
+        inertia_shaping: command ``Λ_R a`` (operational-space inertia) instead of a plain wrench.
+        integral_limit: bound on the integral term [N].
+        null_kp: null-space stiffness on the reference end-effector's absolute pose [N/m, Nm/rad].
+        null_kd: null-space damping [N s/m, Nm s/rad].
+        null_ki: null-space integral rate [1/s]: ``F_N = kp (e + ki ∫e) - kd v``. It removes the
+            steady tilt of the reference frame that the tool's reaction moment ``²p₃ × f`` (the
+            very term that ``Ψ`` adds) would otherwise cause against the proportional hold.
+    """
+
+    kp: tuple[float, ...]
+    kd: tuple[float, ...]
+    kf: float
+    kf_i: float = 0.0
+    force_feedforward: bool = False
+    kd_force: float = 0.0
+    inertia_shaping: bool = False
+    integral_limit: float = 30.0
+    null_kp: tuple[float, ...] = (1000.0, 1000.0, 1000.0, 100.0, 100.0, 100.0)
+    null_kd: tuple[float, ...] = (60.0, 60.0, 60.0, 5.0, 5.0, 5.0)
+    null_ki: tuple[float, ...] = (0.0,) * 6
+
+    def __post_init__(self):
+        for name in ("kp", "kd", "null_kp", "null_kd", "null_ki"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (6,) or not np.all(np.isfinite(value)) or np.any(value < 0):
+                raise DualArmError(f"Gains.{name} must be 6 finite non-negative numbers, got {value}")
+        for name in ("kf", "kf_i", "kd_force", "integral_limit"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise DualArmError(f"Gains.{name} must be a finite non-negative number, got {value!r}")
+
+
+GAIN_PRESETS: dict[str, Gains] = {
+    # The paper's values ("not optimally tuned"): position 200, orientation 100, force 0.2, a purely
+    # proportional force law, and the damping the robot side supplies.
+    "paper": Gains(kp=(200.0, 200.0, 200.0, 100.0, 100.0, 100.0), kd=(0.0,) * 6, kf=0.2),
+    # Ours: operational-space inertia shaping (Λ_R a), critically damped motion axes, and a force
+    # law with feedforward, PI feedback and damping along the normal, which rejects the push that
+    # the null-space pose holding adds through the tool (DESIGN.md).
+    "tuned": Gains(
+        kp=(400.0, 400.0, 400.0, 400.0, 400.0, 400.0),
+        kd=(40.0, 40.0, 40.0, 40.0, 40.0, 40.0),
+        kf=0.5,
+        kf_i=8.0,
+        force_feedforward=True,
+        kd_force=30.0,
+        inertia_shaping=True,
+    ),
+}
+
+
+def make_gains(name: str | Gains) -> Gains:
+    """A gain preset by name (``"paper"`` or ``"tuned"``), or a :class:`Gains` passed through."""
+    if isinstance(name, Gains):
+        return name
+    if name not in GAIN_PRESETS:
+        raise choice_error("gains preset", name, GAIN_PRESETS)
+    return GAIN_PRESETS[name]
+
+
+@dataclasses.dataclass
+class Target:
+    """What the controller tracks at one update (filled by a task).
+
+    Attributes:
+        p_rel: (3,) desired ``²p₃`` [m] (S2 coordinates).
+        r_rel: (3, 3) desired ``²R₃``.
+        v_rel: (3,) desired relative velocity [m/s] (feedforward, S2 coordinates).
+        force: desired normal force along the force axis [N] (negative presses).
+        p_null: (3,) desired world position of the reference end-effector [m].
+        r_null: (3, 3) desired world orientation of the reference end-effector.
+    """
+
+    p_rel: np.ndarray
+    r_rel: np.ndarray
+    v_rel: np.ndarray
+    force: float
+    p_null: np.ndarray
+    r_null: np.ndarray
+
+
+class Workspace:
+    """Fixed-size buffers and index arrays for one model and reference arm, plus the force
+    integrator's state. Holds no kinematics between calls: every update recomputes from ``data``."""
+
+    def __init__(self, model: mujoco.MjModel, reference: str = "left", force_axis: int = 1):
+        ref = arm_index(model, reference)
+        tool = arm_index(model, other_arm(reference))
+        self.reference = reference
+        self.force_axis = force_axis
+        self.ref, self.tool = ref, tool
+        self.dofs = np.concatenate([ref.dof_adr, tool.dof_adr])
+        self.actuators = np.concatenate([ref.actuator_ids, tool.actuator_ids])
+        self.tool_mass = float(model.body_subtreemass[tool.tool_body])
+        self.gravity = model.opt.gravity.copy()
+        nv = model.nv
+        self.jac_ref = np.zeros((6, nv))
+        self.jac_tool = np.zeros((6, nv))
+        self.jac_rel_full = np.zeros((6, nv))
+        self.minv_jt = np.zeros((6, nv))
+        self.motion = np.ones(6, dtype=bool)
+        self.motion[force_axis] = False
+        self.integral = 0.0
+        self.null_integral = np.zeros(6)
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self.null_integral[:] = 0.0
+
+
+def _rot_error(r_des: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Orientation error vector (≈ axis·angle taking r to r_des), in the frame both are given in."""
+    return 0.5 * (np.cross(r[:, 0], r_des[:, 0]) + np.cross(r[:, 1], r_des[:, 1]) + np.cross(r[:, 2], r_des[:, 2]))
+
+
+def tool_wrench(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace) -> np.ndarray:
+    """The wrench the tool exerts on its surroundings, from its F/T sensor, gravity-compensated.
+
+    The sensor (site ``*_ft``) reads the force and torque that the flange exerts on the tool, in the
+    sensor frame. Removing the tool's own weight ``m g`` (acting at its centre of mass) leaves the
+    wrench from contacts; it is returned as the force [N] and the moment [Nm] about the tool
+    end-effector (S3's origin) that the tool exerts, in S2 (reference end-effector) coordinates.
+
+    Returns:
+        (6,) ``[f; m]``.
+    """
+    tool = ws.tool
+    r_s = data.site_xmat[tool.ft_site].reshape(3, 3)
+    p_s = data.site_xpos[tool.ft_site]
+    sens = data.sensordata
+    weight = ws.tool_mass * ws.gravity
+    force_w = r_s @ sens[tool.force_adr : tool.force_adr + 3] + weight
+    moment_s = r_s @ sens[tool.torque_adr : tool.torque_adr + 3] + np.cross(
+        data.xipos[tool.tool_body] - p_s, weight
+    )
+    moment_e = moment_s + np.cross(p_s - data.site_xpos[tool.ee_site], force_w)
+    r_2 = data.site_xmat[ws.ref.ee_site].reshape(3, 3)
+    return np.concatenate([r_2.T @ force_w, r_2.T @ moment_e])
+
+
+def relative_state(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace, mode: JacobianMode):
+    """The relative Jacobian of ``mode`` and the relative pose, from world-frame site Jacobians.
+
+    ``²Ω₁ J_A = blockdiag(R₂ᵀ) J_A,world`` and ``²Ω₄ J_B = blockdiag(R₂ᵀ) J_B,world`` for fixed
+    bases, so this equals :func:`dualarm_gym.kinematics.relative_jacobian` (a test checks it) at a
+    fraction of its cost.
+
+    Returns:
+        ``(jac_rel (6, 14), p_rel (3,), r_rel (3, 3), r_2 (3, 3))``.
+    """
+    ref, tool = ws.ref, ws.tool
+    mujoco.mj_jacSite(model, data, ws.jac_ref[:3], ws.jac_ref[3:], ref.ee_site)
+    mujoco.mj_jacSite(model, data, ws.jac_tool[:3], ws.jac_tool[3:], tool.ee_site)
+    r_2 = data.site_xmat[ref.ee_site].reshape(3, 3)
+    r_3 = data.site_xmat[tool.ee_site].reshape(3, 3)
+    p_rel = r_2.T @ (data.site_xpos[tool.ee_site] - data.site_xpos[ref.ee_site])
+    r_rel = r_2.T @ r_3
+    ja = ws.jac_ref[:, ref.dof_adr]
+    jb = ws.jac_tool[:, tool.dof_adr]
+    jac = np.empty((6, 14))
+    # -Ψ Ω J_A: linear rows get  -(R₂ᵀ Jv - S(p) R₂ᵀ Jω);  angular rows -R₂ᵀ Jω.
+    ja_lin = r_2.T @ ja[:3]
+    ja_ang = r_2.T @ ja[3:]
+    if mode is JacobianMode.JR:
+        ja_lin = ja_lin - np.cross(p_rel, ja_ang, axis=0)
+    jac[:3, :7] = -ja_lin
+    jac[3:, :7] = -ja_ang
+    jac[:3, 7:] = r_2.T @ jb[:3]
+    jac[3:, 7:] = r_2.T @ jb[3:]
+    return jac, p_rel, r_rel, r_2
+
+
+def dual_arm_torque(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    ws: Workspace,
+    gains: Gains,
+    mode: JacobianMode,
+    target: Target,
+    wrench: np.ndarray,
+    dt: float,
+    scale_motion: np.ndarray | None = None,
+    scale_force: float = 1.0,
+) -> np.ndarray:
+    """Eq. (14): ``τ = J_Rᵀ F_R + N [J_A 0]ᵀ F_N`` for one user-controller update.
+
+    Args:
+        model, data: the dual-arm model and its data (kinematics and ``qM`` factor up to date, e.g.
+            right after ``mj_step1``).
+        ws: the :class:`Workspace` (its force integrator advances by ``dt``).
+        gains: the gains.
+        mode: ``J_R`` or ``J'_R``.
+        target: the relative and null-space targets.
+        wrench: (6,) measured tool wrench in the relative frame (:func:`tool_wrench`).
+        dt: control period [s].
+        scale_motion: (6,) multiplicative factors on the motion stiffness (damping scales with their
+            square root, keeping the damping ratio); ``None`` is all ones.
+        scale_force: multiplicative factor on the force gains ``kf`` and ``kf_i``.
+
+    Returns:
+        (14,) joint torques [Nm], reference arm's j1..j7 then the tool arm's.
+    """
+    jac, p_rel, r_rel, r_2 = relative_state(model, data, ws, mode)
+    qvel = data.qvel[ws.dofs]
+    twist = jac @ qvel
+
+    # Operational-space inertia Λ_R = (J M⁻¹ Jᵀ)⁻¹ and M⁻¹ Jᵀ (rows of ws.minv_jt).
+    ws.jac_rel_full[:, ws.dofs] = jac
+    mujoco.mj_solveM(model, data, ws.minv_jt, ws.jac_rel_full)
+    minv_jt = ws.minv_jt[:, ws.dofs]  # (6, 14) = (M⁻¹ Jᵀ)ᵀ
+    lam = np.linalg.inv(minv_jt @ jac.T + 1e-8 * np.eye(6))
+
+    kp = np.asarray(gains.kp)
+    kd = np.asarray(gains.kd)
+    if scale_motion is not None:
+        kp = kp * scale_motion
+        kd = kd * np.sqrt(scale_motion)
+    err = np.empty(6)
+    err[:3] = target.p_rel - p_rel
+    err[3:] = _rot_error(target.r_rel, r_rel)
+    derr = -twist
+    derr[:3] += target.v_rel
+
+    fa = ws.force_axis
+    f_err = target.force - wrench[fa]
+    kf = gains.kf * scale_force
+    kf_i = gains.kf_i * scale_force
+    if kf_i > 0:
+        ws.integral = float(np.clip(ws.integral + kf_i * f_err * dt, -gains.integral_limit, gains.integral_limit))
+    f_cmd = kf * f_err + ws.integral + (target.force if gains.force_feedforward else 0.0)
+
+    accel = kp * err + kd * derr
+    if gains.inertia_shaping:
+        accel[fa] = -gains.kd_force * twist[fa]
+        wrench_cmd = lam @ accel
+        wrench_cmd[fa] += f_cmd
+    else:
+        wrench_cmd = np.where(ws.motion, accel, 0.0)
+        wrench_cmd[fa] = f_cmd - gains.kd_force * twist[fa]
+
+    # Null space: hold the reference end-effector's absolute (world) pose.
+    ref = ws.ref
+    r_ref = r_2
+    jref = ws.jac_ref[:, ref.dof_adr]
+    v_ref = jref @ data.qvel[ref.dof_adr]
+    f_null = np.empty(6)
+    f_null[:3] = target.p_null - data.site_xpos[ref.ee_site]
+    f_null[3:] = _rot_error(target.r_null, r_ref)
+    null_ki = np.asarray(gains.null_ki)
+    if null_ki.any():
+        ws.null_integral += null_ki * f_null * dt
+        f_null = f_null + ws.null_integral
+    f_null = np.asarray(gains.null_kp) * f_null - np.asarray(gains.null_kd) * v_ref
+    tau0 = np.zeros(14)
+    tau0[:7] = jref.T @ f_null
+    # N τ₀ = τ₀ - Jᵀ Λ (J M⁻¹ τ₀), the dynamically consistent projection.
+    tau_null = tau0 - jac.T @ (lam @ (minv_jt @ tau0))
+    return jac.T @ wrench_cmd + tau_null
+
+
+def apply_robot_side(data: mujoco.MjData, ws: Workspace, tau_user: np.ndarray) -> None:
+    """The robot's own controller (eq. 13) for one physics step: user torque plus compensation.
+
+    Call between ``mj_step1`` (which computes ``qfrc_bias`` for the current state) and
+    ``mj_step2``. The joint damping ``D(d_c)`` is the MJCF joint damping, integrated by MuJoCo.
+    """
+    data.ctrl[ws.actuators] = tau_user + data.qfrc_bias[ws.dofs]

@@ -1,0 +1,208 @@
+"""The paper's two experiments: start configurations, desired trajectories, contact metrics.
+
+* ``table`` (experiment I): the right arm's stylus presses -20 N on a table along ``y_R`` (the
+  left end-effector's y axis, which points up, out of the table) while ``z_R`` follows eq. (15),
+  ``z_R,des = z_R,0 + A (cos ωt - cos(ωt - φ))``, A = 0.5 m, ω = 0.15π rad/s, φ = 10°; the other
+  relative axes hold their initial values and the null space holds the left end-effector's pose.
+* ``cabinet`` (experiment II): the roles swap. The right arm's gripper (the reference) holds door
+  1's handle (weld ``grasp``) and opens and closes it by moving along ``y_R`` (the door's outward
+  normal): its null-space target moves ``B (1 - cos ωt) / 2`` along ``y_R``, B = 0.10 m, and the
+  door's arc is absorbed by the null space. The left arm's stylus presses -30 N on door 2 along
+  ``y_R`` and oscillates along ``z_R`` as in eq. (15).
+
+Start configurations (rad) were found by inverse kinematics on our model and are reached exactly;
+the stylus starts 1 mm from its surface (approaching).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from dualarm_gym.control import Target
+from dualarm_gym.errors import choice_error
+from dualarm_gym.model import arm_index, other_arm
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """One experiment.
+
+    Attributes:
+        name: task name.
+        scene: model scene for :func:`dualarm_gym.load_model`.
+        reference: reference arm (its end-effector is S2).
+        q_reference, q_tool: (7,) start joint positions [rad] of the reference and tool arms.
+        force: desired normal force along ``y_R`` [N] (negative presses).
+        amplitude: A of eq. (15) [m]; omega: ω [rad/s]; phase: φ [rad].
+        null_amplitude: B, the reference end-effector's travel along ``y_R`` [m] (0: hold).
+        duration: evaluation length [s] (the paper's plots show about 30 s).
+        surfaces: geoms the stylus is meant to touch.
+        grasp: equality constraint switched on at the start (the gripper's grasp), or ``None``.
+        force_ramp: time over which the desired force ramps from 0 to ``force`` [s], so that the
+            first contact is not an impact.
+    """
+
+    name: str
+    scene: str
+    reference: str
+    q_reference: tuple[float, ...]
+    q_tool: tuple[float, ...]
+    force: float
+    amplitude: float = 0.5
+    omega: float = 0.15 * math.pi
+    phase: float = math.radians(10.0)
+    null_amplitude: float = 0.0
+    duration: float = 30.0
+    surfaces: tuple[str, ...] = ()
+    grasp: str | None = None
+    force_ramp: float = 1.0
+
+    @property
+    def tool(self) -> str:
+        return other_arm(self.reference)
+
+
+TASKS: dict[str, TaskSpec] = {
+    "table": TaskSpec(
+        name="table",
+        scene="table",
+        reference="left",
+        q_reference=(0.2696, -1.3637, 0.4251, 1.3474, 0.007, -0.7719, -0.6222),
+        q_tool=(-1.0352, -1.3458, 1.1048, 1.3698, -0.1611, -0.3065, -1.1738),
+        force=-20.0,
+        surfaces=("table_top",),
+    ),
+    "cabinet": TaskSpec(
+        name="cabinet",
+        scene="cabinet",
+        reference="right",
+        q_reference=(-0.2989, -1.3599, -0.1455, 0.6299, -0.2534, -1.5028, -0.8158),
+        q_tool=(0.2068, -1.1381, 0.0372, 1.2738, -0.9828, 1.0803, -0.0016),
+        force=-30.0,
+        null_amplitude=0.10,
+        surfaces=("door2_panel",),
+        grasp="grasp",
+    ),
+}
+
+
+def get_task(name: str) -> TaskSpec:
+    if name not in TASKS:
+        raise choice_error("task", name, TASKS)
+    return TASKS[name]
+
+
+@dataclasses.dataclass
+class TaskState:
+    """What a task remembers from its start: the initial relative and absolute poses."""
+
+    p_rel0: np.ndarray
+    r_rel0: np.ndarray
+    p_null0: np.ndarray
+    r_null0: np.ndarray
+    tool_geom: int
+    surface_geoms: np.ndarray
+
+
+def start(
+    model: mujoco.MjModel, data: mujoco.MjData, spec: TaskSpec, rng: np.random.Generator | None, noise: float
+) -> TaskState:
+    """Put ``data`` in the task's start configuration (``noise``: uniform joint jitter [rad])."""
+    mujoco.mj_resetData(model, data)
+    ref = arm_index(model, spec.reference)
+    tool = arm_index(model, spec.tool)
+    q_ref = np.array(spec.q_reference)
+    q_tool = np.array(spec.q_tool)
+    if rng is not None and noise > 0:
+        q_ref = q_ref + rng.uniform(-noise, noise, 7)
+        q_tool = q_tool + rng.uniform(-noise, noise, 7)
+    data.qpos[ref.qpos_adr] = q_ref
+    data.qpos[tool.qpos_adr] = q_tool
+    mujoco.mj_forward(model, data)
+    if spec.grasp is not None:
+        eq = model.equality(spec.grasp).id
+        b1, b2 = model.eq_obj1id[eq], model.eq_obj2id[eq]
+        r1 = data.xmat[b1].reshape(3, 3)
+        model.eq_data[eq, :3] = 0.0
+        model.eq_data[eq, 3:6] = r1.T @ (data.xpos[b2] - data.xpos[b1])
+        q1_inv = np.empty(4)
+        mujoco.mju_negQuat(q1_inv, data.xquat[b1])
+        mujoco.mju_mulQuat(model.eq_data[eq, 6:10], q1_inv, data.xquat[b2])
+        data.eq_active[eq] = 1
+        mujoco.mj_forward(model, data)
+    r_2 = data.site_xmat[ref.ee_site].reshape(3, 3).copy()
+    p_2 = data.site_xpos[ref.ee_site].copy()
+    return TaskState(
+        p_rel0=r_2.T @ (data.site_xpos[tool.ee_site] - p_2),
+        r_rel0=r_2.T @ data.site_xmat[tool.ee_site].reshape(3, 3),
+        p_null0=p_2,
+        r_null0=r_2,
+        tool_geom=model.geom(f"{spec.tool}_tip").id,
+        surface_geoms=np.array([model.geom(name).id for name in spec.surfaces]),
+    )
+
+
+def z_offset(spec: TaskSpec, t: float) -> tuple[float, float]:
+    """Eq. (15) and its time derivative: ``A (cos ωt - cos(ωt - φ))`` [m], [m/s]."""
+    a, w, phi = spec.amplitude, spec.omega, spec.phase
+    return (
+        a * (math.cos(w * t) - math.cos(w * t - phi)),
+        -a * w * (math.sin(w * t) - math.sin(w * t - phi)),
+    )
+
+
+def target_at(spec: TaskSpec, state: TaskState, t: float, out: Target | None = None) -> Target:
+    """The controller's target at time ``t`` [s] after the start."""
+    dz, vz = z_offset(spec, t)
+    if out is None:
+        out = Target(
+            p_rel=state.p_rel0.copy(),
+            r_rel=state.r_rel0,
+            v_rel=np.zeros(3),
+            force=spec.force,
+            p_null=state.p_null0.copy(),
+            r_null=state.r_null0,
+        )
+    out.force = spec.force * min(1.0, t / spec.force_ramp) if spec.force_ramp > 0 else spec.force
+    out.p_rel[:] = state.p_rel0
+    out.p_rel[2] += dz
+    out.v_rel[2] = vz
+    if spec.null_amplitude:
+        travel = spec.null_amplitude * 0.5 * (1.0 - math.cos(spec.omega * t))
+        out.p_null[:] = state.p_null0 + travel * state.r_null0[:, 1]
+    return out
+
+
+def surface_contact_force(model: mujoco.MjModel, data: mujoco.MjData, state: TaskState) -> np.ndarray:
+    """Total force (world, [N]) the stylus tip exerts on the task's surfaces, from MuJoCo's contacts."""
+    total = np.zeros(3)
+    buf = np.zeros(6)
+    for i in range(data.ncon):
+        con = data.contact[i]
+        g1, g2 = con.geom1, con.geom2
+        if g1 == state.tool_geom and g2 in state.surface_geoms:
+            sign = 1.0
+        elif g2 == state.tool_geom and g1 in state.surface_geoms:
+            sign = -1.0
+        else:
+            continue
+        mujoco.mj_contactForce(model, data, i, buf)
+        # contact forces act on geom2 from geom1 in the contact frame (rows: normal, tangents)
+        total += sign * (con.frame.reshape(3, 3).T @ buf[:3])
+    return total
+
+
+def in_contact(data: mujoco.MjData, state: TaskState) -> bool:
+    """Whether the stylus tip touches one of the task's surfaces (active contact)."""
+    for i in range(data.ncon):
+        con = data.contact[i]
+        if (con.geom1 == state.tool_geom and con.geom2 in state.surface_geoms) or (
+            con.geom2 == state.tool_geom and con.geom1 in state.surface_geoms
+        ):
+            if con.dist <= 0.0:
+                return True
+    return False
