@@ -4,3 +4,9 @@ from dualarm_gym.errors import DualArmError
 from dualarm_gym.model import SCENES, load_model
 
 __version__ = "0.1.0"
+
+from dualarm_gym.envs import register_envs  # noqa: E402
+
+register_envs()
+
+__all__ = ["SCENES", "DualArmError", "load_model", "register_envs"]

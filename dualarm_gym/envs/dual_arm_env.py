@@ -1,0 +1,299 @@
+"""Gymnasium environments: the paper's experiments with the analytic controller as base action layer.
+
+The action is a residual on the analytic controller's gains: ``a ∈ [-1, 1]⁶``, the first five
+entries scale the motion stiffness of the relative axes ``x, z, rx, ry, rz`` and the sixth the force
+gains, each by ``2 ** (residual_scale · a)``. The all-zero action is exactly the analytic
+controller. The policy acts at ``control_hz``; between its actions the robot side holds the torque
+(zero-order hold) while physics runs at 1 kHz.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from dualarm_gym import kinematics
+from dualarm_gym.control import (
+    JacobianMode,
+    Target,
+    Workspace,
+    apply_robot_side,
+    dual_arm_torque,
+    make_gains,
+    relative_state,
+    substeps_per_control,
+    tool_wrench,
+)
+from dualarm_gym.errors import DualArmError, choice_error
+from dualarm_gym.model import load_model
+from dualarm_gym.tasks import TaskSpec, get_task, start, surface_contact_force, target_at
+
+MOTION_AXES = np.array([0, 2, 3, 4, 5])  # relative axes whose stiffness the action scales
+OBS_SIZE = 6 + 6 + 6 + 1 + 3 + 14 + 14
+MAX_JOINT_SPEED = 20.0  # [rad/s]: beyond this (≈ 6× the LWR's limits) the simulation has diverged
+
+
+class DualArmEnv(gym.Env):
+    """One of the paper's experiments under the analytic controller, with residual-gain actions.
+
+    Args:
+        task: ``"table"`` (experiment I) or ``"cabinet"`` (experiment II).
+        jacobian: ``"JR"`` (with the wrench transformation matrix) or ``"JR_prime"`` (without).
+        control_hz: user-controller and policy rate [Hz]; must divide the 1 kHz physics rate.
+        gains: gain preset, ``"paper"`` or ``"tuned"``.
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+        episode_seconds: episode length [s].
+        residual_scale: k in the ``2 ** (k · a)`` gain factors (k = 2: factors in [1/4, 4]).
+        friction_range: contact friction of stylus and surface, drawn per episode [-].
+        force_noise: standard deviation of the F/T sensor's force noise [N] (moment noise is
+            this times 0.05 m).
+        reward_weights: weights of the force, motion and action terms.
+        width, height: rendered image size [px].
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        task: str = "table",
+        jacobian: str = "JR",
+        control_hz: float = 125,
+        gains: str = "paper",
+        render_mode: str | None = None,
+        episode_seconds: float = 10.0,
+        residual_scale: float = 2.0,
+        friction_range: tuple[float, float] = (0.25, 0.35),
+        force_noise: float = 0.2,
+        reward_weights: tuple[float, float, float] = (1.0, 1.0, 0.01),
+        width: int = 480,
+        height: int = 360,
+    ):
+        self.spec_task: TaskSpec = get_task(task)
+        self.mode = JacobianMode.parse(jacobian)
+        self.gains = make_gains(gains)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise choice_error("render_mode", render_mode, self.metadata["render_modes"])
+        if not (isinstance(episode_seconds, (int, float)) and episode_seconds > 0):
+            raise DualArmError(f"episode_seconds must be a positive number, got {episode_seconds!r}")
+        if not (isinstance(residual_scale, (int, float)) and 0 <= residual_scale <= 8):
+            raise DualArmError(f"residual_scale must be in [0, 8], got {residual_scale!r}")
+        lo, hi = friction_range
+        if not 0 <= lo <= hi:
+            raise DualArmError(f"friction_range must be (lo, hi) with 0 <= lo <= hi, got {friction_range!r}")
+        if force_noise < 0:
+            raise DualArmError(f"force_noise must be >= 0, got {force_noise!r}")
+        self.render_mode = render_mode
+        self.residual_scale = float(residual_scale)
+        self.friction_range = (float(lo), float(hi))
+        self.force_noise = float(force_noise)
+        self.reward_weights = tuple(float(w) for w in reward_weights)
+
+        self.model = load_model(self.spec_task.scene)
+        self.data = mujoco.MjData(self.model)
+        self.n_substeps = substeps_per_control(self.model, control_hz)
+        self.control_hz = float(control_hz)
+        self.dt = self.n_substeps * self.model.opt.timestep
+        self.max_steps = int(round(episode_seconds / self.dt))
+        self.ws = Workspace(self.model, self.spec_task.reference)
+        self._friction_geoms = [self.model.geom(f"{self.spec_task.tool}_tip").id] + [
+            self.model.geom(name).id for name in self.spec_task.surfaces
+        ]
+        self.relative_jacobian_joints = kinematics.relative_jacobian_joints(
+            self.model, self.spec_task.reference
+        )
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
+
+        self._state = None
+        self._target: Target | None = None
+        self._tau = np.zeros(14)
+        self._step_count = 0
+        self._fresh = False
+        self._last_obs = np.zeros(OBS_SIZE, dtype=np.float32)
+        self._wrench = np.zeros(6)
+        self._renderer = None
+        self._viewer = None
+        self._camera = mujoco.MjvCamera()
+        self._camera.lookat[:] = (0.0, 0.45, 0.95)
+        self._camera.distance = 2.4
+        self._camera.azimuth = -90.0
+        self._camera.elevation = -25.0
+        self._width, self._height = int(width), int(height)
+
+    # -- the env's relative-task interface -------------------------------------------------
+    def relative_jacobian(self) -> np.ndarray:
+        """(6, 14) relative Jacobian of this env's mode at the current state."""
+        return kinematics.relative_jacobian(
+            self.model, self.data, self.spec_task.reference, self.mode is JacobianMode.JR
+        )
+
+    def relative_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(p, R)`` of the tool end-effector in the reference end-effector frame."""
+        return kinematics.relative_pose(self.model, self.data, self.spec_task.reference)
+
+    @property
+    def time(self) -> float:
+        return self._step_count * self.dt
+
+    # -- Gymnasium API ---------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        friction = self.np_random.uniform(*self.friction_range)
+        self.model.geom_friction[self._friction_geoms, 0] = friction
+        self._state = start(self.model, self.data, self.spec_task, None, 0.0)
+        # The robot side holds the arm from the first instant: settle the sensors on it.
+        apply_robot_side(self.data, self.ws, np.zeros(14))
+        mujoco.mj_forward(self.model, self.data)
+        self._fresh = True
+        self.ws.reset()
+        self._step_count = 0
+        self._target = target_at(self.spec_task, self._state, 0.0)
+        self._wrench = self._measure_wrench()
+        obs = self._observation()
+        self._last_obs = obs
+        return obs.copy(), {"friction": friction, "diverged": False}
+
+    def step(self, action):
+        if self._state is None:
+            raise DualArmError("step() called before reset(); call env.reset() first")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise DualArmError(
+                f"action must have shape {self.action_space.shape}, got {action.shape}"
+            )
+        if not np.all(np.isfinite(action)):
+            raise DualArmError(f"action must be finite, got {action}")
+        action = np.clip(action, -1.0, 1.0)
+        factors = np.exp2(self.residual_scale * action)
+        scale_motion = np.ones(6)
+        scale_motion[MOTION_AXES] = factors[:5]
+
+        m, d, ws = self.model, self.data, self.ws
+        t = self.time
+        target_at(self.spec_task, self._state, t, self._target)
+        diverged = False
+        for k in range(self.n_substeps):
+            if k > 0 or not self._fresh:
+                mujoco.mj_step1(m, d)
+            if k == 0:
+                self._wrench = self._measure_wrench()
+                self._tau = dual_arm_torque(
+                    m, d, ws, self.gains, self.mode, self._target, self._wrench, self.dt,
+                    scale_motion, float(factors[5]),
+                )
+                if not np.all(np.isfinite(self._tau)):
+                    diverged = True
+                    break
+            apply_robot_side(d, ws, self._tau)
+            mujoco.mj_step2(m, d)
+        self._step_count += 1
+        self._fresh = False
+        if not diverged:
+            diverged = not (
+                np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+                and np.abs(d.qvel[ws.dofs]).max() < MAX_JOINT_SPEED
+            )
+        if diverged:
+            info = self._info(np.zeros(3), 0.0, {}, diverged=True)
+            return self._last_obs.copy(), -10.0, False, True, info
+
+        # Position and velocity stages of the new state (no integration): the observation reads
+        # them, and the next step's first physics step reuses them.
+        mujoco.mj_step1(m, d)
+        self._fresh = True
+        self._wrench = self._measure_wrench()
+        target_at(self.spec_task, self._state, self.time, self._target)
+        obs = self._observation()
+        self._last_obs = obs
+        _, p_rel, _, r_2 = relative_state(m, d, ws, self.mode)
+        rel_err = self._target.p_rel - p_rel
+        contact = surface_contact_force(m, d, self._state)
+        contact_normal = float(r_2[:, ws.force_axis] @ contact)
+        reward, terms = self._get_rew(rel_err, action)
+        info = self._info(rel_err, contact_normal, terms, diverged=False)
+        truncated = self._step_count >= self.max_steps
+        if self.render_mode == "human":
+            self.render()
+        return obs.copy(), reward, False, truncated, info
+
+    def _measure_wrench(self) -> np.ndarray:
+        wrench = tool_wrench(self.model, self.data, self.ws)
+        if self.force_noise > 0:
+            noise = self.np_random.normal(0.0, self.force_noise, 6)
+            noise[3:] *= 0.05
+            wrench = wrench + noise
+        return wrench
+
+    def _observation(self) -> np.ndarray:
+        m, d, ws = self.model, self.data, self.ws
+        jac, p_rel, r_rel, _ = relative_state(m, d, ws, self.mode)
+        tgt = self._target
+        rot_err = 0.5 * sum(np.cross(r_rel[:, i], tgt.r_rel[:, i]) for i in range(3))
+        phase = self.spec_task.omega * self.time
+        obs = np.concatenate([
+            tgt.p_rel - p_rel,
+            rot_err,
+            jac @ d.qvel[ws.dofs],
+            self._wrench,
+            [tgt.force],
+            [math.sin(phase), math.cos(phase), self._step_count / self.max_steps],
+            d.qpos[np.concatenate([ws.ref.qpos_adr, ws.tool.qpos_adr])],
+            d.qvel[ws.dofs],
+        ])
+        return np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6).astype(np.float32)
+
+    def _get_rew(self, rel_err: np.ndarray, action: np.ndarray) -> tuple[float, dict[str, float]]:
+        w_force, w_motion, w_action = self.reward_weights
+        f_err = self._target.force - self._wrench[self.ws.force_axis]
+        scale_f = max(abs(self.spec_task.force), 1.0)
+        motion_err = np.linalg.norm(rel_err[[0, 2]])
+        terms = {
+            "reward_force": -w_force * min((f_err / scale_f) ** 2, 4.0),
+            "reward_motion": -w_motion * min((motion_err / 0.02) ** 2, 4.0),
+            "reward_action": -w_action * float(action @ action),
+        }
+        return float(sum(terms.values())), terms
+
+    def _info(self, rel_err, contact_normal, terms, diverged: bool) -> dict[str, Any]:
+        fa = self.ws.force_axis
+        normal = float(self._wrench[fa]) if not diverged else 0.0
+        return {
+            "normal_force": normal,
+            "desired_force": float(self._target.force),
+            "force_error": float(self._target.force - normal) if not diverged else 0.0,
+            "contact_normal_force": contact_normal,
+            "in_contact": bool(contact_normal < -0.1),
+            "rel_pos_error": np.asarray(rel_err, dtype=float).copy(),
+            "time": self.time,
+            "diverged": diverged,
+            **terms,
+        }
+
+    # -- rendering -------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode == "rgb_array":
+            if self._renderer is None:
+                self._renderer = mujoco.Renderer(self.model, self._height, self._width)
+            self._renderer.update_scene(self.data, camera=self._camera)
+            return self._renderer.render()
+        if self.render_mode == "human":
+            if self._viewer is None:
+                import mujoco.viewer
+
+                self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
+            self._viewer.sync()
+        return None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
