@@ -191,7 +191,9 @@ class Workspace:
 
 def _rot_error(r_des: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Orientation error vector (≈ axis·angle taking r to r_des), in the frame both are given in."""
-    return 0.5 * (np.cross(r[:, 0], r_des[:, 0]) + np.cross(r[:, 1], r_des[:, 1]) + np.cross(r[:, 2], r_des[:, 2]))
+    return 0.5 * (
+        np.cross(r[:, 0], r_des[:, 0]) + np.cross(r[:, 1], r_des[:, 1]) + np.cross(r[:, 2], r_des[:, 2])
+    )
 
 
 def tool_wrench(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace) -> np.ndarray:
@@ -307,7 +309,9 @@ def dual_arm_torque(
     kf = gains.kf * scale_force
     kf_i = gains.kf_i * scale_force
     if kf_i > 0:
-        ws.integral = float(np.clip(ws.integral + kf_i * f_err * dt, -gains.integral_limit, gains.integral_limit))
+        ws.integral = float(
+            np.clip(ws.integral + kf_i * f_err * dt, -gains.integral_limit, gains.integral_limit)
+        )
     f_cmd = kf * f_err + ws.integral + (target.force if gains.force_feedforward else 0.0)
 
     accel = kp * err + kd * derr

@@ -13,7 +13,9 @@ def register_envs() -> None:
 
     for env_id, task in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point="dualarm_gym.envs.dual_arm_env:DualArmEnv", kwargs={"task": task})
+            gym.register(
+                env_id, entry_point="dualarm_gym.envs.dual_arm_env:DualArmEnv", kwargs={"task": task}
+            )
 
 
 __all__ = ["DualArmEnv", "ENV_IDS", "register_envs"]

@@ -164,9 +164,7 @@ class DualArmEnv(gym.Env):
             raise DualArmError("step() called before reset(); call env.reset() first")
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
-            raise DualArmError(
-                f"action must have shape {self.action_space.shape}, got {action.shape}"
-            )
+            raise DualArmError(f"action must have shape {self.action_space.shape}, got {action.shape}")
         if not np.all(np.isfinite(action)):
             raise DualArmError(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)
@@ -184,8 +182,16 @@ class DualArmEnv(gym.Env):
             if k == 0:
                 self._wrench = self._measure_wrench()
                 self._tau = dual_arm_torque(
-                    m, d, ws, self.gains, self.mode, self._target, self._wrench, self.dt,
-                    scale_motion, float(factors[5]),
+                    m,
+                    d,
+                    ws,
+                    self.gains,
+                    self.mode,
+                    self._target,
+                    self._wrench,
+                    self.dt,
+                    scale_motion,
+                    float(factors[5]),
                 )
                 if not np.all(np.isfinite(self._tau)):
                     diverged = True
@@ -196,7 +202,8 @@ class DualArmEnv(gym.Env):
         self._fresh = False
         if not diverged:
             diverged = not (
-                np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+                np.all(np.isfinite(d.qpos))
+                and np.all(np.isfinite(d.qvel))
                 and np.abs(d.qvel[ws.dofs]).max() < MAX_JOINT_SPEED
             )
         if diverged:
@@ -236,16 +243,18 @@ class DualArmEnv(gym.Env):
         tgt = self._target
         rot_err = 0.5 * sum(np.cross(r_rel[:, i], tgt.r_rel[:, i]) for i in range(3))
         phase = self.spec_task.omega * self.time
-        obs = np.concatenate([
-            tgt.p_rel - p_rel,
-            rot_err,
-            jac @ d.qvel[ws.dofs],
-            self._wrench,
-            [tgt.force],
-            [math.sin(phase), math.cos(phase), self._step_count / self.max_steps],
-            d.qpos[np.concatenate([ws.ref.qpos_adr, ws.tool.qpos_adr])],
-            d.qvel[ws.dofs],
-        ])
+        obs = np.concatenate(
+            [
+                tgt.p_rel - p_rel,
+                rot_err,
+                jac @ d.qvel[ws.dofs],
+                self._wrench,
+                [tgt.force],
+                [math.sin(phase), math.cos(phase), self._step_count / self.max_steps],
+                d.qpos[np.concatenate([ws.ref.qpos_adr, ws.tool.qpos_adr])],
+                d.qvel[ws.dofs],
+            ]
+        )
         return np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6).astype(np.float32)
 
     def _get_rew(self, rel_err: np.ndarray, action: np.ndarray) -> tuple[float, dict[str, float]]:
@@ -284,9 +293,9 @@ class DualArmEnv(gym.Env):
             return self._renderer.render()
         if self.render_mode == "human":
             if self._viewer is None:
-                import mujoco.viewer
+                from mujoco import viewer
 
-                self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
+                self._viewer = viewer.launch_passive(self.model, self.data)
             self._viewer.sync()
         return None
 
