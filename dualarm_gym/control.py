@@ -338,9 +338,33 @@ def dual_arm_torque(
     f_null = np.asarray(gains.null_kp) * f_null - np.asarray(gains.null_kd) * v_ref
     tau0 = np.zeros(14)
     tau0[:7] = jref.T @ f_null
-    # N τ₀ = τ₀ - Jᵀ Λ (J M⁻¹ τ₀), the dynamically consistent projection.
-    tau_null = tau0 - jac.T @ (lam @ (minv_jt @ tau0))
-    return jac.T @ wrench_cmd + tau_null
+    return jac.T @ wrench_cmd + _project_null(tau0, jac, lam, minv_jt)
+
+
+def _project_null(tau0: np.ndarray, jac: np.ndarray, lam: np.ndarray, minv_jt: np.ndarray) -> np.ndarray:
+    """``N τ₀ = τ₀ - Jᵀ Λ (J M⁻¹ τ₀)``, the dynamically consistent projection (no matrix formed)."""
+    return tau0 - jac.T @ (lam @ (minv_jt @ tau0))
+
+
+def null_space_projector(
+    model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace, mode: JacobianMode, kind: str = "dynamic"
+) -> np.ndarray:
+    """The (14, 14) torque projector of eq. (14), as a matrix (for analysis and tests).
+
+    Args:
+        kind: ``"dynamic"`` (``I - J_Rᵀ Λ_R J_R M⁻¹``, what :func:`dual_arm_torque` applies) or
+            ``"static"`` (``I - J_Rᵀ J_R⁺ᵀ`` with the Moore-Penrose pseudo-inverse, eq. 14 as printed).
+    """
+    jac, _, _, _ = relative_state(model, data, ws, mode)
+    if kind == "static":
+        return np.eye(14) - jac.T @ np.linalg.pinv(jac).T
+    if kind != "dynamic":
+        raise choice_error("projector kind", kind, ["dynamic", "static"])
+    ws.jac_rel_full[:, ws.dofs] = jac
+    mujoco.mj_solveM(model, data, ws.minv_jt, ws.jac_rel_full)
+    minv_jt = ws.minv_jt[:, ws.dofs]
+    lam = np.linalg.inv(minv_jt @ jac.T + 1e-8 * np.eye(6))
+    return np.column_stack([_project_null(e, jac, lam, minv_jt) for e in np.eye(14)])
 
 
 def apply_robot_side(data: mujoco.MjData, ws: Workspace, tau_user: np.ndarray) -> None:

@@ -35,6 +35,22 @@ from dualarm_gym.tasks import TaskSpec, get_task, start, surface_contact_force, 
 
 MOTION_AXES = np.array([0, 2, 3, 4, 5])  # relative axes whose stiffness the action scales
 OBS_SIZE = 6 + 6 + 6 + 1 + 3 + 14 + 14
+# Finite observation bounds (far outside anything a non-diverged run reaches); observations are
+# clipped into them so they always lie in the space.
+OBS_HIGH = np.concatenate(
+    [
+        np.full(3, 10.0),
+        np.full(3, np.pi),  # relative pose error [m, rad]
+        np.full(6, 100.0),  # relative twist [m/s, rad/s]
+        np.full(6, 1e4),  # measured wrench [N, Nm]
+        [1e4],  # desired force [N]
+        [1.0, 1.0, 1.0],  # sin, cos of the trajectory phase, episode fraction
+        np.full(14, 2 * np.pi),  # joint positions [rad]
+        np.full(14, 100.0),  # joint velocities [rad/s]
+    ]
+).astype(np.float32)
+OBS_LOW = -OBS_HIGH
+OBS_LOW[21] = 0.0  # the episode fraction
 MAX_JOINT_SPEED = 20.0  # [rad/s]: beyond this (≈ 6× the LWR's limits) the simulation has diverged
 
 
@@ -108,7 +124,7 @@ class DualArmEnv(gym.Env):
         )
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
+        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
 
         self._state = None
         self._target: Target | None = None
@@ -255,7 +271,8 @@ class DualArmEnv(gym.Env):
                 d.qvel[ws.dofs],
             ]
         )
-        return np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6).astype(np.float32)
+        obs = np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6).astype(np.float32)
+        return np.clip(obs, OBS_LOW, OBS_HIGH)
 
     def _get_rew(self, rel_err: np.ndarray, action: np.ndarray) -> tuple[float, dict[str, float]]:
         w_force, w_motion, w_action = self.reward_weights

@@ -1,0 +1,188 @@
+"""Physics of the controller: null space, F/T reading vs MuJoCo's contacts, zero-order hold."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from dualarm_gym import DualArmError, kinematics, load_model
+from dualarm_gym import control as C
+from dualarm_gym import tasks as T
+from dualarm_gym.envs import DualArmEnv
+
+
+def _free_config(model, rng):
+    """A random configuration with the stylus clear of every surface (no contacts)."""
+    data = mujoco.MjData(model)
+    lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
+    while True:
+        data.qpos[:14] = rng.uniform(lo[:14], hi[:14]) * 0.8
+        data.qvel[:14] = rng.normal(size=14) * 0.3
+        mujoco.mj_forward(model, data)
+        if data.ncon == 0:
+            return data
+
+
+@pytest.mark.parametrize("mode", list(C.JacobianMode))
+@pytest.mark.parametrize("reference", ["left", "right"])
+def test_dynamically_consistent_null_space_leaves_relative_task_undisturbed(mode, reference):
+    model = load_model("table")
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        data = _free_config(model, rng)
+        ws = C.Workspace(model, reference)
+        jac, _, _, _ = C.relative_state(model, data, ws, mode)
+        proj = C.null_space_projector(model, data, ws, mode, "dynamic")
+        tau0 = rng.normal(size=14) * 10
+
+        def rel_accel(tau):
+            data.ctrl[:] = 0
+            data.ctrl[ws.actuators] = tau
+            mujoco.mj_forward(model, data)
+            return jac @ data.qacc[ws.dofs]
+
+        base = rel_accel(np.zeros(14))
+        disturbed = rel_accel(tau0) - base
+        projected = rel_accel(proj @ tau0) - base
+        assert np.linalg.norm(disturbed) > 1.0
+        assert np.linalg.norm(projected) < 1e-8 * np.linalg.norm(disturbed) + 1e-9
+        # and the torque the env actually applies uses the same projection
+        static = C.null_space_projector(model, data, ws, mode, "static")
+        # eq. (14) as printed does change the relative acceleration (why we use the other one)
+        assert np.linalg.norm(rel_accel(static @ tau0) - base) > 1e-3 * np.linalg.norm(disturbed)
+
+
+def test_relative_state_matches_the_kinematics_library():
+    model = load_model("cabinet")
+    rng = np.random.default_rng(4)
+    data = _free_config(model, rng)
+    for reference in ("left", "right"):
+        ws = C.Workspace(model, reference)
+        for mode in C.JacobianMode:
+            jac, p, r, _ = C.relative_state(model, data, ws, mode)
+            ref = kinematics.relative_jacobian(model, data, reference, mode is C.JacobianMode.JR)
+            np.testing.assert_allclose(jac, ref, atol=1e-12)
+            p_lib, r_lib = kinematics.relative_pose(model, data, reference)
+            np.testing.assert_allclose(p, p_lib, atol=1e-12)
+            np.testing.assert_allclose(r, r_lib, atol=1e-12)
+
+
+@pytest.mark.parametrize("task", ["table", "cabinet"])
+def test_ft_reading_agrees_with_mujoco_contact_forces(task):
+    """In steady contact, the gravity-compensated F/T normal force matches MuJoCo's contacts (5 %)."""
+    env = DualArmEnv(task=task, gains="tuned", control_hz=1000, force_noise=0.0, episode_seconds=4)
+    env.reset(seed=0)
+    checked = 0
+    for i in range(4000):
+        _, _, _, trunc, info = env.step(np.zeros(6, np.float32))
+        if i > 2000 and i % 50 == 0:
+            assert info["in_contact"]
+            truth = info["contact_normal_force"]
+            assert abs(info["normal_force"] - truth) <= 0.05 * abs(truth)
+            checked += 1
+        if trunc:
+            break
+    assert checked > 10
+
+
+def test_tool_wrench_at_rest_in_free_space_is_zero():
+    """Hanging still (robot side compensating), the F/T reading minus the tool weight is ~0."""
+    model = load_model("table")
+    data = mujoco.MjData(model)
+    spec = T.get_task("table")
+    T.start(model, data, spec, None, 0.0)
+    data.qpos[model.joint("right_j2").qposadr[0]] += 0.3  # lift the stylus off the table
+    mujoco.mj_forward(model, data)
+    ws = C.Workspace(model, "left")
+    for _ in range(300):
+        mujoco.mj_step1(model, data)
+        C.apply_robot_side(data, ws, np.zeros(14))
+        mujoco.mj_step2(model, data)
+    assert data.ncon == 0
+    wrench = C.tool_wrench(model, data, ws)
+    raw = data.sensordata[ws.tool.force_adr : ws.tool.force_adr + 3]
+    assert np.linalg.norm(raw) == pytest.approx(ws.tool_mass * 9.81, rel=1e-3)
+    np.testing.assert_allclose(wrench, 0.0, atol=1e-3)
+
+
+def test_torque_is_held_between_control_updates(monkeypatch):
+    import dualarm_gym.envs.dual_arm_env as env_mod
+
+    calls = []
+    original = env_mod.apply_robot_side
+
+    def recording(data, ws, tau):
+        original(data, ws, tau)
+        calls.append(
+            (tau.copy(), data.ctrl[ws.actuators] - data.qfrc_bias[ws.dofs], data.qfrc_bias[ws.dofs].copy())
+        )
+
+    monkeypatch.setattr(env_mod, "apply_robot_side", recording)
+    env = DualArmEnv(task="table", control_hz=125)
+    env.reset(seed=0)
+    calls.clear()
+    for _ in range(3):
+        env.step(np.zeros(6, np.float32))
+    assert len(calls) == 3 * 8
+    for step in range(3):
+        block = calls[step * 8 : (step + 1) * 8]
+        for tau, user_part, _ in block:
+            np.testing.assert_array_equal(tau, block[0][0])  # held (zero-order hold)
+            np.testing.assert_allclose(user_part, tau, atol=1e-9)  # ctrl = τ_user + bias
+        assert not np.allclose(block[0][2], block[-1][2])  # the bias is recomputed every physics step
+    assert not np.array_equal(calls[0][0], calls[8][0])  # a new update each control period
+
+
+def test_zero_action_is_exactly_the_analytic_controller():
+    env = DualArmEnv(task="table", control_hz=125, gains="paper", force_noise=0.0, friction_range=(0.3, 0.3))
+    env.reset(seed=5)
+    for _ in range(100):
+        env.step(np.zeros(6, np.float32))
+    qpos_env = env.data.qpos.copy()
+
+    spec = T.get_task("table")
+    model = load_model("table")
+    model.geom_friction[[model.geom("right_tip").id, model.geom("table_top").id], 0] = 0.3
+    data = mujoco.MjData(model)
+    state = T.start(model, data, spec, None, 0.0)
+    ws = C.Workspace(model, "left")
+    C.apply_robot_side(data, ws, np.zeros(14))
+    mujoco.mj_forward(model, data)
+    gains = C.make_gains("paper")
+    target = None
+    dt = 0.008
+    for k in range(100):
+        target = T.target_at(spec, state, k * dt, target)
+        for j in range(8):
+            if j > 0 or k == 0:
+                mujoco.mj_step1(model, data)
+            if j == 0:
+                tau = C.dual_arm_torque(
+                    model, data, ws, gains, C.JacobianMode.JR, target, C.tool_wrench(model, data, ws), dt
+                )
+            C.apply_robot_side(data, ws, tau)
+            mujoco.mj_step2(model, data)
+        mujoco.mj_step1(model, data)
+    np.testing.assert_array_equal(qpos_env, data.qpos)
+
+
+def test_control_rate_must_divide_physics_rate():
+    model = load_model("table")
+    assert [C.substeps_per_control(model, hz) for hz in C.CONTROL_RATES_HZ] == [8, 4, 2, 1]
+    with pytest.raises(DualArmError, match=r"control_hz=300.*1000 Hz.*allowed"):
+        C.substeps_per_control(model, 300)
+    with pytest.raises(DualArmError, match="positive"):
+        C.substeps_per_control(model, -125)
+
+
+def test_gains_presets_and_validation():
+    assert C.make_gains("paper").kp[:3] == (200.0, 200.0, 200.0)
+    assert C.make_gains("paper").kp[3:] == (100.0, 100.0, 100.0)
+    assert C.make_gains("paper").kf == 0.2
+    with pytest.raises(DualArmError, match=r"unknown gains preset 'fast'.*\['paper', 'tuned'\]"):
+        C.make_gains("fast")
+    with pytest.raises(DualArmError, match="kp"):
+        C.Gains(kp=(1.0,) * 5, kd=(0.0,) * 6, kf=0.1)
+    with pytest.raises(DualArmError, match="kf"):
+        C.Gains(kp=(1.0,) * 6, kd=(0.0,) * 6, kf=float("nan"))
+    with pytest.raises(DualArmError, match=r"unknown jacobian 'J'.*\['JR', 'JR_prime'\]"):
+        C.JacobianMode.parse("J")
