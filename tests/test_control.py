@@ -34,7 +34,7 @@ def test_dynamically_consistent_null_space_leaves_relative_task_undisturbed(mode
         proj = C.null_space_projector(model, data, ws, mode, "dynamic")
         tau0 = rng.normal(size=14) * 10
 
-        def rel_accel(tau):
+        def rel_accel(tau, data=data, ws=ws, jac=jac):
             data.ctrl[:] = 0
             data.ctrl[ws.actuators] = tau
             mujoco.mj_forward(model, data)
