@@ -5,4 +5,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup_venv.sh
 export MUJOCO_GL=${MUJOCO_GL:-egl}
-exec .venv/bin/dualarm-info "$@"
+exec .venv/bin/dualarm-eval "$@"
