@@ -294,7 +294,7 @@ def summarize(out_dir: Path, cases, seeds) -> dict:
             continue
         row = {"task": task, "gains": gains, "control_hz": hz}
         for k in ("force_rmse", "out_of_contact", "err_x", "err_y", "err_z"):
-            diffs = [ea[k] - eb[k] for ea, eb in zip(a["per_seed"], b["per_seed"])]
+            diffs = [ea[k] - eb[k] for ea, eb in zip(a["per_seed"], b["per_seed"], strict=True)]
             m, lo, hi = mean_ci(diffs)
             row[f"d_{k}"], row[f"d_{k}_ci_lo"], row[f"d_{k}_ci_hi"] = m, lo, hi
         comparison.append(row)
@@ -377,7 +377,7 @@ def plot(out_dir: Path, cases, seed: int) -> None:
         logs = {c.jacobian: np.load(out_dir / "episodes" / f"{c.name}_s{seed}.npz")["log"] for c in pair}
         for kind in ("force", "error"):
             fig, axes = plt.subplots(1, len(pair), figsize=(6 * len(pair), 3.6), sharey=True, squeeze=False)
-            for ax, c, letter in zip(axes[0], pair, "AB"):
+            for ax, c, letter in zip(axes[0], pair, "AB"[: len(pair)], strict=True):
                 log = logs[c.jacobian]
                 if kind == "force":
                     ax.plot(log[:, 0], log[:, 1], lw=0.8, label="F/T normal force $y_R$")
