@@ -109,6 +109,10 @@ class Gains:
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise DualArmError(f"Gains.{name} must be a finite non-negative number, got {value!r}")
+        # numpy views of the tuples, made once (the dataclass is frozen)
+        for name in ("kp", "kd", "null_kp", "null_kd", "null_ki"):
+            object.__setattr__(self, f"{name}_array", np.asarray(getattr(self, name), dtype=float))
+        object.__setattr__(self, "null_ki_any", bool(np.any(self.null_ki_array)))
 
 
 GAIN_PRESETS: dict[str, Gains] = {
@@ -172,13 +176,24 @@ class Workspace:
         self.ref, self.tool = ref, tool
         self.dofs = np.concatenate([ref.dof_adr, tool.dof_adr])
         self.actuators = np.concatenate([ref.actuator_ids, tool.actuator_ids])
+        # Each arm's dofs are one contiguous range: slices are views, index arrays would copy.
+        self.ref_cols = _as_slice(ref.dof_adr)
+        self.tool_cols = _as_slice(tool.dof_adr)
+        self.ref_act = _as_slice(ref.actuator_ids)
+        self.tool_act = _as_slice(tool.actuator_ids)
         self.tool_mass = float(model.body_subtreemass[tool.tool_body])
-        self.gravity = model.opt.gravity.copy()
+        self.weight = self.tool_mass * model.opt.gravity
         nv = model.nv
-        self.jac_ref = np.zeros((6, nv))
-        self.jac_tool = np.zeros((6, nv))
+        # rows: reference linear, reference angular, tool linear, tool angular (world frame)
+        self.jac_world = np.zeros((4, 3, nv))
         self.jac_rel_full = np.zeros((6, nv))
         self.minv_jt = np.zeros((6, nv))
+        self.jac = np.zeros((6, 14))
+        self.lam_chol = np.zeros((6, 6))
+        self.skew = np.zeros((3, 3))
+        self.v3 = np.zeros((4, 3))  # scratch 3-vectors
+        self.vec6 = np.zeros(6)
+        self.vec6b = np.zeros(6)
         self.motion = np.ones(6, dtype=bool)
         self.motion[force_axis] = False
         self.integral = 0.0
@@ -189,11 +204,19 @@ class Workspace:
         self.null_integral[:] = 0.0
 
 
-def _rot_error(r_des: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Orientation error vector (≈ axis·angle taking r to r_des), in the frame both are given in."""
-    return 0.5 * (
-        np.cross(r[:, 0], r_des[:, 0]) + np.cross(r[:, 1], r_des[:, 1]) + np.cross(r[:, 2], r_des[:, 2])
-    )
+def _as_slice(adr: np.ndarray) -> slice:
+    if not np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr))):
+        raise DualArmError(f"an arm's dofs and actuators must be contiguous, got {adr}")
+    return slice(int(adr[0]), int(adr[0]) + len(adr))
+
+
+def rotation_error(r_des: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Orientation error ``0.5 Σ rᵢ × dᵢ`` (≈ axis·angle taking ``r`` to ``r_des``), same frame.
+
+    Equals ``0.5 vee(D Rᵀ - R Dᵀ)``, computed from one 3×3 product.
+    """
+    m = r_des @ r.T
+    return 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
 
 
 def tool_wrench(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace) -> np.ndarray:
@@ -208,17 +231,24 @@ def tool_wrench(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace) -> np
         (6,) ``[f; m]``.
     """
     tool = ws.tool
-    r_s = data.site_xmat[tool.ft_site].reshape(3, 3)
-    p_s = data.site_xpos[tool.ft_site]
     sens = data.sensordata
-    weight = ws.tool_mass * ws.gravity
-    force_w = r_s @ sens[tool.force_adr : tool.force_adr + 3] + weight
-    moment_s = r_s @ sens[tool.torque_adr : tool.torque_adr + 3] + np.cross(
-        data.xipos[tool.tool_body] - p_s, weight
-    )
-    moment_e = moment_s + np.cross(p_s - data.site_xpos[tool.ee_site], force_w)
-    r_2 = data.site_xmat[ws.ref.ee_site].reshape(3, 3)
-    return np.concatenate([r_2.T @ force_w, r_2.T @ moment_e])
+    mat_s = data.site_xmat[tool.ft_site]
+    p_s = data.site_xpos[tool.ft_site]
+    force_w, moment, lever, tmp = ws.v3
+    mujoco.mju_mulMatVec3(force_w, mat_s, sens[tool.force_adr : tool.force_adr + 3])
+    force_w += ws.weight
+    mujoco.mju_mulMatVec3(moment, mat_s, sens[tool.torque_adr : tool.torque_adr + 3])
+    np.subtract(data.xipos[tool.tool_body], p_s, out=lever)
+    mujoco.mju_cross(tmp, lever, ws.weight)
+    moment += tmp
+    np.subtract(p_s, data.site_xpos[tool.ee_site], out=lever)
+    mujoco.mju_cross(tmp, lever, force_w)
+    moment += tmp
+    out = np.empty(6)
+    mat_2 = data.site_xmat[ws.ref.ee_site]
+    mujoco.mju_mulMatTVec3(out[:3], mat_2, force_w)
+    mujoco.mju_mulMatTVec3(out[3:], mat_2, moment)
+    return out
 
 
 def relative_state(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace, mode: JacobianMode):
@@ -229,27 +259,30 @@ def relative_state(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace, mo
     fraction of its cost.
 
     Returns:
-        ``(jac_rel (6, 14), p_rel (3,), r_rel (3, 3), r_2 (3, 3))``.
+        ``(jac_rel (6, 14), p_rel (3,), r_rel (3, 3), r_2 (3, 3))``; ``jac_rel`` is a buffer of
+        ``ws``, overwritten by the next call.
     """
     ref, tool = ws.ref, ws.tool
-    mujoco.mj_jacSite(model, data, ws.jac_ref[:3], ws.jac_ref[3:], ref.ee_site)
-    mujoco.mj_jacSite(model, data, ws.jac_tool[:3], ws.jac_tool[3:], tool.ee_site)
+    jw = ws.jac_world
+    mujoco.mj_jacSite(model, data, jw[0], jw[1], ref.ee_site)
+    mujoco.mj_jacSite(model, data, jw[2], jw[3], tool.ee_site)
     r_2 = data.site_xmat[ref.ee_site].reshape(3, 3)
-    r_3 = data.site_xmat[tool.ee_site].reshape(3, 3)
-    p_rel = r_2.T @ (data.site_xpos[tool.ee_site] - data.site_xpos[ref.ee_site])
-    r_rel = r_2.T @ r_3
-    ja = ws.jac_ref[:, ref.dof_adr]
-    jb = ws.jac_tool[:, tool.dof_adr]
-    jac = np.empty((6, 14))
-    # -Ψ Ω J_A: linear rows get  -(R₂ᵀ Jv - S(p) R₂ᵀ Jω);  angular rows -R₂ᵀ Jω.
-    ja_lin = r_2.T @ ja[:3]
-    ja_ang = r_2.T @ ja[3:]
+    r_2t = r_2.T
+    rot = np.matmul(r_2t, jw)  # (4, 3, nv) in S2 coordinates
+    p_rel = r_2t @ (data.site_xpos[tool.ee_site] - data.site_xpos[ref.ee_site])
+    r_rel = r_2t @ data.site_xmat[tool.ee_site].reshape(3, 3)
+    jac = ws.jac
+    rc, tc = ws.ref_cols, ws.tool_cols
+    np.negative(rot[0][:, rc], out=jac[:3, :7])
+    np.negative(rot[1][:, rc], out=jac[3:, :7])
+    jac[:3, 7:] = rot[2][:, tc]
+    jac[3:, 7:] = rot[3][:, tc]
     if mode is JacobianMode.JR:
-        ja_lin = ja_lin - np.cross(p_rel, ja_ang, axis=0)
-    jac[:3, :7] = -ja_lin
-    jac[3:, :7] = -ja_ang
-    jac[:3, 7:] = r_2.T @ jb[:3]
-    jac[3:, 7:] = r_2.T @ jb[3:]
+        # -Ψ Ω J_A: the linear rows gain +S(²p₃) R₂ᵀ J_ω,A.
+        sk = ws.skew
+        sk[0, 1], sk[0, 2], sk[1, 2] = -p_rel[2], p_rel[1], -p_rel[0]
+        sk[1, 0], sk[2, 0], sk[2, 1] = p_rel[2], -p_rel[1], p_rel[0]
+        jac[:3, :7] += sk @ rot[1][:, rc]
     return jac, p_rel, r_rel, r_2
 
 
@@ -264,6 +297,7 @@ def dual_arm_torque(
     dt: float,
     scale_motion: np.ndarray | None = None,
     scale_force: float = 1.0,
+    rel: tuple | None = None,
 ) -> np.ndarray:
     """Eq. (14): ``τ = J_Rᵀ F_R + N [J_A 0]ᵀ F_N`` for one user-controller update.
 
@@ -279,28 +313,33 @@ def dual_arm_torque(
         scale_motion: (6,) multiplicative factors on the motion stiffness (damping scales with their
             square root, keeping the damping ratio); ``None`` is all ones.
         scale_force: multiplicative factor on the force gains ``kf`` and ``kf_i``.
+        rel: the output of :func:`relative_state` for this very state and ``ws``, if the caller
+            has it already (its buffers in ``ws`` must be untouched since); ``None`` computes it.
 
     Returns:
         (14,) joint torques [Nm], reference arm's j1..j7 then the tool arm's.
     """
-    jac, p_rel, r_rel, r_2 = relative_state(model, data, ws, mode)
+    jac, p_rel, r_rel, r_2 = rel if rel is not None else relative_state(model, data, ws, mode)
     qvel = data.qvel[ws.dofs]
     twist = jac @ qvel
 
-    # Operational-space inertia Λ_R = (J M⁻¹ Jᵀ)⁻¹ and M⁻¹ Jᵀ (rows of ws.minv_jt).
+    # M⁻¹ J_Rᵀ (rows of ws.minv_jt) and a Cholesky factor of Λ_R⁻¹ = J M⁻¹ Jᵀ: Λ_R is only ever
+    # applied to vectors, so it is never formed.
     ws.jac_rel_full[:, ws.dofs] = jac
     mujoco.mj_solveM(model, data, ws.minv_jt, ws.jac_rel_full)
     minv_jt = ws.minv_jt[:, ws.dofs]  # (6, 14) = (M⁻¹ Jᵀ)ᵀ
-    lam = np.linalg.inv(minv_jt @ jac.T + 1e-8 * np.eye(6))
+    chol = ws.lam_chol
+    np.matmul(minv_jt, jac.T, out=chol)
+    mujoco.mju_cholFactor(chol, 1e-10)
 
-    kp = np.asarray(gains.kp)
-    kd = np.asarray(gains.kd)
+    kp = gains.kp_array
+    kd = gains.kd_array
     if scale_motion is not None:
         kp = kp * scale_motion
         kd = kd * np.sqrt(scale_motion)
     err = np.empty(6)
     err[:3] = target.p_rel - p_rel
-    err[3:] = _rot_error(target.r_rel, r_rel)
+    err[3:] = rotation_error(target.r_rel, r_rel)
     derr = -twist
     derr[:3] += target.v_rel
 
@@ -309,41 +348,44 @@ def dual_arm_torque(
     kf = gains.kf * scale_force
     kf_i = gains.kf_i * scale_force
     if kf_i > 0:
-        ws.integral = float(
-            np.clip(ws.integral + kf_i * f_err * dt, -gains.integral_limit, gains.integral_limit)
-        )
+        ws.integral = min(max(ws.integral + kf_i * f_err * dt, -gains.integral_limit), gains.integral_limit)
     f_cmd = kf * f_err + ws.integral + (target.force if gains.force_feedforward else 0.0)
 
     accel = kp * err + kd * derr
     if gains.inertia_shaping:
         accel[fa] = -gains.kd_force * twist[fa]
-        wrench_cmd = lam @ accel
+        wrench_cmd = ws.vec6
+        mujoco.mju_cholSolve(wrench_cmd, chol, accel)  # Λ_R a
         wrench_cmd[fa] += f_cmd
     else:
-        wrench_cmd = np.where(ws.motion, accel, 0.0)
+        wrench_cmd = accel
         wrench_cmd[fa] = f_cmd - gains.kd_force * twist[fa]
 
     # Null space: hold the reference end-effector's absolute (world) pose.
     ref = ws.ref
-    r_ref = r_2
-    jref = ws.jac_ref[:, ref.dof_adr]
-    v_ref = jref @ data.qvel[ref.dof_adr]
+    jref = ws.jac_world[:2, :, ws.ref_cols].reshape(6, 7)
+    v_ref = jref @ data.qvel[ws.ref_cols]
     f_null = np.empty(6)
     f_null[:3] = target.p_null - data.site_xpos[ref.ee_site]
-    f_null[3:] = _rot_error(target.r_null, r_ref)
-    null_ki = np.asarray(gains.null_ki)
-    if null_ki.any():
-        ws.null_integral += null_ki * f_null * dt
-        f_null = f_null + ws.null_integral
-    f_null = np.asarray(gains.null_kp) * f_null - np.asarray(gains.null_kd) * v_ref
+    f_null[3:] = rotation_error(target.r_null, r_2)
+    if gains.null_ki_any:
+        ws.null_integral += gains.null_ki_array * f_null * dt
+        f_null += ws.null_integral
+    f_null = gains.null_kp_array * f_null - gains.null_kd_array * v_ref
     tau0 = np.zeros(14)
     tau0[:7] = jref.T @ f_null
-    return jac.T @ wrench_cmd + _project_null(tau0, jac, lam, minv_jt)
+    return jac.T @ wrench_cmd + _project_null(tau0, jac, chol, minv_jt, ws.vec6b)
 
 
-def _project_null(tau0: np.ndarray, jac: np.ndarray, lam: np.ndarray, minv_jt: np.ndarray) -> np.ndarray:
-    """``N τ₀ = τ₀ - Jᵀ Λ (J M⁻¹ τ₀)``, the dynamically consistent projection (no matrix formed)."""
-    return tau0 - jac.T @ (lam @ (minv_jt @ tau0))
+def _project_null(
+    tau0: np.ndarray, jac: np.ndarray, chol: np.ndarray, minv_jt: np.ndarray, buf: np.ndarray
+) -> np.ndarray:
+    """``N τ₀ = τ₀ - Jᵀ Λ (J M⁻¹ τ₀)``, the dynamically consistent projection (no matrix formed).
+
+    ``chol`` is the Cholesky factor of ``Λ⁻¹ = J M⁻¹ Jᵀ`` (``mju_cholFactor``).
+    """
+    mujoco.mju_cholSolve(buf, chol, minv_jt @ tau0)
+    return tau0 - jac.T @ buf
 
 
 def null_space_projector(
@@ -356,6 +398,7 @@ def null_space_projector(
             ``"static"`` (``I - J_Rᵀ J_R⁺ᵀ`` with the Moore-Penrose pseudo-inverse, eq. 14 as printed).
     """
     jac, _, _, _ = relative_state(model, data, ws, mode)
+    jac = jac.copy()
     if kind == "static":
         return np.eye(14) - jac.T @ np.linalg.pinv(jac).T
     if kind != "dynamic":
@@ -363,8 +406,9 @@ def null_space_projector(
     ws.jac_rel_full[:, ws.dofs] = jac
     mujoco.mj_solveM(model, data, ws.minv_jt, ws.jac_rel_full)
     minv_jt = ws.minv_jt[:, ws.dofs]
-    lam = np.linalg.inv(minv_jt @ jac.T + 1e-8 * np.eye(6))
-    return np.column_stack([_project_null(e, jac, lam, minv_jt) for e in np.eye(14)])
+    chol = minv_jt @ jac.T
+    mujoco.mju_cholFactor(chol, 1e-10)
+    return np.column_stack([_project_null(e, jac, chol, minv_jt, np.zeros(6)) for e in np.eye(14)])
 
 
 def apply_robot_side(data: mujoco.MjData, ws: Workspace, tau_user: np.ndarray) -> None:
@@ -373,4 +417,6 @@ def apply_robot_side(data: mujoco.MjData, ws: Workspace, tau_user: np.ndarray) -
     Call between ``mj_step1`` (which computes ``qfrc_bias`` for the current state) and
     ``mj_step2``. The joint damping ``D(d_c)`` is the MJCF joint damping, integrated by MuJoCo.
     """
-    data.ctrl[ws.actuators] = tau_user + data.qfrc_bias[ws.dofs]
+    ctrl, bias = data.ctrl, data.qfrc_bias
+    np.add(tau_user[:7], bias[ws.ref_cols], out=ctrl[ws.ref_act])
+    np.add(tau_user[7:], bias[ws.tool_cols], out=ctrl[ws.tool_act])

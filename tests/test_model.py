@@ -106,17 +106,28 @@ def test_non_editable_install_works_from_any_directory(tmp_path):
     py = venv / "bin" / "python"
     site = subprocess.run(
         [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-        check=True, capture_output=True, text=True,
+        check=True,
+        capture_output=True,
+        text=True,
     ).stdout.strip()
     deps = subprocess.run(
         [sys.executable, "-c", "import mujoco, pathlib; print(pathlib.Path(mujoco.__file__).parents[1])"],
-        check=True, capture_output=True, text=True,
+        check=True,
+        capture_output=True,
+        text=True,
     ).stdout.strip()
     Path(site, "deps.pth").write_text(deps + "\n")
     subprocess.run([str(py), "-m", "pip", "install", "--quiet", "--no-deps", str(wheel)], check=True)
     out = subprocess.run(
-        [str(py), "-c", "import dualarm_gym, envs_assets; m = dualarm_gym.load_model('cabinet');"
-         "print(m.nq, envs_assets.__file__)"],
-        check=True, capture_output=True, text=True, cwd=tmp_path,
+        [
+            str(py),
+            "-c",
+            "import dualarm_gym, envs_assets; m = dualarm_gym.load_model('cabinet');"
+            "print(m.nq, envs_assets.__file__)",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
     ).stdout
     assert str(venv) in out

@@ -26,6 +26,7 @@ from dualarm_gym.control import (
     dual_arm_torque,
     make_gains,
     relative_state,
+    rotation_error,
     substeps_per_control,
     tool_wrench,
 )
@@ -131,6 +132,9 @@ class DualArmEnv(gym.Env):
         self._tau = np.zeros(14)
         self._step_count = 0
         self._fresh = False
+        self._rel = None
+        self._obs_buf = np.zeros(OBS_SIZE)
+        self._qpos_idx = np.concatenate([self.ws.ref.qpos_adr, self.ws.tool.qpos_adr])
         self._last_obs = np.zeros(OBS_SIZE, dtype=np.float32)
         self._wrench = np.zeros(6)
         self._renderer = None
@@ -196,7 +200,11 @@ class DualArmEnv(gym.Env):
             if k > 0 or not self._fresh:
                 mujoco.mj_step1(m, d)
             if k == 0:
-                self._wrench = self._measure_wrench()
+                rel = None
+                if not self._fresh:
+                    self._wrench = self._measure_wrench()
+                else:  # the state the last observation was made at: reuse its measurements
+                    rel = self._rel
                 self._tau = dual_arm_torque(
                     m,
                     d,
@@ -208,8 +216,9 @@ class DualArmEnv(gym.Env):
                     self.dt,
                     scale_motion,
                     float(factors[5]),
+                    rel,
                 )
-                if not np.all(np.isfinite(self._tau)):
+                if not math.isfinite(float(self._tau.sum())):
                     diverged = True
                     break
             apply_robot_side(d, ws, self._tau)
@@ -217,10 +226,9 @@ class DualArmEnv(gym.Env):
         self._step_count += 1
         self._fresh = False
         if not diverged:
+            # NaN fails every comparison, so this also catches a non-finite state
             diverged = not (
-                np.all(np.isfinite(d.qpos))
-                and np.all(np.isfinite(d.qvel))
-                and np.abs(d.qvel[ws.dofs]).max() < MAX_JOINT_SPEED
+                float(np.abs(d.qvel).max()) < MAX_JOINT_SPEED and math.isfinite(float(d.qpos.sum()))
             )
         if diverged:
             info = self._info(np.zeros(3), 0.0, {}, diverged=True)
@@ -234,8 +242,8 @@ class DualArmEnv(gym.Env):
         target_at(self.spec_task, self._state, self.time, self._target)
         obs = self._observation()
         self._last_obs = obs
-        _, p_rel, _, r_2 = relative_state(m, d, ws, self.mode)
-        rel_err = self._target.p_rel - p_rel
+        r_2 = self._rel[3]
+        rel_err = self._obs_buf[0:3].copy()
         contact = surface_contact_force(m, d, self._state)
         contact_normal = float(r_2[:, ws.force_axis] @ contact)
         reward, terms = self._get_rew(rel_err, action)
@@ -254,25 +262,23 @@ class DualArmEnv(gym.Env):
         return wrench
 
     def _observation(self) -> np.ndarray:
+        """The observation at the current (fresh) state; also caches the relative state."""
         m, d, ws = self.model, self.data, self.ws
-        jac, p_rel, r_rel, _ = relative_state(m, d, ws, self.mode)
+        self._rel = jac, p_rel, r_rel, _ = relative_state(m, d, ws, self.mode)
         tgt = self._target
-        rot_err = 0.5 * sum(np.cross(r_rel[:, i], tgt.r_rel[:, i]) for i in range(3))
+        buf = self._obs_buf
+        np.subtract(tgt.p_rel, p_rel, out=buf[0:3])
+        buf[3:6] = rotation_error(tgt.r_rel, r_rel)
+        np.matmul(jac, d.qvel[ws.dofs], out=buf[6:12])
+        buf[12:18] = self._wrench
+        buf[18] = tgt.force
         phase = self.spec_task.omega * self.time
-        obs = np.concatenate(
-            [
-                tgt.p_rel - p_rel,
-                rot_err,
-                jac @ d.qvel[ws.dofs],
-                self._wrench,
-                [tgt.force],
-                [math.sin(phase), math.cos(phase), self._step_count / self.max_steps],
-                d.qpos[np.concatenate([ws.ref.qpos_adr, ws.tool.qpos_adr])],
-                d.qvel[ws.dofs],
-            ]
-        )
-        obs = np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6).astype(np.float32)
-        return np.clip(obs, OBS_LOW, OBS_HIGH)
+        buf[19], buf[20], buf[21] = math.sin(phase), math.cos(phase), self._step_count / self.max_steps
+        buf[22:36] = d.qpos[self._qpos_idx]
+        buf[36:50] = d.qvel[ws.dofs]
+        if not math.isfinite(float(buf.sum())):
+            np.nan_to_num(buf, copy=False, nan=0.0, posinf=1e6, neginf=-1e6)
+        return np.clip(buf, OBS_LOW, OBS_HIGH).astype(np.float32)
 
     def _get_rew(self, rel_err: np.ndarray, action: np.ndarray) -> tuple[float, dict[str, float]]:
         w_force, w_motion, w_action = self.reward_weights
