@@ -83,6 +83,8 @@ class Gains:
         integral_limit: bound on the integral term [N].
         null_kp: null-space stiffness on the reference end-effector's absolute pose [N/m, Nm/rad].
         null_kd: null-space damping [N s/m, Nm s/rad].
+        base_kp, base_kd: mobile bases only: null-space PD holding each base at its start pose
+            (x, y [N/m, N s/m], yaw [Nm/rad, Nm s/rad]).
         null_ki: null-space integral rate [1/s]: ``F_N = kp (e + ki ∫e) - kd v``. It removes the
             steady tilt of the reference frame that the tool's reaction moment ``²p₃ × f`` (the
             very term that ``Ψ`` adds) would otherwise cause against the proportional hold.
@@ -99,18 +101,21 @@ class Gains:
     null_kp: tuple[float, ...] = (1000.0, 1000.0, 1000.0, 100.0, 100.0, 100.0)
     null_kd: tuple[float, ...] = (60.0, 60.0, 60.0, 5.0, 5.0, 5.0)
     null_ki: tuple[float, ...] = (0.0,) * 6
+    base_kp: tuple[float, ...] = (400.0, 400.0, 100.0)
+    base_kd: tuple[float, ...] = (400.0, 400.0, 60.0)
 
     def __post_init__(self):
-        for name in ("kp", "kd", "null_kp", "null_kd", "null_ki"):
+        for name in ("kp", "kd", "null_kp", "null_kd", "null_ki", "base_kp", "base_kd"):
             value = np.asarray(getattr(self, name), dtype=float)
-            if value.shape != (6,) or not np.all(np.isfinite(value)) or np.any(value < 0):
-                raise DualArmError(f"Gains.{name} must be 6 finite non-negative numbers, got {value}")
+            size = 3 if name.startswith("base") else 6
+            if value.shape != (size,) or not np.all(np.isfinite(value)) or np.any(value < 0):
+                raise DualArmError(f"Gains.{name} must be {size} finite non-negative numbers, got {value}")
         for name in ("kf", "kf_i", "kd_force", "integral_limit"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise DualArmError(f"Gains.{name} must be a finite non-negative number, got {value!r}")
         # numpy views of the tuples, made once (the dataclass is frozen)
-        for name in ("kp", "kd", "null_kp", "null_kd", "null_ki"):
+        for name in ("kp", "kd", "null_kp", "null_kd", "null_ki", "base_kp", "base_kd"):
             object.__setattr__(self, f"{name}_array", np.asarray(getattr(self, name), dtype=float))
         object.__setattr__(self, "null_ki_any", bool(np.any(self.null_ki_array)))
 
@@ -165,22 +170,62 @@ class Target:
 
 
 class Workspace:
-    """Fixed-size buffers and index arrays for one model and reference arm, plus the force
-    integrator's state. Holds no kinematics between calls: every update recomputes from ``data``."""
+    """Fixed-size buffers and index arrays for one model and reference arm, plus the integrators'
+    state. Holds no kinematics between calls: every update recomputes from ``data``.
+
+    On a model with mobile bases (``load_model("mobile_table")``) each side's columns are its base
+    (x, y, yaw) then its arm (j1..j7), as in :func:`dualarm_gym.kinematics.relative_jacobian_mobile`,
+    and the controller uses ``J_RT`` (eq. 4).
+    """
 
     def __init__(self, model: mujoco.MjModel, reference: str = "left", force_axis: int = 1):
+        from dualarm_gym.kinematics import mobile_base_dofs
+
         ref = arm_index(model, reference)
         tool = arm_index(model, other_arm(reference))
         self.reference = reference
         self.force_axis = force_axis
         self.ref, self.tool = ref, tool
-        self.dofs = np.concatenate([ref.dof_adr, tool.dof_adr])
-        self.actuators = np.concatenate([ref.actuator_ids, tool.actuator_ids])
-        # Each arm's dofs are one contiguous range: slices are views, index arrays would copy.
-        self.ref_cols = _as_slice(ref.dof_adr)
-        self.tool_cols = _as_slice(tool.dof_adr)
-        self.ref_act = _as_slice(ref.actuator_ids)
-        self.tool_act = _as_slice(tool.actuator_ids)
+        self.mobile = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{reference}_base_x") >= 0
+        sides = []
+        for idx in (ref, tool):
+            dofs = idx.dof_adr
+            if self.mobile:
+                base = mobile_base_dofs(model, idx.side)
+                dofs = np.concatenate([base, dofs])
+                acts = [
+                    mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{idx.side}_base_{s}_motor")
+                    for s in ("x", "y", "yaw")
+                ]
+                if min(acts) < 0:
+                    raise DualArmError(f"mobile base of {idx.side} arm has no motors {idx.side}_base_*_motor")
+                sides.append(
+                    (
+                        dofs,
+                        [
+                            (slice(0, 3), _as_slice(np.array(acts)), _as_slice(base)),
+                            (slice(3, 10), _as_slice(idx.actuator_ids), _as_slice(idx.dof_adr)),
+                        ],
+                    )
+                )
+            else:
+                sides.append((dofs, [(slice(0, 7), _as_slice(idx.actuator_ids), _as_slice(idx.dof_adr))]))
+        self.n_side = len(sides[0][0])  # columns per side: 7, or 10 with a mobile base
+        self.n = 2 * self.n_side
+        self.dofs = np.concatenate([sides[0][0], sides[1][0]])
+        self.ref_cols = _as_slice(sides[0][0])
+        self.tool_cols = _as_slice(sides[1][0])
+        # (torque slice, actuator slice, dof slice) triples for the robot side
+        n = self.n_side
+        self.drive = [(t, a, d) for t, a, d in sides[0][1]] + [
+            (slice(t.start + n, t.stop + n), a, d) for t, a, d in sides[1][1]
+        ]
+        # actuator ids in torque-column order
+        self.actuators = np.concatenate([np.arange(a.start, a.stop) for _, a, _ in self.drive])
+        # base columns within the (n,) torque vector (empty without mobile bases)
+        self.base_cols = np.array([0, 1, 2, n, n + 1, n + 2]) if self.mobile else np.zeros(0, int)
+        self.base_dofs = self.dofs[self.base_cols]
+        self.base_home = np.zeros(len(self.base_cols))
         self.tool_mass = float(model.body_subtreemass[tool.tool_body])
         self.weight = self.tool_mass * model.opt.gravity
         nv = model.nv
@@ -188,7 +233,7 @@ class Workspace:
         self.jac_world = np.zeros((4, 3, nv))
         self.jac_rel_full = np.zeros((6, nv))
         self.minv_jt = np.zeros((6, nv))
-        self.jac = np.zeros((6, 14))
+        self.jac = np.zeros((6, self.n))
         self.lam_chol = np.zeros((6, 6))
         self.skew = np.zeros((3, 3))
         self.v3 = np.zeros((4, 3))  # scratch 3-vectors
@@ -258,9 +303,13 @@ def relative_state(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace, mo
     bases, so this equals :func:`dualarm_gym.kinematics.relative_jacobian` (a test checks it) at a
     fraction of its cost.
 
+    With mobile bases the world Jacobians carry the base columns too: the reference side's are
+    taken at p₂ (``J_bA``), the tool side's at p₃ (``²Ψ₃ ²Ω₀ J_bB`` with ``J_bB`` at p₂, exactly
+    eq. 4's block).
+
     Returns:
-        ``(jac_rel (6, 14), p_rel (3,), r_rel (3, 3), r_2 (3, 3))``; ``jac_rel`` is a buffer of
-        ``ws``, overwritten by the next call.
+        ``(jac_rel (6, n), p_rel (3,), r_rel (3, 3), r_2 (3, 3))`` with n = 14, or 20 with mobile
+        bases; ``jac_rel`` is a buffer of ``ws``, overwritten by the next call.
     """
     ref, tool = ws.ref, ws.tool
     jw = ws.jac_world
@@ -272,17 +321,22 @@ def relative_state(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace, mo
     p_rel = r_2t @ (data.site_xpos[tool.ee_site] - data.site_xpos[ref.ee_site])
     r_rel = r_2t @ data.site_xmat[tool.ee_site].reshape(3, 3)
     jac = ws.jac
-    rc, tc = ws.ref_cols, ws.tool_cols
-    np.negative(rot[0][:, rc], out=jac[:3, :7])
-    np.negative(rot[1][:, rc], out=jac[3:, :7])
-    jac[:3, 7:] = rot[2][:, tc]
-    jac[3:, 7:] = rot[3][:, tc]
-    if mode is JacobianMode.JR:
-        # -Ψ Ω J_A: the linear rows gain +S(²p₃) R₂ᵀ J_ω,A.
+    rc, tc, n = ws.ref_cols, ws.tool_cols, ws.n_side
+    np.negative(rot[0][:, rc], out=jac[:3, :n])
+    np.negative(rot[1][:, rc], out=jac[3:, :n])
+    jac[:3, n:] = rot[2][:, tc]
+    jac[3:, n:] = rot[3][:, tc]
+    if mode is JacobianMode.JR or ws.mobile:
         sk = ws.skew
         sk[0, 1], sk[0, 2], sk[1, 2] = -p_rel[2], p_rel[1], -p_rel[0]
         sk[1, 0], sk[2, 0], sk[2, 1] = p_rel[2], -p_rel[1], p_rel[0]
-        jac[:3, :7] += sk @ rot[1][:, rc]
+        if mode is JacobianMode.JR:
+            # -Ψ Ω J_A: the linear rows gain +S(²p₃) R₂ᵀ J_ω,A (the reference base's columns too).
+            jac[:3, :n] += sk @ rot[1][:, rc]
+        else:
+            # Without Ψ, eq. (4)'s tool-base block is ²Ω₀ J_bB with J_bB taken at p₂ (not p₃):
+            # v(p₂) = v(p₃) + S(p₃ - p₂) ω.
+            jac[:3, n : n + 3] += sk @ rot[3][:, tc][:, :3]
     return jac, p_rel, r_rel, r_2
 
 
@@ -317,7 +371,8 @@ def dual_arm_torque(
             has it already (its buffers in ``ws`` must be untouched since); ``None`` computes it.
 
     Returns:
-        (14,) joint torques [Nm], reference arm's j1..j7 then the tool arm's.
+        (n,) joint torques [Nm] (forces [N] on base slides), in the column order of
+        :func:`relative_state`: reference side, then tool side.
     """
     jac, p_rel, r_rel, r_2 = rel if rel is not None else relative_state(model, data, ws, mode)
     qvel = data.qvel[ws.dofs]
@@ -363,7 +418,7 @@ def dual_arm_torque(
 
     # Null space: hold the reference end-effector's absolute (world) pose.
     ref = ws.ref
-    jref = ws.jac_world[:2, :, ws.ref_cols].reshape(6, 7)
+    jref = ws.jac_world[:2, :, ws.ref_cols].reshape(6, ws.n_side)
     v_ref = jref @ data.qvel[ws.ref_cols]
     f_null = np.empty(6)
     f_null[:3] = target.p_null - data.site_xpos[ref.ee_site]
@@ -372,8 +427,13 @@ def dual_arm_torque(
         ws.null_integral += gains.null_ki_array * f_null * dt
         f_null += ws.null_integral
     f_null = gains.null_kp_array * f_null - gains.null_kd_array * v_ref
-    tau0 = np.zeros(14)
-    tau0[:7] = jref.T @ f_null
+    tau0 = np.zeros(ws.n)
+    tau0[: ws.n_side] = jref.T @ f_null
+    if ws.mobile:
+        # The bases' own null-space task: stay at their start pose (joint-space PD).
+        q_b = data.qpos[model.jnt_qposadr[model.dof_jntid[ws.base_dofs]]]
+        kp_b, kd_b = np.tile(gains.base_kp_array, 2), np.tile(gains.base_kd_array, 2)
+        tau0[ws.base_cols] += kp_b * (ws.base_home - q_b) - kd_b * qvel[ws.base_cols]
     return jac.T @ wrench_cmd + _project_null(tau0, jac, chol, minv_jt, ws.vec6b)
 
 
@@ -391,7 +451,7 @@ def _project_null(
 def null_space_projector(
     model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace, mode: JacobianMode, kind: str = "dynamic"
 ) -> np.ndarray:
-    """The (14, 14) torque projector of eq. (14), as a matrix (for analysis and tests).
+    """The (n, n) torque projector of eq. (14), as a matrix (for analysis and tests).
 
     Args:
         kind: ``"dynamic"`` (``I - J_Rᵀ Λ_R J_R M⁻¹``, what :func:`dual_arm_torque` applies) or
@@ -400,7 +460,7 @@ def null_space_projector(
     jac, _, _, _ = relative_state(model, data, ws, mode)
     jac = jac.copy()
     if kind == "static":
-        return np.eye(14) - jac.T @ np.linalg.pinv(jac).T
+        return np.eye(ws.n) - jac.T @ np.linalg.pinv(jac).T
     if kind != "dynamic":
         raise choice_error("projector kind", kind, ["dynamic", "static"])
     ws.jac_rel_full[:, ws.dofs] = jac
@@ -408,7 +468,7 @@ def null_space_projector(
     minv_jt = ws.minv_jt[:, ws.dofs]
     chol = minv_jt @ jac.T
     mujoco.mju_cholFactor(chol, 1e-10)
-    return np.column_stack([_project_null(e, jac, chol, minv_jt, np.zeros(6)) for e in np.eye(14)])
+    return np.column_stack([_project_null(e, jac, chol, minv_jt, np.zeros(6)) for e in np.eye(ws.n)])
 
 
 def apply_robot_side(data: mujoco.MjData, ws: Workspace, tau_user: np.ndarray) -> None:
@@ -418,5 +478,5 @@ def apply_robot_side(data: mujoco.MjData, ws: Workspace, tau_user: np.ndarray) -
     ``mj_step2``. The joint damping ``D(d_c)`` is the MJCF joint damping, integrated by MuJoCo.
     """
     ctrl, bias = data.ctrl, data.qfrc_bias
-    np.add(tau_user[:7], bias[ws.ref_cols], out=ctrl[ws.ref_act])
-    np.add(tau_user[7:], bias[ws.tool_cols], out=ctrl[ws.tool_act])
+    for tau_cols, act, dofs in ws.drive:
+        np.add(tau_user[tau_cols], bias[dofs], out=ctrl[act])

@@ -192,7 +192,7 @@ def _work(args) -> tuple[str, int, str]:
 
 def evaluate(
     out_dir: Path,
-    tasks=("table", "cabinet"),
+    tasks=("table", "cabinet", "mobile_table"),
     jacobians=("JR", "JR_prime"),
     rates=(125, 1000),
     gains=("paper", "tuned"),
@@ -405,7 +405,7 @@ def main(argv: list[str] | None = None) -> None:
         prog="dualarm-eval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--out", type=Path, default=Path("results/eval"), help="results folder (resumable)")
-    parser.add_argument("--tasks", nargs="+", default=["table", "cabinet"])
+    parser.add_argument("--tasks", nargs="+", default=["table", "cabinet", "mobile_table"])
     parser.add_argument("--jacobians", nargs="+", default=["JR", "JR_prime"])
     parser.add_argument("--rates", nargs="+", type=int, default=[125, 1000], help="control rates [Hz]")
     parser.add_argument("--gains", nargs="+", default=["paper", "tuned"])

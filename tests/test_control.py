@@ -51,6 +51,38 @@ def test_dynamically_consistent_null_space_leaves_relative_task_undisturbed(mode
         assert np.linalg.norm(rel_accel(static @ tau0) - base) > 1e-3 * np.linalg.norm(disturbed)
 
 
+@pytest.mark.parametrize("mode", list(C.JacobianMode))
+def test_mobile_null_space_and_jacobian(mode):
+    """J_RT (eq. 4) in the controller equals the library's, and its null space is undisturbing."""
+    model = load_model("mobile_table")
+    rng = np.random.default_rng(6)
+    data = mujoco.MjData(model)
+    for _ in range(3):
+        data.qpos[:] = 0.0
+        for side in ("left", "right"):
+            idx = C.arm_index(model, side)
+            data.qpos[idx.qpos_adr] = rng.uniform(-1.5, 1.5, 7)
+            for j, s in enumerate(("x", "y", "yaw")):
+                data.qpos[model.joint(f"{side}_base_{s}").qposadr[0]] = rng.uniform(-0.3, 0.3)
+        data.qvel[:] = rng.normal(size=model.nv) * 0.2
+        mujoco.mj_forward(model, data)
+        ws = C.Workspace(model, "left")
+        assert ws.mobile and ws.n == 20
+        jac, _, _, _ = C.relative_state(model, data, ws, mode)
+        lib = kinematics.relative_jacobian_mobile(model, data, "left", mode is C.JacobianMode.JR)
+        np.testing.assert_allclose(jac, lib, atol=1e-12)
+        proj = C.null_space_projector(model, data, ws, mode)
+        tau0 = rng.normal(size=20) * 10
+        accel = []
+        for tau in (np.zeros(20), tau0, proj @ tau0):
+            data.ctrl[:] = 0
+            for t, a, _ in ws.drive:
+                data.ctrl[a] = tau[t]
+            mujoco.mj_forward(model, data)
+            accel.append(jac @ data.qacc[ws.dofs])
+        assert np.linalg.norm(accel[2] - accel[0]) < 1e-8 * np.linalg.norm(accel[1] - accel[0])
+
+
 def test_relative_state_matches_the_kinematics_library():
     model = load_model("cabinet")
     rng = np.random.default_rng(4)

@@ -11,7 +11,7 @@ from dualarm_gym import DualArmError
 from dualarm_gym.control import Gains
 from dualarm_gym.envs import DualArmEnv
 
-ENV_IDS = ["DualArmTable-v0", "DualArmCabinet-v0"]
+ENV_IDS = ["DualArmTable-v0", "DualArmCabinet-v0", "DualArmMobileTable-v0"]
 INFO_KEYS = {"normal_force", "force_error", "in_contact", "rel_pos_error", "diverged", "desired_force"}
 
 
@@ -43,9 +43,13 @@ def test_env_contract(env_id, jacobian):
     assert env.observation_space.contains(obs)
     assert env.action_space == gym.spaces.Box(-1, 1, (6,), np.float32)
     u = env.unwrapped
-    assert u.relative_jacobian().shape == (6, 14)
-    assert len(u.relative_jacobian_joints) == 14
-    assert u.relative_jacobian_joints[0] == f"{u.spec_task.reference}_j1"
+    n = 20 if env_id == "DualArmMobileTable-v0" else 14
+    assert u.relative_jacobian().shape == (6, n)
+    assert len(u.relative_jacobian_joints) == n
+    first = f"{u.spec_task.reference}_base_x" if n == 20 else f"{u.spec_task.reference}_j1"
+    assert u.relative_jacobian_joints[0] == first
+    for name in u.relative_jacobian_joints:
+        u.model.joint(name)  # every column names a joint of the model
     p, r = u.relative_pose()
     assert p.shape == (3,) and r.shape == (3, 3)
     previous = obs
@@ -109,7 +113,7 @@ def test_bad_input_is_a_clear_error():
         gym.make("DualArmTable-v0", jacobian="JRR")
     with pytest.raises(DualArmError, match=r"unknown gains preset 'best'"):
         gym.make("DualArmTable-v0", gains="best")
-    with pytest.raises(DualArmError, match=r"unknown task 'sink'.*\['cabinet', 'table'\]"):
+    with pytest.raises(DualArmError, match=r"unknown task 'sink'.*'cabinet', 'mobile_table', 'table'"):
         DualArmEnv(task="sink")
     with pytest.raises(DualArmError, match=r"control_hz=300"):
         gym.make("DualArmTable-v0", control_hz=300)

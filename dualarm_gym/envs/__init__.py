@@ -5,6 +5,7 @@ from dualarm_gym.envs.dual_arm_env import DualArmEnv
 ENV_IDS = {
     "DualArmTable-v0": "table",
     "DualArmCabinet-v0": "cabinet",
+    "DualArmMobileTable-v0": "mobile_table",
 }
 
 

@@ -35,23 +35,28 @@ from dualarm_gym.model import load_model
 from dualarm_gym.tasks import TaskSpec, get_task, start, surface_contact_force, target_at
 
 MOTION_AXES = np.array([0, 2, 3, 4, 5])  # relative axes whose stiffness the action scales
-OBS_SIZE = 6 + 6 + 6 + 1 + 3 + 14 + 14
-# Finite observation bounds (far outside anything a non-diverged run reaches); observations are
-# clipped into them so they always lie in the space.
-OBS_HIGH = np.concatenate(
-    [
-        np.full(3, 10.0),
-        np.full(3, np.pi),  # relative pose error [m, rad]
-        np.full(6, 100.0),  # relative twist [m/s, rad/s]
-        np.full(6, 1e4),  # measured wrench [N, Nm]
-        [1e4],  # desired force [N]
-        [1.0, 1.0, 1.0],  # sin, cos of the trajectory phase, episode fraction
-        np.full(14, 2 * np.pi),  # joint positions [rad]
-        np.full(14, 100.0),  # joint velocities [rad/s]
-    ]
-).astype(np.float32)
-OBS_LOW = -OBS_HIGH
-OBS_LOW[21] = 0.0  # the episode fraction
+
+
+def observation_bounds(n_joints: int) -> tuple[np.ndarray, np.ndarray]:
+    """Finite observation bounds (far outside anything a non-diverged run reaches); observations
+    are clipped into them so they always lie in the space."""
+    high = np.concatenate(
+        [
+            np.full(3, 10.0),
+            np.full(3, np.pi),  # relative pose error [m, rad]
+            np.full(6, 100.0),  # relative twist [m/s, rad/s]
+            np.full(6, 1e4),  # measured wrench [N, Nm]
+            [1e4],  # desired force [N]
+            [1.0, 1.0, 1.0],  # sin, cos of the trajectory phase, episode fraction
+            np.full(n_joints, 10.0),  # joint positions [rad] (base slides [m])
+            np.full(n_joints, 100.0),  # joint velocities [rad/s] ([m/s])
+        ]
+    ).astype(np.float32)
+    low = -high
+    low[21] = 0.0  # the episode fraction
+    return low, high
+
+
 MAX_JOINT_SPEED = 20.0  # [rad/s]: beyond this (≈ 6× the LWR's limits) the simulation has diverged
 
 
@@ -59,7 +64,8 @@ class DualArmEnv(gym.Env):
     """One of the paper's experiments under the analytic controller, with residual-gain actions.
 
     Args:
-        task: ``"table"`` (experiment I) or ``"cabinet"`` (experiment II).
+        task: ``"table"`` (experiment I), ``"cabinet"`` (experiment II) or ``"mobile_table"``
+            (experiment I on mobile bases, through ``J_RT``).
         jacobian: ``"JR"`` (with the wrench transformation matrix) or ``"JR_prime"`` (without).
         control_hz: user-controller and policy rate [Hz]; must divide the 1 kHz physics rate.
         gains: gain preset, ``"paper"`` or ``"tuned"``.
@@ -120,22 +126,29 @@ class DualArmEnv(gym.Env):
         self._friction_geoms = [self.model.geom(f"{self.spec_task.tool}_tip").id] + [
             self.model.geom(name).id for name in self.spec_task.surfaces
         ]
-        self.relative_jacobian_joints = kinematics.relative_jacobian_joints(
-            self.model, self.spec_task.reference
-        )
+        if self.ws.mobile:
+            self.relative_jacobian_joints = kinematics.relative_jacobian_mobile_joints(
+                self.model, self.spec_task.reference
+            )
+        else:
+            self.relative_jacobian_joints = kinematics.relative_jacobian_joints(
+                self.model, self.spec_task.reference
+            )
+        self._obs_low, self._obs_high = observation_bounds(self.ws.n)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
-        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
 
         self._state = None
         self._target: Target | None = None
-        self._tau = np.zeros(14)
+        self._tau = np.zeros(self.ws.n)
         self._step_count = 0
         self._fresh = False
         self._rel = None
-        self._obs_buf = np.zeros(OBS_SIZE)
-        self._qpos_idx = np.concatenate([self.ws.ref.qpos_adr, self.ws.tool.qpos_adr])
-        self._last_obs = np.zeros(OBS_SIZE, dtype=np.float32)
+        n = self.ws.n
+        self._obs_buf = np.zeros(22 + 2 * n)
+        self._qpos_idx = self.model.jnt_qposadr[self.model.dof_jntid[self.ws.dofs]]
+        self._last_obs = np.zeros(22 + 2 * n, dtype=np.float32)
         self._wrench = np.zeros(6)
         self._renderer = None
         self._viewer = None
@@ -148,10 +161,10 @@ class DualArmEnv(gym.Env):
 
     # -- the env's relative-task interface -------------------------------------------------
     def relative_jacobian(self) -> np.ndarray:
-        """(6, 14) relative Jacobian of this env's mode at the current state."""
-        return kinematics.relative_jacobian(
-            self.model, self.data, self.spec_task.reference, self.mode is JacobianMode.JR
-        )
+        """(6, n) relative Jacobian of this env's mode at the current state (n = 14; 20 for the
+        mobile task, ``J_RT`` of eq. 4), columns as :attr:`relative_jacobian_joints`."""
+        fn = kinematics.relative_jacobian_mobile if self.ws.mobile else kinematics.relative_jacobian
+        return fn(self.model, self.data, self.spec_task.reference, self.mode is JacobianMode.JR)
 
     def relative_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``(p, R)`` of the tool end-effector in the reference end-effector frame."""
@@ -168,7 +181,7 @@ class DualArmEnv(gym.Env):
         self.model.geom_friction[self._friction_geoms, 0] = friction
         self._state = start(self.model, self.data, self.spec_task, None, 0.0)
         # The robot side holds the arm from the first instant: settle the sensors on it.
-        apply_robot_side(self.data, self.ws, np.zeros(14))
+        apply_robot_side(self.data, self.ws, np.zeros(self.ws.n))
         mujoco.mj_forward(self.model, self.data)
         self._fresh = True
         self.ws.reset()
@@ -274,11 +287,12 @@ class DualArmEnv(gym.Env):
         buf[18] = tgt.force
         phase = self.spec_task.omega * self.time
         buf[19], buf[20], buf[21] = math.sin(phase), math.cos(phase), self._step_count / self.max_steps
-        buf[22:36] = d.qpos[self._qpos_idx]
-        buf[36:50] = d.qvel[ws.dofs]
+        n = ws.n
+        buf[22 : 22 + n] = d.qpos[self._qpos_idx]
+        buf[22 + n :] = d.qvel[ws.dofs]
         if not math.isfinite(float(buf.sum())):
             np.nan_to_num(buf, copy=False, nan=0.0, posinf=1e6, neginf=-1e6)
-        return np.clip(buf, OBS_LOW, OBS_HIGH).astype(np.float32)
+        return np.clip(buf, self._obs_low, self._obs_high).astype(np.float32)
 
     def _get_rew(self, rel_err: np.ndarray, action: np.ndarray) -> tuple[float, dict[str, float]]:
         w_force, w_motion, w_action = self.reward_weights

@@ -4,6 +4,8 @@
   left end-effector's y axis, which points up, out of the table) while ``z_R`` follows eq. (15),
   ``z_R,des = z_R,0 + A (cos ωt - cos(ωt - φ))``, A = 0.5 m, ω = 0.15π rad/s, φ = 10°; the other
   relative axes hold their initial values and the null space holds the left end-effector's pose.
+* ``mobile_table``: experiment I with each arm's base on a holonomic mobile base (planar x, y,
+  yaw), controlled through ``J_RT`` of eq. (4); the bases start at the torso mounting.
 * ``cabinet`` (experiment II): the roles swap. The right arm's gripper (the reference) holds door
   1's handle (weld ``grasp``) and opens and closes it by moving along ``y_R`` (the door's outward
   normal): its null-space target moves ``B (1 - cos ωt) / 2`` along ``y_R``, B = 0.10 m, and the
@@ -70,6 +72,16 @@ TASKS: dict[str, TaskSpec] = {
     "table": TaskSpec(
         name="table",
         scene="table",
+        reference="left",
+        q_reference=(0.2696, -1.3637, 0.4251, 1.3474, 0.007, -0.7719, -0.6222),
+        q_tool=(-1.0352, -1.3458, 1.1048, 1.3698, -0.1611, -0.3065, -1.1738),
+        force=-20.0,
+        surfaces=("table_top",),
+    ),
+    # Experiment I with each arm on its own holonomic mobile base (issue: J_RT of eq. 4).
+    "mobile_table": TaskSpec(
+        name="mobile_table",
+        scene="mobile_table",
         reference="left",
         q_reference=(0.2696, -1.3637, 0.4251, 1.3474, 0.007, -0.7719, -0.6222),
         q_tool=(-1.0352, -1.3458, 1.1048, 1.3698, -0.1611, -0.3065, -1.1738),
