@@ -62,7 +62,7 @@ def test_mobile_null_space_and_jacobian(mode):
         for side in ("left", "right"):
             idx = C.arm_index(model, side)
             data.qpos[idx.qpos_adr] = rng.uniform(-1.5, 1.5, 7)
-            for j, s in enumerate(("x", "y", "yaw")):
+            for s in ("x", "y", "yaw"):
                 data.qpos[model.joint(f"{side}_base_{s}").qposadr[0]] = rng.uniform(-0.3, 0.3)
         data.qvel[:] = rng.normal(size=model.nv) * 0.2
         mujoco.mj_forward(model, data)

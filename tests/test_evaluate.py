@@ -1,0 +1,93 @@
+"""The evaluation job: metrics, resumability, parallel == serial, outputs."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dualarm_gym import DualArmError
+from dualarm_gym import evaluate as ev
+
+
+def test_episode_metrics_from_a_known_log():
+    t = np.arange(0, 3, 0.008)
+    force = np.where(t < 2, -18.0, -22.0)
+    log = np.column_stack(
+        [
+            t,
+            force,
+            np.full_like(t, -20.0),
+            force,
+            (t < 2.5).astype(float),
+            np.full_like(t, 0.01),
+            np.full_like(t, -0.02),
+            np.full_like(t, 0.03),
+        ]
+    )
+    m = ev.episode_metrics(log, diverged=False)
+    assert m["force_rmse"] == pytest.approx(2.0)
+    kept = t >= ev.SETTLE_SECONDS
+    assert m["out_of_contact"] == pytest.approx(1 - (t[kept] < 2.5).mean())
+    assert (m["err_x"], m["err_y"], m["err_z"]) == pytest.approx((0.01, 0.02, 0.03))
+    assert np.isnan(ev.episode_metrics(log, diverged=True)["force_rmse"])
+
+
+def test_mean_ci():
+    m, lo, hi = ev.mean_ci([1.0, 2.0, 3.0])
+    assert (
+        m == 2.0
+        and lo == pytest.approx(2 - 4.303 / np.sqrt(3))
+        and hi == pytest.approx(2 + 4.303 / np.sqrt(3))
+    )
+
+
+def test_evaluation_runs_resumes_and_parallel_equals_serial(tmp_path, capsys):
+    kwargs = dict(
+        tasks=("table",),
+        jacobians=("JR", "JR_prime"),
+        rates=(250,),
+        gains=("paper",),
+        seeds=(0, 1),
+        duration=1.5,
+        progress=False,
+    )
+    serial = ev.evaluate(tmp_path / "serial", workers=1, **kwargs)
+    parallel = ev.evaluate(tmp_path / "parallel", workers=2, **kwargs)
+    for name, row in serial["cases"].items():
+        assert row["per_seed"] == parallel["cases"][name]["per_seed"]
+    out = tmp_path / "serial"
+    for f in (
+        "summary.csv",
+        "summary.json",
+        "comparison.csv",
+        "summary.md",
+        "fig_force_table_paper_250hz.png",
+        "fig_error_table_paper_250hz.png",
+    ):
+        assert (out / f).stat().st_size > 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert {c["jacobian"] for c in summary["cases"]} == {"JR", "JR_prime"}
+    assert "J_R − J'_R" in capsys.readouterr().out
+    # resume: finished episodes are not rerun
+    stamp = {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
+    ev.evaluate(out, workers=1, **kwargs)
+    assert stamp == {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(DualArmError, match="unknown task 'x'"):
+        ev.evaluate(tmp_path, tasks=("x",))
+    with pytest.raises(DualArmError, match="unknown jacobian"):
+        ev.evaluate(tmp_path, jacobians=("JX",))
+    with pytest.raises(DualArmError, match="duration"):
+        ev.evaluate(tmp_path, duration=0.5)
+    with pytest.raises(SystemExit):
+        ev.main(["--seeds", "0", "--out", str(tmp_path)])
+
+
+@pytest.mark.slow
+def test_video_of_one_episode_is_rendered_headless(tmp_path):
+    path = tmp_path / "episode.mp4"
+    result = ev.run_episode(ev.Case("table", "JR", 125, "paper"), seed=0, duration=1.2, video=path)
+    assert path.stat().st_size > 1000
+    assert len(result["log"]) > 100
