@@ -180,6 +180,7 @@ class DualArmEnv(gym.Env):
         friction = self.np_random.uniform(*self.friction_range)
         self.model.geom_friction[self._friction_geoms, 0] = friction
         self._state = start(self.model, self.data, self.spec_task, None, 0.0)
+        self._noise, self._noise_i = np.zeros((0, 6)), 0
         # The robot side holds the arm from the first instant: settle the sensors on it.
         apply_robot_side(self.data, self.ws, np.zeros(self.ws.n))
         mujoco.mj_forward(self.model, self.data)
@@ -269,9 +270,14 @@ class DualArmEnv(gym.Env):
     def _measure_wrench(self) -> np.ndarray:
         wrench = tool_wrench(self.model, self.data, self.ws)
         if self.force_noise > 0:
-            noise = self.np_random.normal(0.0, self.force_noise, 6)
-            noise[3:] *= 0.05
-            wrench = wrench + noise
+            # Sensor noise is drawn from the env's seeded generator in blocks (one call per 1024
+            # readings instead of one per reading).
+            if self._noise_i >= len(self._noise):
+                self._noise = self.np_random.normal(0.0, self.force_noise, (1024, 6))
+                self._noise[:, 3:] *= 0.05
+                self._noise_i = 0
+            wrench += self._noise[self._noise_i]
+            self._noise_i += 1
         return wrench
 
     def _observation(self) -> np.ndarray:
