@@ -1,0 +1,425 @@
+"""Measure dualarm_gym's costs as ratios, in one run, and print them next to their targets.
+
+    python -m benchmarks.run [--quick] [--skip-robosuite] [--out results.json]
+    python benchmarks/run.py ...           (the same)
+
+Sections: (1) env step vs the bare ``mj_step`` calls it contains, at 125 Hz and 1 kHz;
+(2) the controller update and its breakdown; (3) vector envs and PPO with 1 and 2 workers;
+(4) robosuite's TwoArmLift at the same control rate, in a virtual environment of its own that this
+script creates once (robosuite 1.5 needs mujoco < 3.9); (5) resident memory over many steps.
+The machine and the exact command are printed and stored in the JSON. A full run takes a few
+minutes on 2 cores (plus the one-off robosuite install); ``--quick`` well under one and skips
+robosuite. Timings are medians of repeats after a warm-up; other load on the machine shows in them
+(the load average at the start is recorded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+if __package__ in (None, ""):  # run as ``python benchmarks/run.py``
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks import common  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+REPO_ROOT = HERE.parent
+DEFAULT_ROBOSUITE_VENV = HERE / ".robosuite_venv"
+ROBOSUITE_REQUIREMENTS = ("robosuite==1.5.*", "mujoco>=3.3,<3.9", "numpy")
+
+
+@dataclasses.dataclass(frozen=True)
+class Sizes:
+    """How much each section measures (steps, calls, repeats)."""
+
+    overhead_125: tuple[int, int, int]  # timed env steps, warm-up steps, repeats
+    overhead_1k: tuple[int, int, int]
+    controller: tuple[int, int]  # calls per repeat, repeats
+    vector: tuple[int, int, int]  # vector steps per repeat, warm-up steps, repeats
+    ppo: tuple[int, int, int]  # total timesteps, rollout size (summed over envs), minibatch
+    memory: tuple[int, int]  # steps, sample interval
+    robosuite: tuple[int, int, int]  # steps, warm-up steps, repeats
+
+
+SIZES = {
+    "full": Sizes(
+        (1000, 100, 5),
+        (3000, 500, 5),
+        (2000, 7),
+        (2000, 100, 3),
+        (8192, 2048, 256),
+        (100_000, 10_000),
+        (2000, 200, 3),
+    ),
+    "quick": Sizes(
+        (300, 50, 3), (600, 100, 3), (500, 3), (300, 20, 2), (1024, 512, 128), (10_000, 1000), (300, 50, 2)
+    ),
+    # For the smoke test: every code path, no meaningful numbers.
+    "tiny": Sizes((30, 5, 1), (30, 5, 1), (20, 1), (20, 2, 1), (128, 64, 64), (200, 100), (20, 5, 1)),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    name: str
+    op: str  # "<=" or ">="
+    bound: float
+    unit: str = "x"
+
+    def met(self, value: float | None) -> bool | None:
+        if value is None:
+            return None
+        if self.op == "<=":
+            return bool(value <= self.bound)
+        return bool(value >= self.bound)
+
+    def text(self) -> str:
+        return f"{self.op} {self.bound:g}{self.unit}"
+
+
+TARGETS = {
+    "overhead_125": Target("env overhead at 125 Hz", "<=", 1.25),
+    "overhead_125_issue3": Target("env overhead at 125 Hz (issue 3)", "<=", 1.5),
+    "overhead_1k": Target("env overhead at 1 kHz", "<=", 3.0),
+    "controller_us": Target("controller update", "<=", 30.0, " us"),
+    "vector_2_over_1": Target("2 workers vs 1", ">=", 1.7),
+    "ours_over_robosuite": Target("ours / robosuite", ">=", 10.0),
+    "memory_growth_pct": Target("memory growth", "<=", 5.0, " %"),
+}
+
+
+def _verdict(met: bool | None) -> str:
+    return {True: "met", False: "NOT MET", None: "n/a"}[met]
+
+
+def _fmt(value: float | None, spec: str = ".1f", suffix: str = "") -> str:
+    return "n/a" if value is None else f"{value:{spec}}{suffix}"
+
+
+class Report:
+    """Collects results, printed lines and target checks."""
+
+    def __init__(self):
+        self.results: dict = {}
+        self.checks: list[dict] = []
+        self.failed_sections: list[str] = []
+
+    def line(self, text: str = "") -> None:
+        print(text, flush=True)
+
+    def check(self, key: str, label: str, value: float | None) -> str:
+        target = TARGETS[key]
+        met = target.met(value)
+        self.checks.append({"key": key, "what": label, "value": value, "target": target.text(), "met": met})
+        return f"target {target.text()}: {_verdict(met)}"
+
+    def section(self, key: str, title: str, fn) -> None:
+        self.line()
+        self.line(title)
+        t0 = time.perf_counter()
+        try:
+            fn()
+        except Exception as exc:  # report and go on: one broken section must not hide the others
+            self.failed_sections.append(key)
+            self.results[key] = {"error": f"{type(exc).__name__}: {exc}"}
+            self.line(f"   FAILED: {type(exc).__name__}: {exc}")
+            traceback.print_exc()
+        self.results.setdefault(key, {})
+        if isinstance(self.results[key], dict):
+            self.results[key]["section_wall_s"] = round(time.perf_counter() - t0, 2)
+
+
+# -- sections ---------------------------------------------------------------------------------
+def run_overhead(rep: Report, sizes: Sizes) -> None:
+    from benchmarks import overhead
+
+    out = {}
+    rep.line(f"   {'rate':<8}{'env':<11}{'env step':>11}{'bare mj_step x n':>22}{'ratio':>9}   target")
+    for label, hz, (n, warm, reps), keys in (
+        ("125 Hz", 125, sizes.overhead_125, ("overhead_125", "overhead_125_issue3")),
+        ("1 kHz", 1000, sizes.overhead_1k, ("overhead_1k",)),
+    ):
+        r = overhead.measure(hz, n, warm, reps)
+        out[str(hz)] = r
+        k = r["physics_steps_per_env_step"]
+        for variant in ("unwrapped", "wrapped"):
+            v = r[variant]
+            verdicts = "; ".join(
+                rep.check(key, f"overhead ratio {label} {variant}", v["ratio"]) for key in keys
+            )
+            bare = f"{k:g} x {v['mj_step_us']:.2f} = {v['bare_mj_steps_us']:.1f} us"
+            rep.line(
+                f"   {label:<8}{variant:<11}{v['env_step_us']:>8.1f} us{bare:>22}"
+                f"{v['ratio']:>8.2f}x   {verdicts}"
+            )
+        rep.line(
+            f"   {label}: {n} steps x {reps} repeats; wrappers {'+'.join(r['wrappers']) or 'none'}; "
+            f"replay follows the env's trajectory to {r['replay_max_qpos_deviation']:.1e} (max |qpos| gap)"
+        )
+    rep.results["overhead"] = out
+
+
+def run_controller(rep: Report, sizes: Sizes) -> None:
+    from benchmarks import controller
+
+    calls, reps = sizes.controller
+    r = controller.measure(calls, reps)
+    rep.results["controller"] = r
+    rep.line(
+        f"   controller update (tool_wrench + dual_arm_torque): {_fmt(r['total_us'], '.1f', ' us')}   "
+        + rep.check("controller_us", "controller update [us]", r["total_us"])
+    )
+    rep.line("   breakdown (lean equivalent sub-steps, each timed on its own):")
+    for name, value in r["breakdown_us"].items():
+        rep.line(f"     {name:<30}{_fmt(value, '8.1f', ' us')}")
+    rep.line(f"     {'sum of items':<30}{_fmt(r['breakdown_sum_us'], '8.1f', ' us')}")
+    rep.line(f"     {'rest (total - sum)':<30}{_fmt(r['rest_us'], '8.1f', ' us')}")
+    rep.line(f"   control.relative_state alone: {_fmt(r['relative_state_us'], '.1f', ' us')}")
+    for name, err in r["errors"].items():
+        rep.line(f"   n/a {name}: {err}")
+
+
+def run_vector(rep: Report, sizes: Sizes) -> None:
+    from benchmarks import vector
+
+    steps, warm, reps = sizes.vector
+    out: dict = {}
+    rep.line(f"   125 Hz, zero action, env steps/s summed over workers ({steps} vector steps x {reps})")
+    for key, label, fn in (
+        ("gym_async", "gymnasium AsyncVectorEnv", vector.gym_async),
+        ("sb3_subproc", "SB3 SubprocVecEnv", vector.sb3_subproc),
+    ):
+        one = fn(1, steps, warm, reps)
+        two = fn(2, steps, warm, reps)
+        ratio = two["steps_per_s"] / one["steps_per_s"]
+        out[key] = {"1": one, "2": two, "ratio_2_over_1": ratio}
+        rep.line(
+            f"   {label:<26} 1 worker {one['steps_per_s']:7.0f}/s  2 workers {two['steps_per_s']:7.0f}/s  "
+            f"ratio {ratio:.2f}x   " + rep.check("vector_2_over_1", f"{label} 2 vs 1 workers", ratio)
+        )
+    total, rollout, batch = sizes.ppo
+    p1 = vector.ppo(1, total, rollout, batch)
+    p2 = vector.ppo(2, total, rollout, batch)
+    ratio = p2["steps_per_s"] / p1["steps_per_s"]
+    out["ppo"] = {"1": p1, "2": p2, "ratio_2_over_1": ratio}
+    rep.line(
+        f"   {'PPO MlpPolicy learn()':<26} n_envs=1 {p1['steps_per_s']:7.0f}/s  "
+        f"n_envs=2 {p2['steps_per_s']:7.0f}/s  ratio {ratio:.2f}x   (no target)"
+    )
+    rep.line(
+        f"   PPO: {total} timesteps, rollout {rollout}, batch {p1['batch_size']}, {p1['n_epochs']} epochs, "
+        f"torch threads {p1['torch_threads']}; n_envs=1 {p1['vec_env']}, n_envs=2 {p2['vec_env']}"
+    )
+    rep.results["vector"] = out
+
+
+def ensure_robosuite_venv(venv: Path, install_timeout_s: float) -> Path:
+    """The Python of a virtual environment with robosuite 1.5 and mujoco < 3.9, created if missing."""
+    python = venv / "bin" / "python"
+    probe = [str(python), "-c", "import robosuite, mujoco"]
+    if python.exists() and subprocess.run(probe, capture_output=True, timeout=300).returncode == 0:
+        return python
+    print(f"   creating {venv} (one-off; pip install {' '.join(ROBOSUITE_REQUIREMENTS)}) ...", flush=True)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "venv", "--clear", str(venv)], check=True, capture_output=True)
+    log = venv / "install.log"
+    with open(log, "w") as f:
+        proc = subprocess.run(
+            [str(python), "-m", "pip", "install", *ROBOSUITE_REQUIREMENTS],
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            timeout=install_timeout_s,
+        )
+    if proc.returncode != 0 or subprocess.run(probe, capture_output=True, timeout=300).returncode != 0:
+        tail = log.read_text(errors="replace").strip().splitlines()[-8:]
+        raise RuntimeError(
+            f"pip install failed (exit {proc.returncode}); see {log}:\n      " + "\n      ".join(tail)
+        )
+    print(f"   created in {time.perf_counter() - t0:.0f} s", flush=True)
+    return python
+
+
+def run_robosuite(rep: Report, sizes: Sizes, args) -> None:
+    ours = rep.results.get("overhead", {}).get("125", {}).get("wrapped", {}).get("env_steps_per_s")
+    out: dict = {
+        "ours_steps_per_s": ours,
+        "ours": "DualArmTable-v0 via gym.make, 125 Hz, 8 physics steps at 1 kHz",
+    }
+    rep.results["robosuite"] = out
+    if args.skip_robosuite:
+        out["skipped"] = True
+        rep.line("   skipped (--skip-robosuite or --quick)")
+        return
+    try:
+        python = ensure_robosuite_venv(Path(args.robosuite_venv), args.robosuite_install_timeout)
+    except Exception as exc:  # no network, no wheel for this Python, ...: say so and go on
+        out["error"] = f"robosuite venv unavailable: {type(exc).__name__}: {exc}"
+        rep.line(f"   robosuite NOT MEASURED: {out['error']}")
+        rep.check("ours_over_robosuite", "ours / robosuite env steps per s", None)
+        return
+    steps, warm, reps = sizes.robosuite
+    with tempfile.TemporaryDirectory() as tmp:
+        result_file = Path(tmp) / "robosuite.json"
+        cmd = [
+            str(python),
+            str(HERE / "robosuite_bench.py"),
+            "--steps",
+            str(steps),
+            "--warmup",
+            str(warm),
+            "--repeats",
+            str(reps),
+            "--control-freq",
+            "125",
+            "--out",
+            str(result_file),
+        ]
+        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp, env=env)
+        if proc.returncode != 0 or not result_file.exists():
+            out["error"] = f"robosuite run failed (exit {proc.returncode}): {proc.stderr.strip()[-1500:]}"
+            rep.line(f"   robosuite NOT MEASURED: {out['error']}")
+            rep.check("ours_over_robosuite", "ours / robosuite env steps per s", None)
+            return
+        theirs = json.loads(result_file.read_text())
+    out.update(theirs=theirs, python=str(python))
+    ratio = ours / theirs["steps_per_s"] if ours else None
+    out["ratio_ours_over_robosuite"] = ratio
+    rep.line(
+        f"   robosuite {theirs['robosuite']} (mujoco {theirs['mujoco']}) TwoArmLift, 2 Pandas, "
+        f"{'/'.join(theirs['arm_controllers'])}, control_freq 125: {theirs['steps_per_s']:.0f} steps/s "
+        f"({theirs['physics_steps_per_env_step']} physics steps of {theirs['physics_timestep_s'] * 1e3:g} ms)"
+    )
+    rep.line(f"   ours (gym.make, 125 Hz, 8 physics steps of 1 ms): {_fmt(ours, '.0f', ' steps/s')}")
+    rep.line(
+        f"   ratio ours/robosuite {_fmt(ratio, '.2f', 'x')}   "
+        + rep.check("ours_over_robosuite", "ours / robosuite env steps per s", ratio)
+    )
+
+
+def run_memory(rep: Report, sizes: Sizes) -> None:
+    from benchmarks import memory
+
+    steps, every = sizes.memory
+    r = memory.measure(steps, every)
+    rep.results["memory"] = r
+    mib = " ".join(f"{x / 1024:.1f}" for x in r["rss_kib"])
+    rep.line(
+        f"   one env (gym.make, 125 Hz) in a fresh process, {steps} steps, RSS every {every} [MiB]: {mib}"
+    )
+    rep.line(
+        f"   memory growth {r['growth_pct']:+.2f} % (max {r['max_growth_pct']:+.2f} %) over "
+        f"{r['episodes']} episodes   "
+        + rep.check("memory_growth_pct", "memory growth [%]", abs(r["growth_pct"]))
+    )
+
+
+# -- entry point -------------------------------------------------------------------------------
+def parse_args(argv: list[str] | None):
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--quick", action="store_true", help="smoke run: fewer steps, no robosuite")
+    parser.add_argument(
+        "--sizes", choices=sorted(SIZES), help="measurement sizes (default full; quick with --quick)"
+    )
+    parser.add_argument("--skip-robosuite", action="store_true", help="do not create/run the robosuite venv")
+    parser.add_argument("--robosuite-venv", default=str(DEFAULT_ROBOSUITE_VENV), help="its location")
+    parser.add_argument("--robosuite-install-timeout", type=float, default=1800, help="[s]")
+    parser.add_argument("--out", help="write the results as JSON to this file")
+    args = parser.parse_args(argv)
+    if args.sizes is None:
+        args.sizes = "quick" if args.quick else "full"
+    if args.quick:
+        args.skip_robosuite = True
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    sizes = SIZES[args.sizes]
+    command = shlex.join(getattr(sys, "orig_argv", [sys.executable, *sys.argv]))
+    machine = common.machine_info()
+    rep = Report()
+    t_start = time.perf_counter()
+    rep.line(f"dualarm_gym benchmarks ({args.sizes} sizes)")
+    rep.line(f"command: {command}   (cwd {os.getcwd()})")
+    rep.line(
+        f"machine: {machine['cpu_model']}, {machine['cpu_count']} cores ({machine['usable_cores']} usable), "
+        f"load {machine['loadavg_at_start']}, idle cores {_fmt(machine['idle_cores_at_start'], '.2f')}"
+    )
+    rep.line(
+        f"software: Python {machine['python']}, mujoco {machine['mujoco']}, "
+        f"numpy {machine['numpy']}, gymnasium {machine['gymnasium']}, "
+        f"stable-baselines3 {machine['stable-baselines3']}, torch {machine['torch']}"
+    )
+    idle = machine["idle_cores_at_start"]
+    if idle is not None and idle < 0.9 * machine["cpu_count"]:
+        rep.line(
+            f"WARNING: only {idle:.2f} of {machine['cpu_count']} cores were idle before the run: other"
+            " processes skew these timings, scaling over workers most"
+        )
+    cfg = ", ".join(f"{k}={v}" for k, v in common.ENV_KWARGS.items())
+    rep.section(
+        "overhead",
+        f"1. Env overhead: {common.ENV_ID} ({cfg}, zero action) step / its bare mj_step calls",
+        lambda: run_overhead(rep, sizes),
+    )
+    rep.section(
+        "controller", "2. Controller update on a state in contact", lambda: run_controller(rep, sizes)
+    )
+    rep.section("vector", "3. Vectorised throughput", lambda: run_vector(rep, sizes))
+    rep.section(
+        "robosuite",
+        "4. Against robosuite TwoArmLift (OSC), env steps/s at 125 Hz control",
+        lambda: run_robosuite(rep, sizes, args),
+    )
+    rep.section("memory", "5. Memory", lambda: run_memory(rep, sizes))
+
+    rep.line()
+    met = sum(c["met"] is True for c in rep.checks)
+    rep.line(f"Targets: {met} of {len(rep.checks)} met")
+    for c in rep.checks:
+        rep.line(
+            f"   [{_verdict(c['met']):>7}] {c['what']}: {_fmt(c['value'], '.2f')} (target {c['target']})"
+        )
+    if rep.failed_sections:
+        rep.line(f"FAILED sections: {', '.join(rep.failed_sections)}")
+    wall = time.perf_counter() - t_start
+    machine["idle_cores_at_end"] = common.idle_cores()
+    rep.line(
+        f"total wall time {wall:.0f} s; idle cores after the run {_fmt(machine['idle_cores_at_end'], '.2f')}"
+    )
+    if args.out:
+        doc = {
+            "command": command,
+            "argv": list(getattr(sys, "orig_argv", sys.argv)),
+            "cwd": os.getcwd(),
+            "sizes": args.sizes,
+            "sizes_detail": dataclasses.asdict(sizes),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(time.time() - wall)),
+            "wall_s": round(wall, 1),
+            "machine": machine,
+            "env": {"id": common.ENV_ID, **common.ENV_KWARGS},
+            "results": rep.results,
+            "targets": rep.checks,
+            "failed_sections": rep.failed_sections,
+        }
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(doc, indent=2, default=float) + "\n")
+        rep.line(f"results written to {args.out}")
+    return 1 if rep.failed_sections else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

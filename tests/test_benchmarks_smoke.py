@@ -1,0 +1,60 @@
+"""The benchmark script runs end to end and reports; it never checks the timing targets."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_benchmarks_tiny_run_prints_ratios_and_writes_json(tmp_path):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.run", "--sizes", "tiny", "--skip-robosuite", "--out", str(out)],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    text = proc.stdout
+    for label in ("125 Hz  unwrapped", "125 Hz  wrapped", "1 kHz   unwrapped", "1 kHz   wrapped"):
+        line = next(ln for ln in text.splitlines() if label in ln)
+        assert "x   target <=" in line
+    assert "controller update (tool_wrench + dual_arm_torque):" in text
+    assert "gymnasium AsyncVectorEnv" in text and "SB3 SubprocVecEnv" in text and "PPO MlpPolicy" in text
+    assert "memory growth" in text
+    assert "machine:" in text and "command:" in text
+
+    doc = json.loads(out.read_text())
+    assert doc["failed_sections"] == []
+    assert "-m benchmarks.run" in doc["command"]
+    assert doc["machine"]["cpu_count"] >= 1 and doc["machine"]["mujoco"]
+    res = doc["results"]
+    for hz in ("125", "1000"):
+        for variant in ("unwrapped", "wrapped"):
+            assert res["overhead"][hz][variant]["ratio"] > 0
+    assert res["overhead"]["125"]["physics_steps_per_env_step"] == 8
+    assert res["overhead"]["1000"]["physics_steps_per_env_step"] == 1
+    # the denominator replays the env's own trajectory
+    assert res["overhead"]["125"]["replay_max_qpos_deviation"] < 1e-4
+    assert res["controller"]["total_us"] > 0
+    assert set(res["controller"]["breakdown_us"]) >= {"tool_wrench", "mj_jacSite x2", "hybrid law"}
+    for key in ("gym_async", "sb3_subproc", "ppo"):
+        assert res["vector"][key]["ratio_2_over_1"] > 0
+    assert res["robosuite"]["skipped"] is True
+    assert len(res["memory"]["rss_kib"]) == 3
+    assert all(isinstance(c["met"], (bool, type(None))) for c in doc["targets"])
+
+
+def test_benchmarks_script_path_entry_point():
+    proc = subprocess.run(
+        [sys.executable, "benchmarks/run.py", "--help"],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "--quick" in proc.stdout and "--out" in proc.stdout
