@@ -3,6 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
+from helpers import fd_relative_twist
 
 from dualarm_gym import DualArmError, kinematics, load_model
 from dualarm_gym.model import arm_index
@@ -37,25 +38,6 @@ def _random_config(model, rng):
     return data
 
 
-def _fd_relative_twist(model, data, reference, dofs, qdot):
-    """Central difference of relative_pose along qdot: [²v₃; ²ω₃] in S2 coordinates."""
-    poses = []
-    for sign in (+1.0, -1.0):
-        d2 = mujoco.MjData(model)
-        d2.qpos[:] = data.qpos
-        vel = np.zeros(model.nv)
-        vel[dofs] = qdot
-        mujoco.mj_integratePos(model, d2.qpos, vel, sign * H)
-        mujoco.mj_kinematics(model, d2)
-        poses.append(kinematics.relative_pose(model, d2, reference))
-    (p_plus, r_plus), (p_minus, r_minus) = poses
-    v = (p_plus - p_minus) / (2 * H)
-    _, r_0 = kinematics.relative_pose(model, data, reference)
-    w_hat = (r_plus - r_minus) / (2 * H) @ r_0.T
-    w = np.array([w_hat[2, 1], w_hat[0, 2], w_hat[1, 0]])
-    return np.concatenate([v, w])
-
-
 @pytest.mark.parametrize("reference", ["left", "right"])
 def test_relative_jacobian_matches_finite_differences(model, reference):
     rng = np.random.default_rng(7)
@@ -65,7 +47,7 @@ def test_relative_jacobian_matches_finite_differences(model, reference):
         qdot = rng.normal(size=14)
         jac = kinematics.relative_jacobian(model, data, reference)
         assert jac.shape == (6, 14)
-        twist_fd = _fd_relative_twist(model, data, reference, dofs, qdot)
+        twist_fd = fd_relative_twist(model, data, reference, dofs, qdot)
         np.testing.assert_array_less(np.abs(jac @ qdot - twist_fd).max(), 1e-5)
 
 
@@ -77,7 +59,7 @@ def test_jr_prime_is_not_the_relative_twist(model, reference):
     data = _random_config(model, rng)
     qdot = rng.normal(size=14)
     jac_prime = kinematics.relative_jacobian(model, data, reference, wrench_transform=False)
-    twist_fd = _fd_relative_twist(model, data, reference, dofs, qdot)
+    twist_fd = fd_relative_twist(model, data, reference, dofs, qdot)
     assert np.abs(jac_prime @ qdot - twist_fd).max() > 1e-2
 
 

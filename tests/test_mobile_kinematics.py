@@ -3,6 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
+from helpers import fd_relative_twist
 
 from dualarm_gym import DualArmError, kinematics, load_model
 from dualarm_gym.model import arm_index
@@ -44,23 +45,6 @@ def _random_config(model, rng):
     return data
 
 
-def _fd_relative_twist(model, data, reference, dofs, qdot):
-    """Central difference of relative_pose along qdot: [²v₃; ²ω₃] in S2 coordinates."""
-    poses = []
-    for sign in (+1.0, -1.0):
-        d2 = mujoco.MjData(model)
-        d2.qpos[:] = data.qpos
-        vel = np.zeros(model.nv)
-        vel[dofs] = qdot
-        mujoco.mj_integratePos(model, d2.qpos, vel, sign * H)
-        mujoco.mj_kinematics(model, d2)
-        poses.append(kinematics.relative_pose(model, d2, reference))
-    (p_plus, r_plus), (p_minus, r_minus) = poses
-    _, r_0 = kinematics.relative_pose(model, data, reference)
-    w_hat = (r_plus - r_minus) / (2 * H) @ r_0.T
-    return np.concatenate([(p_plus - p_minus) / (2 * H), [w_hat[2, 1], w_hat[0, 2], w_hat[1, 0]]])
-
-
 @pytest.mark.parametrize("reference", ["left", "right"])
 def test_mobile_relative_jacobian_matches_finite_differences(model, reference):
     rng = np.random.default_rng(11)
@@ -71,7 +55,7 @@ def test_mobile_relative_jacobian_matches_finite_differences(model, reference):
         qdot = rng.normal(size=20)
         jac = kinematics.relative_jacobian_mobile(model, data, reference)
         assert jac.shape == (6, 20)
-        twist_fd = _fd_relative_twist(model, data, reference, dofs, qdot)
+        twist_fd = fd_relative_twist(model, data, reference, dofs, qdot)
         assert np.abs(jac @ qdot - twist_fd).max() < TOL
 
 
@@ -84,7 +68,7 @@ def test_every_column_matches_finite_differences(model, reference):
         data = _random_config(model, rng)
         jac = kinematics.relative_jacobian_mobile(model, data, reference)
         for k in range(20):
-            twist_fd = _fd_relative_twist(model, data, reference, dofs, np.eye(20)[k])
+            twist_fd = fd_relative_twist(model, data, reference, dofs, np.eye(20)[k])
             assert np.abs(jac[:, k] - twist_fd).max() < TOL, (reference, k)
 
 
@@ -105,7 +89,7 @@ def test_without_psi_is_psi_replaced_by_identity(model, reference):
             assert np.abs(jac[:, block] - jac_prime[:, block]).max() > 1e-3
         # Ψ matters: without it J'_RT q̇ is not the relative twist.
         qdot = rng.normal(size=20)
-        twist_fd = _fd_relative_twist(model, data, reference, dofs, qdot)
+        twist_fd = fd_relative_twist(model, data, reference, dofs, qdot)
         assert np.abs(jac_prime @ qdot - twist_fd).max() > 1e-2
 
 

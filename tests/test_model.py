@@ -78,13 +78,18 @@ def test_only_tool_tips_collide_with_the_scene():
             assert model.geom(g).name in ("left_tip", "right_tip")
 
 
-def test_wheel_contains_the_assets(tmp_path):
+def _build_wheel(out):
     subprocess.run(
-        [sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", str(tmp_path), str(ROOT)],
+        [sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", str(out), str(ROOT)],
         check=True,
         capture_output=True,
     )
-    (wheel,) = tmp_path.glob("dualarm_gym-*.whl")
+    (wheel,) = out.glob("dualarm_gym-*.whl")
+    return wheel
+
+
+def test_wheel_contains_the_assets(tmp_path):
+    wheel = _build_wheel(tmp_path)
     names = zipfile.ZipFile(wheel).namelist()
     for xml in ["robot.xml", *SCENES.values()]:
         assert f"envs_assets/{xml}" in names
@@ -95,12 +100,7 @@ def test_wheel_contains_the_assets(tmp_path):
 @pytest.mark.slow
 def test_non_editable_install_works_from_any_directory(tmp_path):
     """Build the wheel, install it (no deps, they come from this venv) into a fresh venv, load."""
-    subprocess.run(
-        [sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", str(tmp_path), str(ROOT)],
-        check=True,
-        capture_output=True,
-    )
-    (wheel,) = tmp_path.glob("dualarm_gym-*.whl")
+    wheel = _build_wheel(tmp_path)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     py = venv / "bin" / "python"

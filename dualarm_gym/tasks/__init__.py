@@ -78,16 +78,6 @@ TASKS: dict[str, TaskSpec] = {
         force=-20.0,
         surfaces=("table_top",),
     ),
-    # Experiment I with each arm on its own holonomic mobile base (issue: J_RT of eq. 4).
-    "mobile_table": TaskSpec(
-        name="mobile_table",
-        scene="mobile_table",
-        reference="left",
-        q_reference=(0.2696, -1.3637, 0.4251, 1.3474, 0.007, -0.7719, -0.6222),
-        q_tool=(-1.0352, -1.3458, 1.1048, 1.3698, -0.1611, -0.3065, -1.1738),
-        force=-20.0,
-        surfaces=("table_top",),
-    ),
     "cabinet": TaskSpec(
         name="cabinet",
         scene="cabinet",
@@ -100,6 +90,10 @@ TASKS: dict[str, TaskSpec] = {
         grasp="grasp",
     ),
 }
+
+
+# Experiment I with each arm on its own holonomic mobile base, controlled through J_RT (eq. 4).
+TASKS["mobile_table"] = dataclasses.replace(TASKS["table"], name="mobile_table", scene="mobile_table")
 
 
 def get_task(name: str) -> TaskSpec:
