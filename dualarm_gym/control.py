@@ -225,13 +225,17 @@ class Workspace:
         # base columns within the (n,) torque vector (empty without mobile bases)
         self.base_cols = np.array([0, 1, 2, n, n + 1, n + 2]) if self.mobile else np.zeros(0, int)
         self.base_dofs = self.dofs[self.base_cols]
+        self.base_qpos = model.jnt_qposadr[model.dof_jntid[self.base_dofs]]
+        self.tool_base_cols = self.dofs[self.base_cols[3:]] if self.mobile else np.zeros(0, int)
         self.base_home = np.zeros(len(self.base_cols))
         self.tool_mass = float(model.body_subtreemass[tool.tool_body])
         self.weight = self.tool_mass * model.opt.gravity
         nv = model.nv
         # rows: reference linear, reference angular, tool linear, tool angular (world frame)
         self.jac_world = np.zeros((4, 3, nv))
-        self.jac_rel_full = np.zeros((6, nv))
+        self.jac_world_ref = self.jac_world[:2].reshape(6, nv)  # a view: the reference site's
+        self.jac_raw = np.zeros((2, 3, nv))
+        self.jac_full = np.zeros((6, nv))
         self.minv_jt = np.zeros((6, nv))
         self.jac = np.zeros((6, self.n))
         self.lam_chol = np.zeros((6, 6))
@@ -247,6 +251,14 @@ class Workspace:
     def reset(self) -> None:
         self.integral = 0.0
         self.null_integral[:] = 0.0
+
+    @staticmethod
+    def base_kp(gains: Gains) -> np.ndarray:
+        return np.tile(gains.base_kp_array, 2)
+
+    @staticmethod
+    def base_kd(gains: Gains) -> np.ndarray:
+        return np.tile(gains.base_kd_array, 2)
 
 
 def _as_slice(adr: np.ndarray) -> slice:
@@ -301,15 +313,19 @@ def relative_state(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace, mo
 
     ``²Ω₁ J_A = blockdiag(R₂ᵀ) J_A,world`` and ``²Ω₄ J_B = blockdiag(R₂ᵀ) J_B,world`` for fixed
     bases, so this equals :func:`dualarm_gym.kinematics.relative_jacobian` (a test checks it) at a
-    fraction of its cost.
+    fraction of its cost. The two arms are separate kinematic chains, so ``J'_R`` over all of the
+    model's dofs is simply ``blockdiag(R₂ᵀ) (J_B,world - J_A,world)``, and ``J_R`` adds
+    ``S(²p₃) R₂ᵀ J_ω,A`` to the reference columns' linear rows (``-Ψ``).
 
     With mobile bases the world Jacobians carry the base columns too: the reference side's are
     taken at p₂ (``J_bA``), the tool side's at p₃ (``²Ψ₃ ²Ω₀ J_bB`` with ``J_bB`` at p₂, exactly
-    eq. 4's block).
+    eq. 4's block; without ``Ψ`` the tool-base columns are moved back to p₂).
 
     Returns:
         ``(jac_rel (6, n), p_rel (3,), r_rel (3, 3), r_2 (3, 3))`` with n = 14, or 20 with mobile
-        bases; ``jac_rel`` is a buffer of ``ws``, overwritten by the next call.
+        bases, columns as :attr:`Workspace.dofs`. ``jac_rel`` is a buffer of ``ws``, as is
+        ``ws.jac_full``, the same Jacobian over all ``nv`` dofs in model order; both are
+        overwritten by the next call.
     """
     ref, tool = ws.ref, ws.tool
     jw = ws.jac_world
@@ -317,27 +333,27 @@ def relative_state(model: mujoco.MjModel, data: mujoco.MjData, ws: Workspace, mo
     mujoco.mj_jacSite(model, data, jw[2], jw[3], tool.ee_site)
     r_2 = data.site_xmat[ref.ee_site].reshape(3, 3)
     r_2t = r_2.T
-    rot = np.matmul(r_2t, jw)  # (4, 3, nv) in S2 coordinates
     p_rel = r_2t @ (data.site_xpos[tool.ee_site] - data.site_xpos[ref.ee_site])
     r_rel = r_2t @ data.site_xmat[tool.ee_site].reshape(3, 3)
-    jac = ws.jac
-    rc, tc, n = ws.ref_cols, ws.tool_cols, ws.n_side
-    np.negative(rot[0][:, rc], out=jac[:3, :n])
-    np.negative(rot[1][:, rc], out=jac[3:, :n])
-    jac[:3, n:] = rot[2][:, tc]
-    jac[3:, n:] = rot[3][:, tc]
+    full = ws.jac_full
+    np.subtract(jw[2:], jw[:2], out=ws.jac_raw)
+    np.matmul(r_2t, ws.jac_raw, out=full.reshape(2, 3, -1))
     if mode is JacobianMode.JR or ws.mobile:
         sk = ws.skew
         sk[0, 1], sk[0, 2], sk[1, 2] = -p_rel[2], p_rel[1], -p_rel[0]
         sk[1, 0], sk[2, 0], sk[2, 1] = p_rel[2], -p_rel[1], p_rel[0]
         if mode is JacobianMode.JR:
-            # -Ψ Ω J_A: the linear rows gain +S(²p₃) R₂ᵀ J_ω,A (the reference base's columns too).
-            jac[:3, :n] += sk @ rot[1][:, rc]
+            # -Ψ Ω J_A: the linear rows gain +S(²p₃) R₂ᵀ J_ω,A = -S(²p₃) (angular rows), the
+            # reference base's columns too.
+            rc = ws.ref_cols
+            full[:3, rc] -= sk @ full[3:, rc]
         else:
             # Without Ψ, eq. (4)'s tool-base block is ²Ω₀ J_bB with J_bB taken at p₂ (not p₃):
             # v(p₂) = v(p₃) + S(p₃ - p₂) ω.
-            jac[:3, n : n + 3] += sk @ rot[3][:, tc][:, :3]
-    return jac, p_rel, r_rel, r_2
+            bc = ws.tool_base_cols
+            full[:3, bc] += sk @ full[3:, bc]
+    np.take(full, ws.dofs, axis=1, out=ws.jac)
+    return ws.jac, p_rel, r_rel, r_2
 
 
 def dual_arm_torque(
@@ -374,15 +390,15 @@ def dual_arm_torque(
         (n,) joint torques [Nm] (forces [N] on base slides), in the column order of
         :func:`relative_state`: reference side, then tool side.
     """
-    jac, p_rel, r_rel, r_2 = rel if rel is not None else relative_state(model, data, ws, mode)
-    qvel = data.qvel[ws.dofs]
+    _, p_rel, r_rel, r_2 = rel if rel is not None else relative_state(model, data, ws, mode)
+    jac = ws.jac_full  # (6, nv), model order: no scatter or gather on the way
+    qvel = data.qvel
     twist = jac @ qvel
 
     # M⁻¹ J_Rᵀ (rows of ws.minv_jt) and a Cholesky factor of Λ_R⁻¹ = J M⁻¹ Jᵀ: Λ_R is only ever
     # applied to vectors, so it is never formed.
-    ws.jac_rel_full[:, ws.dofs] = jac
-    mujoco.mj_solveM(model, data, ws.minv_jt, ws.jac_rel_full)
-    minv_jt = ws.minv_jt[:, ws.dofs]  # (6, 14) = (M⁻¹ Jᵀ)ᵀ
+    minv_jt = ws.minv_jt
+    mujoco.mj_solveM(model, data, minv_jt, jac)
     chol = ws.lam_chol
     np.matmul(minv_jt, jac.T, out=chol)
     mujoco.mju_cholFactor(chol, 1e-10)
@@ -416,25 +432,28 @@ def dual_arm_torque(
         wrench_cmd = accel
         wrench_cmd[fa] = f_cmd - gains.kd_force * twist[fa]
 
-    # Null space: hold the reference end-effector's absolute (world) pose.
-    ref = ws.ref
-    jref = ws.jac_world[:2, :, ws.ref_cols].reshape(6, ws.n_side)
-    v_ref = jref @ data.qvel[ws.ref_cols]
+    # Null space: hold the reference end-effector's absolute (world) pose; [J_A 0]ᵀ F_N is the
+    # transpose of the reference site's world Jacobian (zero outside the reference chain).
+    jref = ws.jac_world_ref
     f_null = np.empty(6)
-    f_null[:3] = target.p_null - data.site_xpos[ref.ee_site]
+    f_null[:3] = target.p_null - data.site_xpos[ws.ref.ee_site]
     f_null[3:] = rotation_error(target.r_null, r_2)
     if gains.null_ki_any:
         ws.null_integral += gains.null_ki_array * f_null * dt
         f_null += ws.null_integral
-    f_null = gains.null_kp_array * f_null - gains.null_kd_array * v_ref
-    tau0 = np.zeros(ws.n)
-    tau0[: ws.n_side] = jref.T @ f_null
+    f_null = gains.null_kp_array * f_null - gains.null_kd_array * (jref @ qvel)
+    tau0 = jref.T @ f_null
     if ws.mobile:
         # The bases' own null-space task: stay at their start pose (joint-space PD).
-        q_b = data.qpos[model.jnt_qposadr[model.dof_jntid[ws.base_dofs]]]
-        kp_b, kd_b = np.tile(gains.base_kp_array, 2), np.tile(gains.base_kd_array, 2)
-        tau0[ws.base_cols] += kp_b * (ws.base_home - q_b) - kd_b * qvel[ws.base_cols]
-    return jac.T @ wrench_cmd + _project_null(tau0, jac, chol, minv_jt, ws.vec6b)
+        bd = ws.base_dofs
+        tau0[bd] += (
+            ws.base_kp(gains) * (ws.base_home - data.qpos[ws.base_qpos]) - ws.base_kd(gains) * qvel[bd]
+        )
+    # τ = Jᵀ F_R + N τ₀ with N τ₀ = τ₀ - Jᵀ Λ (J M⁻¹ τ₀), in one product.
+    mujoco.mju_cholSolve(ws.vec6b, chol, minv_jt @ tau0)
+    tau = jac.T @ (wrench_cmd - ws.vec6b)
+    tau += tau0
+    return tau[ws.dofs]
 
 
 def _project_null(
@@ -463,9 +482,9 @@ def null_space_projector(
         return np.eye(ws.n) - jac.T @ np.linalg.pinv(jac).T
     if kind != "dynamic":
         raise choice_error("projector kind", kind, ["dynamic", "static"])
-    ws.jac_rel_full[:, ws.dofs] = jac
-    mujoco.mj_solveM(model, data, ws.minv_jt, ws.jac_rel_full)
-    minv_jt = ws.minv_jt[:, ws.dofs]
+    minv_jt = np.zeros((6, model.nv))
+    mujoco.mj_solveM(model, data, minv_jt, ws.jac_full)
+    minv_jt = minv_jt[:, ws.dofs]
     chol = minv_jt @ jac.T
     mujoco.mju_cholFactor(chol, 1e-10)
     return np.column_stack([_project_null(e, jac, chol, minv_jt, np.zeros(6)) for e in np.eye(ws.n)])
