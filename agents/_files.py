@@ -1,0 +1,77 @@
+"""On-disk layout of a saved agent, and atomic file writes.
+
+A saved agent is a folder holding three files: ``model.zip`` (the SB3 model), ``vecnormalize.pkl``
+(its VecNormalize statistics) and ``agent.json`` (env id, env kwargs and training metadata). Every
+write goes to a temporary file in the same folder and is moved into place with ``os.replace``, so
+a reader (or a run killed mid-write) never sees half a file.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import pickle
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+MODEL_FILE = "model.zip"
+VECNORM_FILE = "vecnormalize.pkl"
+META_FILE = "agent.json"
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def model_bytes(model) -> bytes:
+    """An SB3 model's ``.zip`` archive as bytes."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    return buffer.getvalue()
+
+
+def write_agent_files(folder: Path, model, vec_normalize, meta: dict[str, Any]) -> None:
+    """Write model, VecNormalize statistics and metadata into ``folder``, each file atomically."""
+    folder = Path(folder)
+    # VecNormalize's __getstate__ leaves out the wrapped envs, as VecNormalize.save does.
+    atomic_write_bytes(folder / VECNORM_FILE, pickle.dumps(vec_normalize))
+    atomic_write_json(folder / META_FILE, meta)
+    atomic_write_bytes(folder / MODEL_FILE, model_bytes(model))
+
+
+def write_agent_folder(folder: Path, model, vec_normalize, meta: dict[str, Any]) -> None:
+    """Create ``folder`` with the three agent files as one unit: built aside, then renamed into place."""
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder.parent))
+    try:
+        write_agent_files(tmp, model, vec_normalize, meta)
+        if folder.exists():
+            shutil.rmtree(folder)
+        os.replace(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -1,0 +1,80 @@
+"""Confidence intervals without scipy: Student-t intervals of a mean and paired bootstrap intervals."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+# Two-sided 95 % critical values of Student's t, t_{0.975, df}, for df = 1..30.
+_T975 = (
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+    2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086,
+    2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+)  # fmt: skip
+_Z975 = 1.959963984540054
+
+
+def t_critical_95(df: int) -> float:
+    """``t_{0.975, df}``: half-width factor of a two-sided 95 % interval.
+
+    A table for ``df <= 30``; beyond, the Cornish-Fisher expansion of t about the normal quantile
+    (error < 1e-4 there).
+    """
+    if not (isinstance(df, (int, np.integer)) and df >= 1):
+        raise ValueError(f"df must be an int >= 1, got {df!r}")
+    if df <= len(_T975):
+        return _T975[df - 1]
+    z, v = _Z975, float(df)
+    return (
+        z
+        + (z**3 + z) / (4 * v)
+        + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * v**2)
+        + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * v**3)
+    )
+
+
+def mean_ci(values: Sequence[float]) -> tuple[float, float, float]:
+    """``(mean, lo, hi)``: the mean and its 95 % t-interval (``lo = hi = mean`` for one value)."""
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(x.mean())
+    if x.size == 1:
+        return mean, mean, mean
+    half = t_critical_95(x.size - 1) * float(x.std(ddof=1)) / math.sqrt(x.size)
+    return mean, mean - half, mean + half
+
+
+def bootstrap_ci(
+    statistic: Callable[..., float],
+    samples: Sequence[Sequence[float]],
+    n_resamples: int = 10_000,
+    seed: int = 0,
+) -> tuple[float, float, float]:
+    """``(estimate, lo, hi)``: a statistic of paired samples and its 95 % percentile bootstrap interval.
+
+    Args:
+        statistic: ``f(*arrays) -> float``, called on the full samples and on each resample.
+        samples: equally long arrays, paired by index (one value per evaluation seed); a resample
+            draws the same indices from all of them.
+        n_resamples: bootstrap resamples.
+        seed: seed of the resampling generator, so the interval is reproducible.
+    """
+    arrays = [np.asarray(s, dtype=float) for s in samples]
+    n = len(arrays[0])
+    if n == 0 or any(len(a) != n for a in arrays):
+        raise ValueError(
+            f"samples must be non-empty and equally long, got lengths {[len(a) for a in arrays]}"
+        )
+    estimate = float(statistic(*arrays))
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, n, size=(n_resamples, n))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        stats = np.array([statistic(*(a[i] for a in arrays)) for i in idx], dtype=float)
+    stats = stats[np.isfinite(stats)]
+    if stats.size == 0:
+        return estimate, math.nan, math.nan
+    lo, hi = np.percentile(stats, [2.5, 97.5])
+    return estimate, float(lo), float(hi)

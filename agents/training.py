@@ -1,0 +1,683 @@
+"""Training residual-gain PPO policies: config, run folders, checkpoints, resume.
+
+A run folder holds::
+
+    config.json        every setting of the run (env id and kwargs, PPO hyperparameters, seed,
+                       total timesteps) and the history of its training sessions
+    command.txt        the command line of each session, one a line
+    tb/                TensorBoard logs
+    checkpoints/step_<n>/   model.zip + vecnormalize.pkl + agent.json, every ``checkpoint_every``
+                       steps, on Ctrl-C / SIGTERM and at the end (the newest ``keep_checkpoints``)
+    best/              the same three files for the best evaluation so far
+    model.zip, vecnormalize.pkl, agent.json   the final model
+
+Every file is written atomically (temporary file, then ``os.replace``), and a checkpoint folder is
+renamed into place only once complete, so a killed run never leaves half a checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import difflib
+import functools
+import json
+import math
+import multiprocessing
+import pickle
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import dualarm_gym  # noqa: F401  (registers the env ids, also in SubprocVecEnv workers)
+from agents._files import (
+    META_FILE,
+    MODEL_FILE,
+    VECNORM_FILE,
+    atomic_write_json,
+    atomic_write_text,
+    write_agent_files,
+    write_agent_folder,
+)
+from dualarm_gym.envs import ENV_IDS
+from dualarm_gym.errors import DualArmError
+
+DEFAULT_HYPERPARAMS = Path(__file__).resolve().parent.parent / "train" / "hyperparams" / "ppo.yml"
+CHECKPOINT_PREFIX = "step_"
+ENV_KWARG_OPTIONS = ("jacobian", "control_hz", "gains", "episode_seconds")
+CONFIG_FILE = "config.json"
+COMMAND_FILE = "command.txt"
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOSettings:
+    """PPO hyperparameters and the training schedule, as given in ``train/hyperparams/ppo.yml``.
+
+    Every field is required there (the YAML is the one place defaults live).
+
+    Attributes:
+        n_timesteps: default total env steps of a run (``--timesteps`` overrides it).
+        n_steps: env steps per env per rollout; batch_size: minibatch size; n_epochs: passes
+            over each rollout.
+        learning_rate, gamma, gae_lambda, clip_range, ent_coef, vf_coef, max_grad_norm: PPO's.
+        net_arch: hidden layer sizes of the (separate) policy and value MLPs.
+        activation: ``"tanh"`` or ``"relu"``.
+        log_std_init: initial log standard deviation of the Gaussian policy, in action units.
+        norm_obs, norm_reward, clip_obs: VecNormalize's settings (its gamma is PPO's).
+        checkpoint_every: env steps between checkpoints; keep_checkpoints: how many to keep.
+        eval_every: env steps between evaluations; n_eval_episodes: episodes per evaluation.
+    """
+
+    n_timesteps: int
+    n_steps: int
+    batch_size: int
+    n_epochs: int
+    learning_rate: float
+    gamma: float
+    gae_lambda: float
+    clip_range: float
+    ent_coef: float
+    vf_coef: float
+    max_grad_norm: float
+    net_arch: tuple[int, ...]
+    activation: str
+    log_std_init: float
+    norm_obs: bool
+    norm_reward: bool
+    clip_obs: float
+    checkpoint_every: int
+    keep_checkpoints: int
+    eval_every: int
+    n_eval_episodes: int
+
+    def __post_init__(self):
+        for name in ("n_timesteps", "n_steps", "batch_size", "n_epochs", "checkpoint_every",
+                     "keep_checkpoints", "eval_every", "n_eval_episodes"):  # fmt: skip
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
+                raise DualArmError(f"hyperparameter {name} must be a positive int, got {value!r}")
+        for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef",
+                     "max_grad_norm", "log_std_init", "clip_obs"):  # fmt: skip
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
+                raise DualArmError(f"hyperparameter {name} must be a finite number, got {value!r}")
+        if not 0 < self.gamma <= 1 or not 0 < self.gae_lambda <= 1:
+            raise DualArmError(f"gamma and gae_lambda must be in (0, 1], got {self.gamma}, {self.gae_lambda}")
+        if not all(isinstance(n, int) and n > 0 for n in self.net_arch):
+            raise DualArmError(f"net_arch must be a list of positive ints, got {list(self.net_arch)}")
+        if self.activation not in _ACTIVATIONS:
+            raise DualArmError(
+                f"unknown activation {self.activation!r}; valid choices: {sorted(_ACTIVATIONS)}"
+            )
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], source: str = "hyperparameters") -> PPOSettings:
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(values) - set(names))
+        missing = [n for n in names if n not in values]
+        if unknown:
+            raise DualArmError(f"{source}: unknown hyperparameter(s) {unknown}; valid ones: {names}")
+        if missing:
+            raise DualArmError(f"{source}: missing hyperparameter(s) {missing}")
+        values = dict(values)
+        values["net_arch"] = tuple(values["net_arch"])
+        return cls(**values)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["net_arch"] = list(self.net_arch)
+        return out
+
+
+def _activation(name: str):
+    import torch
+
+    return {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[name]
+
+
+_ACTIVATIONS = ("tanh", "relu")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """Everything a training run depends on.
+
+    Attributes:
+        env_id: registered env id.
+        env_kwargs: the env's keyword arguments (``gym.make(env_id, **env_kwargs)``).
+        seed: seed of PPO, the training envs (``seed + rank``) and the evaluation env.
+        total_timesteps: env steps to train for, in all.
+        n_envs: parallel envs (``SubprocVecEnv`` for more than one).
+        ppo: PPO hyperparameters and schedule.
+        hyperparams_file: where ``ppo`` came from.
+    """
+
+    env_id: str
+    env_kwargs: dict[str, Any]
+    seed: int
+    total_timesteps: int
+    n_envs: int
+    ppo: PPOSettings
+    hyperparams_file: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "env_id": self.env_id,
+            "env_kwargs": dict(self.env_kwargs),
+            "seed": self.seed,
+            "total_timesteps": self.total_timesteps,
+            "n_envs": self.n_envs,
+            "ppo": self.ppo.to_dict(),
+            "hyperparams_file": self.hyperparams_file,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunConfig:
+        return cls(
+            env_id=d["env_id"],
+            env_kwargs=dict(d["env_kwargs"]),
+            seed=int(d["seed"]),
+            total_timesteps=int(d["total_timesteps"]),
+            n_envs=int(d["n_envs"]),
+            ppo=PPOSettings.from_dict(d["ppo"], source="config.json"),
+            hyperparams_file=d["hyperparams_file"],
+        )
+
+
+def check_env_id(env_id: str) -> str:
+    """``env_id`` if it is one of this package's envs, else an error with the close matches."""
+    if env_id in ENV_IDS:
+        return env_id
+    close = difflib.get_close_matches(str(env_id), list(ENV_IDS), n=3, cutoff=0.5)
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+    raise DualArmError(f"unknown env id {env_id!r}{hint} Valid ids: {sorted(ENV_IDS)}")
+
+
+def load_hyperparams(
+    env_id: str, path: str | Path = DEFAULT_HYPERPARAMS
+) -> tuple[PPOSettings, dict[str, Any]]:
+    """``(ppo settings, default env kwargs)`` of ``env_id`` from a YAML file keyed by env id."""
+    path = Path(path)
+    try:
+        table = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as e:
+        raise DualArmError(f"cannot read hyperparameters {str(path)!r}: {e}") from e
+    if not isinstance(table, dict) or env_id not in table:
+        keys = sorted(table) if isinstance(table, dict) else []
+        raise DualArmError(f"{str(path)!r} has no hyperparameters for {env_id!r}; it has: {keys}")
+    entry = dict(table[env_id])
+    env_kwargs = entry.pop("env_kwargs", None)
+    if not isinstance(env_kwargs, dict):
+        raise DualArmError(f"{str(path)!r}: {env_id} needs an env_kwargs mapping, got {env_kwargs!r}")
+    return PPOSettings.from_dict(entry, source=f"{path.name}[{env_id}]"), env_kwargs
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """Build the env once, so that a bad kwarg fails here and not in a worker process."""
+    try:
+        env = gym.make(env_id, **env_kwargs)
+    except TypeError as e:  # an unknown keyword
+        raise DualArmError(f"bad env kwargs for {env_id}: {e}") from e
+    env.close()
+
+
+def make_config(
+    env_id: str,
+    *,
+    jacobian: str | None = None,
+    control_hz: float | None = None,
+    gains: str | None = None,
+    episode_seconds: float | None = None,
+    seed: int = 0,
+    timesteps: int | None = None,
+    n_envs: int = 1,
+    hyperparams: str | Path = DEFAULT_HYPERPARAMS,
+) -> RunConfig:
+    """A checked run config: the YAML's hyperparameters and env kwargs, with the given overrides.
+
+    Args:
+        env_id: ``"DualArmTable-v0"`` or ``"DualArmCabinet-v0"``.
+        jacobian, control_hz, gains, episode_seconds: env kwargs overriding the YAML's
+            (``None``: keep the YAML's).
+        seed: run seed.
+        timesteps: total env steps (``None``: the YAML's ``n_timesteps``); must be > 0.
+        n_envs: parallel envs, >= 1.
+        hyperparams: the YAML file.
+    """
+    env_id = check_env_id(env_id)
+    if timesteps is not None and not (isinstance(timesteps, int) and timesteps > 0):
+        raise DualArmError(f"timesteps must be a positive int, got {timesteps!r}")
+    if not (isinstance(n_envs, int) and n_envs >= 1):
+        raise DualArmError(f"n_envs must be an int >= 1, got {n_envs!r}")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise DualArmError(f"seed must be an int >= 0, got {seed!r}")
+    ppo, env_kwargs = load_hyperparams(env_id, hyperparams)
+    overrides = dict(jacobian=jacobian, control_hz=control_hz, gains=gains, episode_seconds=episode_seconds)
+    env_kwargs = {**env_kwargs, **{k: v for k, v in overrides.items() if v is not None}}
+    check_env_kwargs(env_id, env_kwargs)
+    config = RunConfig(
+        env_id=env_id,
+        env_kwargs=env_kwargs,
+        seed=seed,
+        total_timesteps=timesteps if timesteps is not None else ppo.n_timesteps,
+        n_envs=n_envs,
+        ppo=ppo,
+        hyperparams_file=str(Path(hyperparams).resolve()),
+    )
+    _check_batch(config)
+    return config
+
+
+def _check_batch(config: RunConfig) -> None:
+    rollout = config.ppo.n_steps * config.n_envs
+    if config.ppo.batch_size > rollout:
+        raise DualArmError(
+            f"batch_size {config.ppo.batch_size} exceeds the rollout size n_steps * n_envs = {rollout}"
+        )
+
+
+def default_run_dir(config: RunConfig, root: str | Path = "runs") -> Path:
+    """``runs/<env>_<jacobian>_<seed>_<timestamp>``."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    jac = config.env_kwargs.get("jacobian", "JR")
+    return Path(root) / f"{config.env_id}_{jac}_{config.seed}_{stamp}"
+
+
+# -- envs ----------------------------------------------------------------------------------
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
+    """One monitored env. Module-level so that ``SubprocVecEnv`` workers can unpickle it."""
+    from stable_baselines3.common.monitor import Monitor
+
+    if multiprocessing.parent_process() is not None:
+        # A terminal's Ctrl-C signals the whole process group; the main process saves a checkpoint
+        # and then closes the workers itself, so they must not die first.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return Monitor(gym.make(env_id, **env_kwargs))
+
+
+def make_vec_env(config: RunConfig, n_envs: int | None = None):
+    """``DummyVecEnv`` for one env, ``SubprocVecEnv`` for more (not yet normalised)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    n = config.n_envs if n_envs is None else n_envs
+    fns = [functools.partial(make_env, config.env_id, dict(config.env_kwargs)) for _ in range(n)]
+    return SubprocVecEnv(fns) if n > 1 else DummyVecEnv(fns)
+
+
+# -- checkpoints ---------------------------------------------------------------------------
+
+
+def agent_meta(config: RunConfig, model, run_dir: Path, **extra) -> dict[str, Any]:
+    """What ``agent.json`` records next to every saved model."""
+    import stable_baselines3
+
+    return {
+        "format": 1,
+        "algo": "PPO",
+        "env_id": config.env_id,
+        "env_kwargs": dict(config.env_kwargs),
+        "num_timesteps": int(model.num_timesteps),
+        "seed": config.seed,
+        "run": Path(run_dir).name,
+        "saved": datetime.datetime.now().isoformat(timespec="seconds"),
+        "stable_baselines3": stable_baselines3.__version__,
+        **extra,
+    }
+
+
+def checkpoint_dirs(run_dir: str | Path) -> list[Path]:
+    """The run's complete checkpoint folders, oldest first."""
+    folder = Path(run_dir) / "checkpoints"
+    found = []
+    for p in folder.glob(f"{CHECKPOINT_PREFIX}*"):
+        suffix = p.name[len(CHECKPOINT_PREFIX) :]
+        if p.is_dir() and suffix.isdigit():
+            found.append((int(suffix), p))
+    return [p for _, p in sorted(found)]
+
+
+def save_checkpoint(run_dir: Path, config: RunConfig, model, keep: int) -> Path:
+    """Save model + VecNormalize statistics as ``checkpoints/step_<n>``; keep the newest ``keep``."""
+    folder = Path(run_dir) / "checkpoints" / f"{CHECKPOINT_PREFIX}{model.num_timesteps:09d}"
+    write_agent_folder(folder, model, model.get_vec_normalize_env(), agent_meta(config, model, run_dir))
+    for old in checkpoint_dirs(run_dir)[:-keep]:
+        for f in old.iterdir():
+            f.unlink()
+        old.rmdir()
+    return folder
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path:
+    """The newest complete checkpoint folder of a run; an error if there is none."""
+    found = checkpoint_dirs(run_dir)
+    if not found:
+        raise DualArmError(f"run {str(run_dir)!r} has no checkpoint to resume from (no checkpoints/step_*)")
+    return found[-1]
+
+
+def _callbacks(config: RunConfig, run_dir: Path, stop: _StopRequest, progress: bool, eval_env):
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
+
+    class Progress(BaseCallback):
+        """A tqdm bar over the run's total env steps (SB3's own bar needs ``rich``)."""
+
+        def _on_training_start(self):
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(
+                total=config.total_timesteps, initial=self.num_timesteps, unit="step",
+                dynamic_ncols=True, disable=not progress, smoothing=0.05,
+            )  # fmt: skip
+
+        def _on_step(self):
+            # PPO collects whole rollouts, so a run can end a little past its total.
+            self.bar.total = max(self.bar.total, self.num_timesteps)
+            self.bar.update(self.num_timesteps - self.bar.n)
+            return True
+
+        def _on_rollout_end(self):
+            rewards = [ep["r"] for ep in self.model.ep_info_buffer]
+            if rewards:
+                self.bar.set_postfix(ep_rew=f"{np.mean(rewards):.1f}", refresh=False)
+
+        def _on_training_end(self):
+            self.bar.close()
+
+    class Checkpoints(BaseCallback):
+        def _on_training_start(self):
+            every = config.ppo.checkpoint_every
+            self.next_at = (self.num_timesteps // every + 1) * every
+
+        def _on_step(self):
+            if self.num_timesteps >= self.next_at:
+                save_checkpoint(run_dir, config, self.model, config.ppo.keep_checkpoints)
+                every = config.ppo.checkpoint_every
+                self.next_at = (self.num_timesteps // every + 1) * every
+            return True
+
+    class SaveBest(BaseCallback):
+        """Called by EvalCallback on a new best mean reward: keeps model and statistics together."""
+
+        def _on_step(self):
+            meta = agent_meta(
+                config, self.model, run_dir, eval_mean_reward=float(self.parent.best_mean_reward)
+            )
+            write_agent_folder(run_dir / "best", self.model, self.model.get_vec_normalize_env(), meta)
+            return True
+
+    class StopOnSignal(BaseCallback):
+        def _on_step(self):
+            return stop.signum is None
+
+    evaluation = EvalCallback(
+        eval_env,
+        n_eval_episodes=config.ppo.n_eval_episodes,
+        eval_freq=max(config.ppo.eval_every // config.n_envs, 1),
+        deterministic=True,
+        callback_on_new_best=SaveBest(),
+        verbose=0,
+    )
+    best_meta = run_dir / "best" / META_FILE
+    if best_meta.is_file():  # a resumed run keeps its best so far
+        evaluation.best_mean_reward = float(
+            json.loads(best_meta.read_text()).get("eval_mean_reward", -np.inf)
+        )
+    return CallbackList([Progress(), Checkpoints(), evaluation, StopOnSignal()])
+
+
+# -- signals -------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class _StopRequest:
+    signum: int | None = None
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator[_StopRequest]:
+    """SIGINT / SIGTERM ask training to stop after the current env step; a second one aborts."""
+    request = _StopRequest()
+    if threading.current_thread() is not threading.main_thread():
+        yield request
+        return
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def handler(signum, frame):
+        if request.signum is not None:
+            signal.signal(signum, previous[signum])
+            signal.raise_signal(signum)
+            return
+        request.signum = signum
+        print(
+            f"\n{signal.Signals(signum).name}: saving a checkpoint after this step (again to abort)",
+            flush=True,
+        )
+
+    for s in previous:
+        signal.signal(s, handler)
+    try:
+        yield request
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+# -- training ------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainResult:
+    """Outcome of a training session.
+
+    Attributes:
+        run_dir: the run folder.
+        num_timesteps: env steps trained so far, in all.
+        interrupted: the signal that stopped the session (``None``: it reached its total).
+        seconds: wall time of this session's ``learn`` [s].
+        steps_per_second: env steps of this session per wall second.
+    """
+
+    run_dir: Path
+    num_timesteps: int
+    interrupted: int | None
+    seconds: float
+    steps_per_second: float
+
+
+def _record_session(run_dir: Path, config: RunConfig, command: str | None, entry: dict[str, Any]) -> None:
+    path = run_dir / CONFIG_FILE
+    data = json.loads(path.read_text()) if path.is_file() else {}
+    sessions = data.get("sessions", [])
+    if sessions and sessions[-1].get("started") == entry.get("started"):
+        sessions[-1] = entry
+    else:
+        sessions.append(entry)
+    atomic_write_json(path, {**data, **config.to_dict(), "sessions": sessions})
+    if command is not None and entry.get("status") == "running":
+        cmd_path = run_dir / COMMAND_FILE
+        old = cmd_path.read_text() if cmd_path.is_file() else ""
+        atomic_write_text(cmd_path, old + command + "\n")
+
+
+def train(
+    config: RunConfig,
+    run_dir: str | Path | None = None,
+    *,
+    progress: bool = True,
+    command: str | None = None,
+) -> TrainResult:
+    """Train a residual PPO policy from scratch into a new run folder.
+
+    Args:
+        config: the run's settings (:func:`make_config`).
+        run_dir: the run folder (``None``: :func:`default_run_dir`); must not hold a run yet.
+        progress: show a tqdm progress bar.
+        command: the command line to record in ``command.txt``.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    run_dir = Path(run_dir) if run_dir is not None else default_run_dir(config)
+    if (run_dir / CONFIG_FILE).exists():
+        raise DualArmError(f"{str(run_dir)!r} already holds a run; continue it with --resume {run_dir}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    venv = VecNormalize(
+        make_vec_env(config),
+        norm_obs=config.ppo.norm_obs,
+        norm_reward=config.ppo.norm_reward,
+        clip_obs=config.ppo.clip_obs,
+        gamma=config.ppo.gamma,
+    )
+    ppo = config.ppo
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=ppo.n_steps,
+        batch_size=ppo.batch_size,
+        n_epochs=ppo.n_epochs,
+        learning_rate=ppo.learning_rate,
+        gamma=ppo.gamma,
+        gae_lambda=ppo.gae_lambda,
+        clip_range=ppo.clip_range,
+        ent_coef=ppo.ent_coef,
+        vf_coef=ppo.vf_coef,
+        max_grad_norm=ppo.max_grad_norm,
+        policy_kwargs=dict(
+            net_arch=dict(pi=list(ppo.net_arch), vf=list(ppo.net_arch)),
+            activation_fn=_activation(ppo.activation),
+            log_std_init=ppo.log_std_init,
+        ),
+        tensorboard_log=str(run_dir / "tb"),
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+    )
+    return _learn(model, venv, config, run_dir, progress, command)
+
+
+def read_config(run_dir: str | Path) -> RunConfig:
+    """The config of an existing run folder."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise DualArmError(f"run folder {str(run_dir)!r} does not exist")
+    path = run_dir / CONFIG_FILE
+    try:
+        return RunConfig.from_dict(json.loads(path.read_text()))
+    except FileNotFoundError as e:
+        raise DualArmError(f"{str(run_dir)!r} is not a run folder: it has no {CONFIG_FILE}") from e
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise DualArmError(f"cannot read {str(path)!r}: {e!r}") from e
+
+
+def resume(
+    run_dir: str | Path,
+    timesteps: int | None = None,
+    *,
+    n_envs: int | None = None,
+    progress: bool = True,
+    command: str | None = None,
+) -> TrainResult:
+    """Continue a run from its newest checkpoint (model and VecNormalize statistics).
+
+    Args:
+        run_dir: the run folder.
+        timesteps: the new total env steps (``None``: the run's recorded total); must be > 0.
+        n_envs: parallel envs (``None``: as recorded).
+        progress: show a tqdm progress bar.
+        command: the command line to record in ``command.txt``.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    run_dir = Path(run_dir)
+    config = read_config(run_dir)
+    if timesteps is not None:
+        if not (isinstance(timesteps, int) and timesteps > 0):
+            raise DualArmError(f"timesteps must be a positive int, got {timesteps!r}")
+        config = dataclasses.replace(config, total_timesteps=timesteps)
+    if n_envs is not None:
+        if not (isinstance(n_envs, int) and n_envs >= 1):
+            raise DualArmError(f"n_envs must be an int >= 1, got {n_envs!r}")
+        config = dataclasses.replace(config, n_envs=n_envs)
+    _check_batch(config)
+    checkpoint = latest_checkpoint(run_dir)
+    try:
+        with open(checkpoint / VECNORM_FILE, "rb") as f:
+            vec_normalize = pickle.load(f)
+        if not isinstance(vec_normalize, VecNormalize):
+            raise TypeError(f"expected a VecNormalize, found a {type(vec_normalize).__name__}")
+    except Exception as e:  # a corrupt pickle can raise almost anything
+        raise DualArmError(
+            f"checkpoint {str(checkpoint)!r} is corrupt: cannot read {VECNORM_FILE} ({e!r}); "
+            f"delete that folder to resume from an older checkpoint"
+        ) from e
+    raw = make_vec_env(config)
+    try:
+        vec_normalize.set_venv(raw)
+        vec_normalize.training = True
+        model = PPO.load(
+            checkpoint / MODEL_FILE, env=vec_normalize, device="cpu", tensorboard_log=str(run_dir / "tb")
+        )
+    except Exception as e:  # zipfile, torch and json errors alike mean an unreadable checkpoint
+        raw.close()
+        raise DualArmError(
+            f"checkpoint {str(checkpoint)!r} is corrupt: cannot load {MODEL_FILE} ({e!r}); "
+            f"delete that folder to resume from an older checkpoint"
+        ) from e
+    # Fresh episodes, on seeds that differ from the ones the run started with.
+    vec_normalize.seed(config.seed + int(model.num_timesteps))
+    return _learn(model, vec_normalize, config, run_dir, progress, command)
+
+
+def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, command: str | None) -> TrainResult:
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    torch.set_num_threads(1)  # the env workers use the cores; a second torch thread only contends
+    eval_env = VecNormalize(
+        DummyVecEnv([functools.partial(make_env, config.env_id, dict(config.env_kwargs))]),
+        norm_obs=config.ppo.norm_obs,
+        norm_reward=False,
+        clip_obs=config.ppo.clip_obs,
+        training=False,
+    )
+    eval_env.seed(config.seed + 10_000)
+    start_steps = int(model.num_timesteps)
+    started = datetime.datetime.now().isoformat(timespec="seconds")
+    entry = {"started": started, "command": command, "from_timesteps": start_steps,
+             "target_timesteps": config.total_timesteps, "status": "running"}  # fmt: skip
+    _record_session(run_dir, config, command, entry)
+    remaining = config.total_timesteps - start_steps
+    t0 = time.perf_counter()
+    try:
+        with _stop_on_signals() as stop:
+            if remaining > 0:
+                model.learn(
+                    total_timesteps=remaining,
+                    callback=_callbacks(config, run_dir, stop, progress, eval_env),
+                    reset_num_timesteps=False,
+                    tb_log_name="PPO",
+                )
+            seconds = time.perf_counter() - t0
+            save_checkpoint(run_dir, config, model, config.ppo.keep_checkpoints)
+            if stop.signum is None:
+                write_agent_files(run_dir, model, venv, agent_meta(config, model, run_dir))
+    finally:
+        venv.close()
+        eval_env.close()
+    steps = int(model.num_timesteps) - start_steps
+    status = "done" if stop.signum is None else f"interrupted ({signal.Signals(stop.signum).name})"
+    entry.update(status=status, to_timesteps=int(model.num_timesteps), seconds=round(seconds, 1),
+                 steps_per_second=round(steps / max(seconds, 1e-9), 1))  # fmt: skip
+    _record_session(run_dir, config, None, entry)
+    return TrainResult(run_dir, int(model.num_timesteps), stop.signum, seconds, steps / max(seconds, 1e-9))

@@ -1,0 +1,197 @@
+"""Training entry point: argument errors, short runs, interruption and resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+
+import agents  # noqa: E402
+from agents import training  # noqa: E402
+from agents._files import atomic_write_json  # noqa: E402
+from dualarm_gym.errors import DualArmError  # noqa: E402
+from train import train as train_cli  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def fast_hyperparams(tmp_path) -> Path:
+    """The shipped YAML with a tiny rollout and schedule, so a run takes seconds."""
+    table = yaml.safe_load(training.DEFAULT_HYPERPARAMS.read_text())
+    entry = table["DualArmTable-v0"]
+    entry.update(n_steps=256, batch_size=128, n_epochs=2, checkpoint_every=512, eval_every=512)
+    entry.update(n_eval_episodes=1, keep_checkpoints=2)
+    entry["env_kwargs"]["episode_seconds"] = 1
+    path = tmp_path / "ppo_fast.yml"
+    path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))
+    return path
+
+
+def _train(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "train.train", *args, "--no-progress"]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def _cli_error(capsys, argv: list[str]) -> str:
+    with pytest.raises(SystemExit) as exc:
+        train_cli.main(argv)
+    assert exc.value.code == 2
+    return capsys.readouterr().err
+
+
+# -- argument errors -----------------------------------------------------------------------
+
+
+def test_unknown_env_id_suggests_close_match(capsys):
+    with pytest.raises(DualArmError, match=r"did you mean 'DualArmTable-v0'"):
+        training.make_config("DualArmTabel-v0")
+    err = _cli_error(capsys, ["DualArmTable-v1", "--timesteps", "10"])
+    assert "unknown env id 'DualArmTable-v1'" in err and "did you mean 'DualArmTable-v0'" in err
+
+
+@pytest.mark.parametrize("steps", ["-5", "0"])
+def test_non_positive_timesteps_is_an_error(capsys, steps):
+    err = _cli_error(capsys, ["DualArmTable-v0", "--timesteps", steps])
+    assert f"timesteps must be a positive int, got {steps}" in err
+
+
+def test_bad_env_kwarg_lists_choices(capsys):
+    err = _cli_error(capsys, ["DualArmTable-v0", "--jacobian", "JRx", "--timesteps", "10"])
+    assert "'JRx'" in err and "JR_prime" in err
+
+
+def test_unknown_hyperparameter_is_an_error(tmp_path, fast_hyperparams):
+    table = yaml.safe_load(fast_hyperparams.read_text())
+    table["DualArmTable-v0"]["n_step"] = 64  # a typo must not be swallowed
+    bad = tmp_path / "bad.yml"
+    bad.write_text(yaml.safe_dump(table))
+    with pytest.raises(DualArmError, match=r"unknown hyperparameter\(s\) \['n_step'\]"):
+        training.make_config("DualArmTable-v0", hyperparams=bad)
+    with pytest.raises(DualArmError, match="has no hyperparameters for 'DualArmCabinet-v0'"):
+        training.make_config("DualArmCabinet-v0", hyperparams=fast_hyperparams)
+
+
+def test_resume_missing_run_folder(capsys, tmp_path):
+    err = _cli_error(capsys, ["--resume", str(tmp_path / "nope")])
+    assert "does not exist" in err
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DualArmError, match="has no config.json"):
+        training.resume(tmp_path / "empty")
+
+
+def test_resume_refuses_changed_settings(capsys, tmp_path):
+    err = _cli_error(capsys, ["--resume", str(tmp_path), "--jacobian", "JR_prime"])
+    assert "--resume continues" in err and "--jacobian" in err
+
+
+def _fake_run(tmp_path, fast_hyperparams) -> Path:
+    run = tmp_path / "run"
+    run.mkdir()
+    config = training.make_config("DualArmTable-v0", timesteps=1024, hyperparams=fast_hyperparams)
+    atomic_write_json(run / "config.json", config.to_dict())
+    return run
+
+
+def test_resume_without_checkpoint(tmp_path, fast_hyperparams):
+    run = _fake_run(tmp_path, fast_hyperparams)
+    with pytest.raises(DualArmError, match="no checkpoint to resume from"):
+        training.resume(run)
+
+
+@pytest.mark.parametrize("broken", ["vecnormalize.pkl", "model.zip"])
+def test_resume_corrupt_checkpoint(tmp_path, fast_hyperparams, broken):
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    run = _fake_run(tmp_path, fast_hyperparams)
+    ckpt = run / "checkpoints" / "step_000000512"
+    ckpt.mkdir(parents=True)
+    vec = VecNormalize(DummyVecEnv([lambda: gym.make("DualArmTable-v0", episode_seconds=1)]))
+    (ckpt / "vecnormalize.pkl").write_bytes(pickle.dumps(vec))
+    vec.close()
+    (ckpt / "model.zip").write_bytes(b"PK\x03\x04 not really a zip")
+    (ckpt / "agent.json").write_text("{}")
+    if broken == "vecnormalize.pkl":
+        (ckpt / "vecnormalize.pkl").write_bytes(b"\x80\x04garbage")
+    with pytest.raises(DualArmError, match=rf"step_000000512.* is corrupt: cannot (read|load) {broken}"):
+        training.resume(run)
+
+
+# -- runs ----------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_short_run_loads_and_resumes_to_total(tmp_path, fast_hyperparams):
+    run = tmp_path / "run"
+    args = ["DualArmTable-v0", "--jacobian", "JR_prime", "--seed", "3", "--n-envs", "1"]
+    done = _train(*args, "--timesteps", "1024", "--hyperparams", str(fast_hyperparams), "--run-dir", str(run))
+    assert done.returncode == 0, done.stderr
+    for name in ("config.json", "command.txt", "model.zip", "vecnormalize.pkl", "agent.json"):
+        assert (run / name).is_file(), name
+    assert (run / "best" / "model.zip").is_file() and (run / "best" / "vecnormalize.pkl").is_file()
+    assert list((run / "tb").iterdir()), "no TensorBoard log"
+    config = json.loads((run / "config.json").read_text())
+    assert config["env_kwargs"] == {
+        "jacobian": "JR_prime",
+        "gains": "paper",
+        "control_hz": 125,
+        "episode_seconds": 1,
+    }
+    assert config["ppo"]["n_steps"] == 256 and config["seed"] == 3
+    assert "--timesteps 1024" in (run / "command.txt").read_text()
+
+    agent = agents.load(run)
+    assert agent.env_id == "DualArmTable-v0" and agent.env_kwargs["jacobian"] == "JR_prime"
+    assert agent.num_timesteps == 1024
+    action, _ = agent.predict(agent.vec_normalize.observation_space.sample())
+    assert action.shape == (6,)
+
+    more = _train("--resume", str(run), "--timesteps", "2048")
+    assert more.returncode == 0, more.stderr
+    assert agents.load(run).num_timesteps >= 2048
+    assert len((run / "command.txt").read_text().splitlines()) == 2
+    sessions = json.loads((run / "config.json").read_text())["sessions"]
+    assert [s["status"] for s in sessions] == ["done", "done"]
+    assert sessions[1]["from_timesteps"] == 1024
+
+
+@pytest.mark.slow
+def test_sigint_saves_checkpoint_and_resume_reaches_total(tmp_path, fast_hyperparams):
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "train.train", "DualArmTable-v0", "--timesteps", "1000000", "--no-progress",
+           "--hyperparams", str(fast_hyperparams), "--run-dir", str(run)]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 90
+        while not training.checkpoint_dirs(run):
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "no checkpoint appeared"
+            time.sleep(0.2)
+        os.kill(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGINT, err
+    assert "Traceback" not in err and "--resume" in out
+    assert not (run / "model.zip").exists(), "an interrupted run must not look finished"
+    latest = training.latest_checkpoint(run)
+    stopped_at = agents.load(latest).num_timesteps
+    assert stopped_at >= 512 and latest.name == f"step_{stopped_at:09d}"
+    assert json.loads((run / "config.json").read_text())["sessions"][-1]["status"] == "interrupted (SIGINT)"
+
+    target = stopped_at + 300
+    more = _train("--resume", str(run), "--timesteps", str(target))
+    assert more.returncode == 0, more.stderr
+    assert agents.load(run).num_timesteps >= target

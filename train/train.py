@@ -1,0 +1,93 @@
+"""Train a residual-gain PPO policy, or resume one.
+
+    python -m train.train DualArmTable-v0 --jacobian JR_prime --seed 0 --n-envs 2
+    python -m train.train --resume runs/DualArmTable-v0_JR_prime_0_<stamp> --timesteps 800000
+
+Ctrl-C or SIGTERM saves a checkpoint and exits with status 128 + signal number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+from dualarm_gym.errors import DualArmError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m train.train", description=__doc__.splitlines()[0])
+    p.add_argument("env_id", nargs="?", help="DualArmTable-v0 or DualArmCabinet-v0")
+    p.add_argument("--jacobian", help="JR or JR_prime (default: the hyperparameter file's)")
+    p.add_argument("--control-hz", type=float, help="control and policy rate [Hz]")
+    p.add_argument("--gains", help="gain preset: paper or tuned")
+    p.add_argument("--episode-seconds", type=float, help="episode length [s]")
+    p.add_argument("--seed", type=int, help="run seed (default 0)")
+    p.add_argument("--timesteps", type=int, help="total env steps (with --resume: the new total)")
+    p.add_argument("--n-envs", type=int, help="parallel envs; SubprocVecEnv when > 1 (default 1)")
+    p.add_argument("--hyperparams", help="YAML keyed by env id (default train/hyperparams/ppo.yml)")
+    p.add_argument("--run-dir", help="run folder (default runs/<env>_<jacobian>_<seed>_<timestamp>)")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its newest checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from agents import training
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    command = (
+        shlex.join(sys.orig_argv) if argv is None else shlex.join(["python", "-m", "train.train", *argv])
+    )
+    try:
+        if args.resume:
+            fixed = {"env_id": args.env_id, "--jacobian": args.jacobian, "--control-hz": args.control_hz,
+                     "--gains": args.gains, "--episode-seconds": args.episode_seconds, "--seed": args.seed,
+                     "--hyperparams": args.hyperparams, "--run-dir": args.run_dir}  # fmt: skip
+            given = [k for k, v in fixed.items() if v is not None]
+            if given:
+                raise DualArmError(
+                    f"--resume continues {args.resume!r} with its recorded settings; drop {given} "
+                    "(only --timesteps and --n-envs may change)"
+                )
+            result = training.resume(
+                args.resume,
+                args.timesteps,
+                n_envs=args.n_envs,
+                progress=not args.no_progress,
+                command=command,
+            )
+        else:
+            if args.env_id is None:
+                raise DualArmError(
+                    "give an env id (DualArmTable-v0 or DualArmCabinet-v0) or --resume RUN_DIR"
+                )
+            config = training.make_config(
+                args.env_id,
+                jacobian=args.jacobian,
+                control_hz=args.control_hz,
+                gains=args.gains,
+                episode_seconds=args.episode_seconds,
+                seed=0 if args.seed is None else args.seed,
+                timesteps=args.timesteps,
+                n_envs=1 if args.n_envs is None else args.n_envs,
+                hyperparams=args.hyperparams or training.DEFAULT_HYPERPARAMS,
+            )
+            result = training.train(config, args.run_dir, progress=not args.no_progress, command=command)
+    except DualArmError as e:
+        parser.error(str(e))
+    print(
+        f"{result.num_timesteps} steps in {result.run_dir} "
+        f"({result.seconds:.0f} s this session, {result.steps_per_second:.0f} steps/s)"
+    )
+    if result.interrupted is not None:
+        print(
+            f"interrupted: checkpoint saved; continue with: python -m train.train --resume {result.run_dir}"
+        )
+        return 128 + result.interrupted
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
