@@ -94,6 +94,10 @@ def test_wheel_contains_the_assets(tmp_path):
     for xml in ["robot.xml", *SCENES.values()]:
         assert f"envs_assets/{xml}" in names
     assert "dualarm_gym/py.typed" in names
+    assert "train/hyperparams/ppo.yml" in names
+    for name in ("table_JR", "table_JR_prime"):
+        for f in ("model.zip", "vecnormalize.pkl", "agent.json"):
+            assert f"agents/pretrained/{name}/{f}" in names
     assert math.isfinite(len(names))
 
 

@@ -12,6 +12,9 @@ DualArmTable-v0:
     gains: paper
     control_hz: 125
     episode_seconds: 10
+    # force, motion, action weights: motion x4 over the env's default, so that millimetres of
+    # x/z error weigh against newtons of force error
+    reward_weights: [1.0, 4.0, 0.01]
   n_timesteps: 600000
   n_steps: 1024          # per env: 2048 steps (1.6 episodes of 10 s) per rollout with 2 envs
   batch_size: 256
@@ -35,6 +38,34 @@ DualArmTable-v0:
   n_eval_episodes: 2
 
 DualArmCabinet-v0:
+  env_kwargs:
+    jacobian: JR
+    gains: paper
+    control_hz: 125
+    episode_seconds: 10
+  n_timesteps: 600000
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  net_arch: [64, 64]
+  activation: tanh
+  log_std_init: -1.0
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  checkpoint_every: 50000
+  keep_checkpoints: 3
+  eval_every: 50000
+  n_eval_episodes: 2
+
+DualArmMobileTable-v0:
   env_kwargs:
     jacobian: JR
     gains: paper
