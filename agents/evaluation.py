@@ -31,8 +31,8 @@ import numpy as np
 import dualarm_gym  # noqa: F401  (registers the env ids)
 from agents._files import atomic_write_bytes, atomic_write_json, atomic_write_text
 from agents.policies import AnalyticAgent, load
-from agents.stats import bootstrap_ci, mean_ci
 from dualarm_gym.errors import DualArmError
+from dualarm_gym.stats import bootstrap_ci, mean_ci
 
 METRICS = {
     # name: (label, unit, scale for the printed table)

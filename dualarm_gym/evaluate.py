@@ -20,17 +20,19 @@ import argparse
 import concurrent.futures
 import csv
 import dataclasses
+import io
 import itertools
 import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from dualarm_gym import stats
 from dualarm_gym.errors import DualArmError
+from dualarm_gym.files import atomic_write_bytes, atomic_write_text
 
 SETTLE_SECONDS = 1.0  # the desired force ramps in over the first second (tasks.TaskSpec.force_ramp)
 LOG_HZ = 125.0  # time series are stored at this rate whatever the control rate
@@ -129,57 +131,15 @@ def episode_metrics(log: np.ndarray, diverged: bool) -> dict[str, float]:
     }
 
 
-# Two-sided 97.5 % quantiles of Student's t, by degrees of freedom (scipy is not a dependency).
-_T975 = {
-    1: 12.706,
-    2: 4.303,
-    3: 3.182,
-    4: 2.776,
-    5: 2.571,
-    6: 2.447,
-    7: 2.365,
-    8: 2.306,
-    9: 2.262,
-    10: 2.228,
-    12: 2.179,
-    15: 2.131,
-    20: 2.086,
-    30: 2.042,
-    60: 2.000,
-}
-
-
-def t_quantile(dof: int) -> float:
-    """Student's t 0.975 quantile (conservative: the next tabulated smaller dof)."""
-    if dof < 1:
-        return float("nan")
-    return _T975[max(k for k in _T975 if k <= dof)] if dof < 120 else 1.96
-
-
 def mean_ci(values) -> tuple[float, float, float]:
-    """Mean and 95 % t-interval of ``values`` (nan-free); (mean, lo, hi)."""
-    x = np.asarray([v for v in values if math.isfinite(v)], dtype=float)
-    if len(x) == 0:
-        return (float("nan"),) * 3
-    m = float(x.mean())
-    if len(x) < 2:
-        return m, float("nan"), float("nan")
-    half = t_quantile(len(x) - 1) * float(x.std(ddof=1)) / math.sqrt(len(x))
-    return m, m - half, m + half
+    """Mean and 95 % t-interval of the finite ``values`` (diverged episodes are nan); (mean, lo, hi)."""
+    return stats.mean_ci([v for v in values if math.isfinite(v)])
 
 
 def _atomic_savez(path: Path, **arrays) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
-    os.close(fd)
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 def _work(args) -> tuple[str, int, str]:
@@ -225,7 +185,7 @@ def evaluate(
         for c, s in jobs
         if not (out_dir / "episodes" / f"{c.name}_s{s}.npz").exists()
     ]
-    _atomic_write(
+    atomic_write_text(
         out_dir / "config.json",
         json.dumps(
             {
@@ -302,12 +262,12 @@ def summarize(out_dir: Path, cases, seeds) -> dict:
     flat = [{k: v for k, v in r.items() if k != "per_seed"} for r in per_case.values()]
     _write_csv(out_dir / "summary.csv", flat)
     _write_csv(out_dir / "comparison.csv", comparison)
-    _atomic_write(
+    atomic_write_text(
         out_dir / "summary.json",
         json.dumps({"cases": list(per_case.values()), "comparison": comparison}, indent=2),
     )
     text = format_tables(flat, comparison)
-    _atomic_write(out_dir / "summary.md", text)
+    atomic_write_text(out_dir / "summary.md", text)
     print(text)
     return {"cases": per_case, "comparison": comparison}
 
@@ -315,12 +275,11 @@ def summarize(out_dir: Path, cases, seeds) -> dict:
 def _write_csv(path: Path, rows) -> None:
     if not rows:
         return
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    os.replace(tmp, path)
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, text.getvalue())
 
 
 def format_tables(rows, comparison) -> str:
@@ -360,7 +319,7 @@ def _jname(j: str) -> str:
 
 
 def _half(r, k) -> float:
-    return (r[k + "_ci_hi"] - r[k + "_ci_lo"]) / 2 if math.isfinite(r[k + "_ci_hi"]) else float("nan")
+    return (r[k + "_ci_hi"] - r[k + "_ci_lo"]) / 2
 
 
 def plot(out_dir: Path, cases, seed: int) -> None:
@@ -392,12 +351,10 @@ def plot(out_dir: Path, cases, seed: int) -> None:
                 ax.grid(alpha=0.3)
                 ax.legend(loc="best", fontsize=8)
             fig.tight_layout()
-            path = out_dir / f"fig_{kind}_{task}_{gains}_{hz}hz.png"
-            fd, tmp = tempfile.mkstemp(dir=out_dir, suffix=".tmp.png")
-            os.close(fd)
-            fig.savefig(tmp, dpi=110)
-            os.replace(tmp, path)
+            buffer = io.BytesIO()
+            fig.savefig(buffer, format="png", dpi=110)
             plt.close(fig)
+            atomic_write_bytes(out_dir / f"fig_{kind}_{task}_{gains}_{hz}hz.png", buffer.getvalue())
 
 
 def main(argv: list[str] | None = None) -> None:

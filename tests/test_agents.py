@@ -17,7 +17,8 @@ from stable_baselines3.common.monitor import Monitor  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
 import agents  # noqa: E402
-from agents import evaluation, stats  # noqa: E402
+from agents import evaluation  # noqa: E402
+from dualarm_gym import stats  # noqa: E402
 from dualarm_gym.errors import DualArmError  # noqa: E402
 
 PRETRAINED = Path(agents.__file__).parent / "pretrained"

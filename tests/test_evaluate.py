@@ -32,8 +32,8 @@ def test_episode_metrics_from_a_known_log():
     assert np.isnan(ev.episode_metrics(log, diverged=True)["force_rmse"])
 
 
-def test_mean_ci():
-    m, lo, hi = ev.mean_ci([1.0, 2.0, 3.0])
+def test_mean_ci_skips_diverged_episodes():
+    m, lo, hi = ev.mean_ci([1.0, 2.0, float("nan"), 3.0])
     assert (
         m == 2.0
         and lo == pytest.approx(2 - 4.303 / np.sqrt(3))

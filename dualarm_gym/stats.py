@@ -7,6 +7,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from dualarm_gym.errors import DualArmError
+
 # Two-sided 95 % critical values of Student's t, t_{0.975, df}, for df = 1..30.
 _T975 = (
     12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
@@ -23,7 +25,7 @@ def t_critical_95(df: int) -> float:
     (error < 1e-4 there).
     """
     if not (isinstance(df, (int, np.integer)) and df >= 1):
-        raise ValueError(f"df must be an int >= 1, got {df!r}")
+        raise DualArmError(f"df must be an int >= 1, got {df!r}")
     if df <= len(_T975):
         return _T975[df - 1]
     z, v = _Z975, float(df)
@@ -65,7 +67,7 @@ def bootstrap_ci(
     arrays = [np.asarray(s, dtype=float) for s in samples]
     n = len(arrays[0])
     if n == 0 or any(len(a) != n for a in arrays):
-        raise ValueError(
+        raise DualArmError(
             f"samples must be non-empty and equally long, got lengths {[len(a) for a in arrays]}"
         )
     estimate = float(statistic(*arrays))
