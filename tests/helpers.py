@@ -23,3 +23,15 @@ def fd_relative_twist(model, data, reference, dofs, qdot, h=H):
     _, r_0 = kinematics.relative_pose(model, data, reference)
     w_hat = (r_plus - r_minus) / (2 * h) @ r_0.T
     return np.concatenate([(p_plus - p_minus) / (2 * h), [w_hat[2, 1], w_hat[0, 2], w_hat[1, 0]]])
+
+
+def rot_z(deg):
+    """Rotation by ``deg`` degrees about z."""
+    a = np.deg2rad(deg)
+    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
+
+def rot_y(deg):
+    """Rotation by ``deg`` degrees about y."""
+    a = np.deg2rad(deg)
+    return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])

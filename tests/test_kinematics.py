@@ -3,22 +3,12 @@
 import mujoco
 import numpy as np
 import pytest
-from helpers import fd_relative_twist
+from helpers import fd_relative_twist, rot_y, rot_z
 
 from dualarm_gym import DualArmError, kinematics, load_model
 from dualarm_gym.model import arm_index
 
 H = 1e-6
-
-
-def _rot_z(deg):
-    a = np.deg2rad(deg)
-    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-
-
-def _rot_y(deg):
-    a = np.deg2rad(deg)
-    return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +92,7 @@ def test_skew_psi_omega():
     f, m = np.array([1.0, 0, 2]), np.array([0.0, 1, 0])
     # Ψᵀ [f; m] = [f; m + p × f]
     np.testing.assert_allclose(psi.T @ np.r_[f, m], np.r_[f, m + np.cross(p, f)])
-    r = _rot_z(30) @ _rot_y(20)
+    r = rot_z(30) @ rot_y(20)
     om = kinematics.rotation_block(r)
     np.testing.assert_allclose(om[:3, :3], r)
     np.testing.assert_allclose(om[3:, 3:], r)
@@ -116,8 +106,8 @@ def test_mounting_reproduces_eqs_7_to_10(scene):
     mujoco.mj_kinematics(model, data)
     p_1, r_1 = kinematics.base_pose(model, data, "left")
     p_4, r_4 = kinematics.base_pose(model, data, "right")
-    r_14 = _rot_z(-30) @ _rot_y(-120) @ _rot_z(150)
-    p_14 = _rot_z(-30) @ _rot_y(-150) @ np.array([0, 0, 0.22])
+    r_14 = rot_z(-30) @ rot_y(-120) @ rot_z(150)
+    p_14 = rot_z(-30) @ rot_y(-150) @ np.array([0, 0, 0.22])
     np.testing.assert_allclose(r_1.T @ r_4, r_14, atol=1e-9)
     np.testing.assert_allclose(r_1.T @ (p_4 - p_1), p_14, atol=1e-9)
     g = -model.opt.gravity

@@ -3,7 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
-from helpers import fd_relative_twist
+from helpers import fd_relative_twist, rot_y, rot_z
 
 from dualarm_gym import DualArmError, kinematics, load_model
 from dualarm_gym.model import arm_index
@@ -12,16 +12,6 @@ H = 1e-6
 TOL = 1e-5
 N = 7  # arm joints
 BASE_SUFFIXES = ("x", "y", "yaw")
-
-
-def _rot_z(deg):
-    a = np.deg2rad(deg)
-    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-
-
-def _rot_y(deg):
-    a = np.deg2rad(deg)
-    return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
 
 
 @pytest.fixture(scope="module")
@@ -150,8 +140,8 @@ def test_zero_base_joints_reproduce_the_torso_mounting(model):
     mujoco.mj_kinematics(model, data)
     p_1, r_1 = kinematics.base_pose(model, data, "left")
     p_4, r_4 = kinematics.base_pose(model, data, "right")
-    r_14 = _rot_z(-30) @ _rot_y(-120) @ _rot_z(150)
-    p_14 = _rot_z(-30) @ _rot_y(-150) @ np.array([0, 0, 0.22])
+    r_14 = rot_z(-30) @ rot_y(-120) @ rot_z(150)
+    p_14 = rot_z(-30) @ rot_y(-150) @ np.array([0, 0, 0.22])
     np.testing.assert_allclose(r_1.T @ r_4, r_14, atol=1e-9)
     np.testing.assert_allclose(r_1.T @ (p_4 - p_1), p_14, atol=1e-9)
 
