@@ -222,6 +222,10 @@ class Workspace:
         ]
         # actuator ids in torque-column order
         self.actuators = np.concatenate([np.arange(a.start, a.stop) for _, a, _ in self.drive])
+        # (actuator slice, dof slice) when torque columns, actuators and dofs run in one order
+        aligned = np.array_equal(self.actuators, np.arange(self.actuators[0], self.actuators[0] + self.n))
+        aligned = aligned and np.array_equal(self.dofs, np.arange(self.dofs[0], self.dofs[0] + self.n))
+        self.aligned = (_as_slice(self.actuators), _as_slice(self.dofs)) if aligned else None
         # base columns within the (n,) torque vector (empty without mobile bases)
         self.base_cols = np.array([0, 1, 2, n, n + 1, n + 2]) if self.mobile else np.zeros(0, int)
         self.base_dofs = self.dofs[self.base_cols]
@@ -497,5 +501,9 @@ def apply_robot_side(data: mujoco.MjData, ws: Workspace, tau_user: np.ndarray) -
     ``mj_step2``. The joint damping ``D(d_c)`` is the MJCF joint damping, integrated by MuJoCo.
     """
     ctrl, bias = data.ctrl, data.qfrc_bias
+    if ws.aligned is not None:  # torque columns, actuators and dofs in one order: one add
+        act, dofs = ws.aligned
+        np.add(tau_user, bias[dofs], out=ctrl[act])
+        return
     for tau_cols, act, dofs in ws.drive:
         np.add(tau_user[tau_cols], bias[dofs], out=ctrl[act])

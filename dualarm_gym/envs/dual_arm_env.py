@@ -146,6 +146,7 @@ class DualArmEnv(gym.Env):
         self._fresh = False
         self._rel = None
         n = self.ws.n
+        self._scale_motion = np.ones(6)
         self._obs_buf = np.zeros(22 + 2 * n)
         self._qpos_idx = self.model.jnt_qposadr[self.model.dof_jntid[self.ws.dofs]]
         self._last_obs = np.zeros(22 + 2 * n, dtype=np.float32)
@@ -199,11 +200,11 @@ class DualArmEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise DualArmError(f"action must have shape {self.action_space.shape}, got {action.shape}")
-        if not np.all(np.isfinite(action)):
+        if not math.isfinite(float(action.sum())):
             raise DualArmError(f"action must be finite, got {action}")
-        action = np.clip(action, -1.0, 1.0)
+        action = np.minimum(np.maximum(action, -1.0), 1.0)  # the Box convention: clip
         factors = np.exp2(self.residual_scale * action)
-        scale_motion = np.ones(6)
+        scale_motion = self._scale_motion
         scale_motion[MOTION_AXES] = factors[:5]
 
         m, d, ws = self.model, self.data, self.ws
@@ -304,7 +305,7 @@ class DualArmEnv(gym.Env):
         w_force, w_motion, w_action = self.reward_weights
         f_err = self._target.force - self._wrench[self.ws.force_axis]
         scale_f = max(abs(self.spec_task.force), 1.0)
-        motion_err = np.linalg.norm(rel_err[[0, 2]])
+        motion_err = math.hypot(rel_err[0], rel_err[2])
         terms = {
             "reward_force": -w_force * min((f_err / scale_f) ** 2, 4.0),
             "reward_motion": -w_motion * min((motion_err / 0.02) ** 2, 4.0),
