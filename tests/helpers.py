@@ -35,3 +35,18 @@ def rot_y(deg):
     """Rotation by ``deg`` degrees about y."""
     a = np.deg2rad(deg)
     return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+
+def random_config(model, rng, mobile_bases=False):
+    """Data at a seeded random configuration: limited joints uniform inside their limits; with
+    ``mobile_bases``, each base's x, y in ±1 m and yaw in ±π. Kinematics are computed."""
+    data = mujoco.MjData(model)
+    limited = model.jnt_limited.astype(bool)
+    data.qpos[limited] = rng.uniform(model.jnt_range[limited, 0], model.jnt_range[limited, 1])
+    if mobile_bases:
+        for arm in ("left", "right"):
+            adr = [model.jnt_qposadr[model.joint(f"{arm}_base_{s}").id] for s in ("x", "y", "yaw")]
+            data.qpos[adr] = rng.uniform([-1, -1, -np.pi], [1, 1, np.pi])
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    return data

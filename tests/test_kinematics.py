@@ -3,7 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
-from helpers import fd_relative_twist, rot_y, rot_z
+from helpers import fd_relative_twist, random_config, rot_y, rot_z
 
 from dualarm_gym import DualArmError, kinematics, load_model
 from dualarm_gym.model import arm_index
@@ -16,24 +16,12 @@ def model():
     return load_model("table")
 
 
-def _random_config(model, rng):
-    data = mujoco.MjData(model)
-    lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
-    limited = model.jnt_limited.astype(bool)
-    q = np.zeros(model.nq)
-    q[limited] = rng.uniform(lo[limited], hi[limited])
-    data.qpos[:] = q
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
-    return data
-
-
 @pytest.mark.parametrize("reference", ["left", "right"])
 def test_relative_jacobian_matches_finite_differences(model, reference):
     rng = np.random.default_rng(7)
     dofs = kinematics.relative_dofs(model, reference)
     for _ in range(20):
-        data = _random_config(model, rng)
+        data = random_config(model, rng)
         qdot = rng.normal(size=14)
         jac = kinematics.relative_jacobian(model, data, reference)
         assert jac.shape == (6, 14)
@@ -46,7 +34,7 @@ def test_jr_prime_is_not_the_relative_twist(model, reference):
     """J'_R misses the S(p) ω_A term: it disagrees with finite differences (the paper's point)."""
     rng = np.random.default_rng(8)
     dofs = kinematics.relative_dofs(model, reference)
-    data = _random_config(model, rng)
+    data = random_config(model, rng)
     qdot = rng.normal(size=14)
     jac_prime = kinematics.relative_jacobian(model, data, reference, wrench_transform=False)
     twist_fd = fd_relative_twist(model, data, reference, dofs, qdot)
@@ -57,7 +45,7 @@ def test_jr_prime_is_not_the_relative_twist(model, reference):
 def test_jr_and_jr_prime_differ_by_psi_in_reference_columns(model, reference):
     rng = np.random.default_rng(9)
     for _ in range(5):
-        data = _random_config(model, rng)
+        data = random_config(model, rng)
         jac = kinematics.relative_jacobian(model, data, reference, wrench_transform=True)
         jac_prime = kinematics.relative_jacobian(model, data, reference, wrench_transform=False)
         p_23, _ = kinematics.relative_pose(model, data, reference)
@@ -70,7 +58,7 @@ def test_jr_and_jr_prime_differ_by_psi_in_reference_columns(model, reference):
 def test_arm_jacobian_matches_finite_differences_in_base_frame(model):
     rng = np.random.default_rng(10)
     for side in ("left", "right"):
-        data = _random_config(model, rng)
+        data = random_config(model, rng)
         idx = arm_index(model, side)
         jac = kinematics.arm_jacobian(model, data, side)
         qdot = rng.normal(size=7)

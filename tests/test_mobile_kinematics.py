@@ -3,7 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
-from helpers import fd_relative_twist, rot_y, rot_z
+from helpers import fd_relative_twist, random_config, rot_y, rot_z
 
 from dualarm_gym import DualArmError, kinematics, load_model
 from dualarm_gym.model import arm_index
@@ -23,25 +23,13 @@ def _base_qpos(model, arm):
     return [model.jnt_qposadr[model.joint(f"{arm}_base_{s}").id] for s in BASE_SUFFIXES]
 
 
-def _random_config(model, rng):
-    """Arm joints inside their limits, base x, y in ±1 m, yaw in ±π."""
-    data = mujoco.MjData(model)
-    limited = model.jnt_limited.astype(bool)
-    data.qpos[limited] = rng.uniform(model.jnt_range[limited, 0], model.jnt_range[limited, 1])
-    for arm in ("left", "right"):
-        data.qpos[_base_qpos(model, arm)] = rng.uniform([-1, -1, -np.pi], [1, 1, np.pi])
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
-    return data
-
-
 @pytest.mark.parametrize("reference", ["left", "right"])
 def test_mobile_relative_jacobian_matches_finite_differences(model, reference):
     rng = np.random.default_rng(11)
     dofs = kinematics.relative_mobile_dofs(model, reference)
     assert dofs.shape == (20,)
     for _ in range(20):
-        data = _random_config(model, rng)
+        data = random_config(model, rng, mobile_bases=True)
         qdot = rng.normal(size=20)
         jac = kinematics.relative_jacobian_mobile(model, data, reference)
         assert jac.shape == (6, 20)
@@ -55,7 +43,7 @@ def test_every_column_matches_finite_differences(model, reference):
     rng = np.random.default_rng(12)
     dofs = kinematics.relative_mobile_dofs(model, reference)
     for _ in range(3):
-        data = _random_config(model, rng)
+        data = random_config(model, rng, mobile_bases=True)
         jac = kinematics.relative_jacobian_mobile(model, data, reference)
         for k in range(20):
             twist_fd = fd_relative_twist(model, data, reference, dofs, np.eye(20)[k])
@@ -68,7 +56,7 @@ def test_without_psi_is_psi_replaced_by_identity(model, reference):
     dofs = kinematics.relative_mobile_dofs(model, reference)
     psi_cols = np.r_[0 : 3 + N, 3 + N : 6 + N]  # reference base, reference arm, tool base
     for _ in range(5):
-        data = _random_config(model, rng)
+        data = random_config(model, rng, mobile_bases=True)
         jac = kinematics.relative_jacobian_mobile(model, data, reference, wrench_transform=True)
         jac_prime = kinematics.relative_jacobian_mobile(model, data, reference, wrench_transform=False)
         p_23, _ = kinematics.relative_pose(model, data, reference)
@@ -88,7 +76,7 @@ def test_arm_columns_are_relative_jacobians(model, reference):
     rng = np.random.default_rng(14)
     arm_cols = np.r_[3 : 3 + N, 6 + N : 6 + 2 * N]
     for _ in range(5):
-        data = _random_config(model, rng)
+        data = random_config(model, rng, mobile_bases=True)
         for wrench_transform in (True, False):
             jac = kinematics.relative_jacobian_mobile(model, data, reference, wrench_transform)
             jac_r = kinematics.relative_jacobian(model, data, reference, wrench_transform)
@@ -105,7 +93,7 @@ def test_arm_columns_are_relative_jacobians(model, reference):
 @pytest.mark.parametrize("reference", ["left", "right"])
 def test_base_jacobian_is_the_base_twist_at_the_reference_end_effector(model, reference):
     rng = np.random.default_rng(15)
-    data = _random_config(model, rng)
+    data = random_config(model, rng, mobile_bases=True)
     p_2 = data.site_xpos[arm_index(model, reference).ee_site]
     for arm in ("left", "right"):
         jac_b = kinematics.base_jacobian(model, data, arm, reference)
@@ -121,7 +109,7 @@ def test_printed_signs_need_the_tool_base_twist_at_the_reference_end_effector(mo
     """With J_bB taken at the tool's own end-effector, eq. (4)'s +Ψ on J_bB is wrong (why the point
     in base_jacobian's definition matters)."""
     rng = np.random.default_rng(16)
-    data = _random_config(model, rng)
+    data = random_config(model, rng, mobile_bases=True)
     jac = kinematics.relative_jacobian_mobile(model, data, "left")
     tool = arm_index(model, "right")
     jac_at_tool = np.zeros((6, model.nv))
