@@ -132,8 +132,14 @@ def episode_metrics(log: np.ndarray, diverged: bool) -> dict[str, float]:
 
 
 def mean_ci(values) -> tuple[float, float, float]:
-    """Mean and 95 % t-interval of the finite ``values`` (diverged episodes are nan); (mean, lo, hi)."""
-    return stats.mean_ci([v for v in values if math.isfinite(v)])
+    """Mean and 95 % t-interval of the finite ``values`` (diverged episodes are nan); (mean, lo, hi).
+
+    With fewer than two values the interval is undefined: ``lo = hi = nan``.
+    """
+    finite = [v for v in values if math.isfinite(v)]
+    if len(finite) < 2:
+        return (float(np.mean(finite)) if finite else float("nan")), float("nan"), float("nan")
+    return stats.mean_ci(finite)
 
 
 def _atomic_savez(path: Path, **arrays) -> None:

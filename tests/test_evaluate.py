@@ -32,6 +32,11 @@ def test_episode_metrics_from_a_known_log():
     assert np.isnan(ev.episode_metrics(log, diverged=True)["force_rmse"])
 
 
+def test_one_seed_has_no_interval():
+    m, lo, hi = ev.mean_ci([2.5])
+    assert m == 2.5 and np.isnan(lo) and np.isnan(hi)
+
+
 def test_mean_ci_skips_diverged_episodes():
     m, lo, hi = ev.mean_ci([1.0, 2.0, float("nan"), 3.0])
     assert (
