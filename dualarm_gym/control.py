@@ -247,8 +247,6 @@ class Workspace:
         self.v3 = np.zeros((4, 3))  # scratch 3-vectors
         self.vec6 = np.zeros(6)
         self.vec6b = np.zeros(6)
-        self.motion = np.ones(6, dtype=bool)
-        self.motion[force_axis] = False
         self.integral = 0.0
         self.null_integral = np.zeros(6)
 
