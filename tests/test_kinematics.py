@@ -87,7 +87,7 @@ def test_skew_psi_omega():
     assert not om[:3, 3:].any() and not om[3:, :3].any()
 
 
-@pytest.mark.parametrize("scene", ["table", "cabinet"])
+@pytest.mark.parametrize("scene", ["table", "cabinet", "mobile_table"])  # mobile: at zero base joints
 def test_mounting_reproduces_eqs_7_to_10(scene):
     model = load_model(scene)
     data = mujoco.MjData(model)

@@ -3,7 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
-from helpers import fd_relative_twist, random_config, rot_y, rot_z
+from helpers import fd_relative_twist, random_config
 
 from dualarm_gym import DualArmError, kinematics, load_model
 from dualarm_gym.model import arm_index
@@ -121,17 +121,6 @@ def test_printed_signs_need_the_tool_base_twist_at_the_reference_end_effector(mo
     tool_base = slice(3 + N, 6 + N)
     assert np.abs(psi @ omega_20 @ jac_bb_at_p3 - jac[:, tool_base]).max() > 1e-2
     np.testing.assert_allclose(omega_20 @ jac_bb_at_p3, jac[:, tool_base], atol=1e-12)
-
-
-def test_zero_base_joints_reproduce_the_torso_mounting(model):
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    p_1, r_1 = kinematics.base_pose(model, data, "left")
-    p_4, r_4 = kinematics.base_pose(model, data, "right")
-    r_14 = rot_z(-30) @ rot_y(-120) @ rot_z(150)
-    p_14 = rot_z(-30) @ rot_y(-150) @ np.array([0, 0, 0.22])
-    np.testing.assert_allclose(r_1.T @ r_4, r_14, atol=1e-9)
-    np.testing.assert_allclose(r_1.T @ (p_4 - p_1), p_14, atol=1e-9)
 
 
 def test_arms_and_table_agree_with_the_fixed_model(model):
