@@ -7,7 +7,7 @@ import argparse
 import mujoco
 import numpy as np
 
-from dualarm_gym import kinematics
+from dualarm_gym import kinematics, native
 from dualarm_gym.model import ARMS, SCENES, arm_index, load_model
 
 
@@ -37,6 +37,8 @@ def summary(scene: str = "table") -> str:
             f"  link masses [kg] {np.array(masses)} (total {sum(masses):.2f})\n"
             f"  end-effector in base at q=0 [m] {p_ee}"
         )
+    ok, where = native.available()
+    lines.append(f"compiled step: available, {where}" if ok else f"compiled step: unavailable ({where})")
     return "\n".join(lines)
 
 

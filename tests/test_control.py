@@ -137,6 +137,8 @@ def test_tool_wrench_at_rest_in_free_space_is_zero():
 
 
 def test_torque_is_held_between_control_updates(monkeypatch):
+    """On the numpy path, whose robot side can be watched; the compiled step equals it
+    (test_zero_action_is_exactly_the_analytic_controller, tests/test_native.py)."""
     import dualarm_gym.envs.dual_arm_env as env_mod
 
     calls = []
@@ -149,7 +151,7 @@ def test_torque_is_held_between_control_updates(monkeypatch):
         )
 
     monkeypatch.setattr(env_mod, "apply_robot_side", recording)
-    env = DualArmEnv(task="table", control_hz=125)
+    env = DualArmEnv(task="table", control_hz=125, backend="numpy")
     env.reset(seed=0)
     calls.clear()
     for _ in range(3):
@@ -164,8 +166,18 @@ def test_torque_is_held_between_control_updates(monkeypatch):
     assert not np.array_equal(calls[0][0], calls[8][0])  # a new update each control period
 
 
-def test_zero_action_is_exactly_the_analytic_controller():
-    env = DualArmEnv(task="table", control_hz=125, gains="paper", force_noise=0.0, friction_range=(0.3, 0.3))
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+def test_zero_action_is_exactly_the_analytic_controller(backend):
+    """The env under the zero action is the control.py loop written out: bit for bit on the numpy
+    path, to rounding (another order of summation) through the compiled step."""
+    env = DualArmEnv(
+        task="table",
+        control_hz=125,
+        gains="paper",
+        force_noise=0.0,
+        friction_range=(0.3, 0.3),
+        backend=backend,
+    )
     env.reset(seed=5)
     for _ in range(100):
         env.step(np.zeros(6, np.float32))
@@ -194,7 +206,10 @@ def test_zero_action_is_exactly_the_analytic_controller():
             C.apply_robot_side(data, ws, tau)
             mujoco.mj_step2(model, data)
         mujoco.mj_step1(model, data)
-    np.testing.assert_array_equal(qpos_env, data.qpos)
+    if backend == "numpy":
+        np.testing.assert_array_equal(qpos_env, data.qpos)
+    else:
+        np.testing.assert_allclose(qpos_env, data.qpos, rtol=0, atol=1e-10)
 
 
 def test_control_rate_must_divide_physics_rate():

@@ -131,19 +131,22 @@ def test_bad_input_is_a_clear_error():
         env.step(np.zeros(5, np.float32))
 
 
-def test_divergence_ends_the_episode_cleanly():
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+def test_divergence_ends_the_episode_cleanly(backend):
     absurd = Gains(kp=(1e7,) * 6, kd=(0.0,) * 6, kf=50.0)
-    env = DualArmEnv(task="table", gains=absurd, control_hz=125, episode_seconds=5)
+    env = DualArmEnv(task="table", gains=absurd, control_hz=125, episode_seconds=5, backend=backend)
     # The motors' torque limits alone keep even these gains bounded; lift them to force a blow-up.
     env.model.actuator_ctrllimited[:] = 0
-    env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
     for _ in range(625):
+        last_obs = obs
         obs, reward, terminated, truncated, info = env.step(np.ones(6, np.float32))
         assert np.all(np.isfinite(obs)) and np.isfinite(reward)
         assert all(np.all(np.isfinite(v)) for v in info.values() if isinstance(v, (float, np.ndarray)))
         if truncated:
             break
     assert truncated and info["diverged"] and not terminated
+    np.testing.assert_array_equal(obs, last_obs)  # the last good observation
 
 
 def test_rgb_array_shows_the_robot():

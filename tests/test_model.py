@@ -1,6 +1,7 @@
 """The compiled model: names, limits, masses, actuators, sensors; the wheel ships the assets."""
 
 import math
+import os
 import subprocess
 import sys
 import zipfile
@@ -94,6 +95,7 @@ def test_wheel_contains_the_assets(tmp_path):
     for xml in ["robot.xml", *SCENES.values()]:
         assert f"envs_assets/{xml}" in names
     assert "dualarm_gym/py.typed" in names
+    assert "dualarm_gym/native/dualarm_step.c" in names  # the compiled step's source
     assert "train/hyperparams/ppo.yml" in names
     for name in ("table_JR", "table_JR_prime"):
         for f in ("model.zip", "vecnormalize.pkl", "agent.json"):
@@ -127,11 +129,15 @@ def test_non_editable_install_works_from_any_directory(tmp_path):
             str(py),
             "-c",
             "import dualarm_gym, envs_assets; m = dualarm_gym.load_model('cabinet');"
-            "print(m.nq, envs_assets.__file__)",
+            "print(m.nq, envs_assets.__file__);"
+            "from dualarm_gym.envs import DualArmEnv; e = DualArmEnv(backend='native'); e.reset(seed=0);"
+            "e.step(e.action_space.sample()); print(dualarm_gym.native.library_path())",
         ],
         check=True,
         capture_output=True,
         text=True,
         cwd=tmp_path,
+        env={**os.environ, "DUALARM_GYM_CACHE_DIR": str(tmp_path / "cache")},
     ).stdout
     assert str(venv) in out
+    assert str(tmp_path / "cache") in out  # the compiled step was built from the installed source

@@ -10,6 +10,7 @@ controller. The policy acts at ``control_hz``; between its actions the robot sid
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -17,7 +18,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from dualarm_gym import kinematics
+from dualarm_gym import kinematics, native
 from dualarm_gym.control import (
     JacobianMode,
     Target,
@@ -58,6 +59,22 @@ def observation_bounds(n_joints: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 MAX_JOINT_SPEED = 20.0  # [rad/s]: beyond this (≈ 6× the LWR's limits) the simulation has diverged
+NOISE_BLOCK = 1024  # sensor-noise readings drawn per call to the env's generator
+BACKENDS = ("auto", "native", "numpy")
+_FALLBACK_WARNED = False
+
+
+def _warn_numpy_fallback(reason: str) -> None:
+    global _FALLBACK_WARNED
+    if not _FALLBACK_WARNED:
+        _FALLBACK_WARNED = True
+        warnings.warn(
+            f"dualarm_gym: the compiled step is unavailable ({reason}); using the numpy reference "
+            "path, which computes the same but is several times slower. Pass backend='numpy' to "
+            "choose it explicitly.",
+            RuntimeWarning,
+            stacklevel=4,
+        )
 
 
 class DualArmEnv(gym.Env):
@@ -77,6 +94,10 @@ class DualArmEnv(gym.Env):
             this times 0.05 m).
         reward_weights: weights of the force, motion and action terms.
         width, height: rendered image size [px].
+        backend: ``"native"`` (the compiled step of :mod:`dualarm_gym.native`; an error if it
+            cannot be built), ``"numpy"`` (the reference implementation in
+            :mod:`dualarm_gym.control`) or ``"auto"`` (native where it builds, else numpy with a
+            warning). Both compute the same equations; the tests hold them to each other.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -95,6 +116,7 @@ class DualArmEnv(gym.Env):
         reward_weights: tuple[float, float, float] = (1.0, 1.0, 0.01),
         width: int = 480,
         height: int = 360,
+        backend: str = "auto",
     ):
         self.spec_task: TaskSpec = get_task(task)
         self.mode = JacobianMode.parse(jacobian)
@@ -159,6 +181,37 @@ class DualArmEnv(gym.Env):
         self._camera.azimuth = -90.0
         self._camera.elevation = -25.0
         self._width, self._height = int(width), int(height)
+        self._noise_block = np.zeros((NOISE_BLOCK, 6))
+        self._native = self._make_native(backend)
+        self.backend = "numpy" if self._native is None else "native"
+
+    def _make_native(self, backend: str) -> native.NativeStep | None:
+        if backend not in BACKENDS:
+            raise choice_error("backend", backend, BACKENDS)
+        if backend == "numpy":
+            return None
+        try:
+            return native.NativeStep(
+                self.model,
+                self.data,
+                self.ws,
+                self.gains,
+                self.mode is JacobianMode.JR,
+                self.spec_task,
+                self.n_substeps,
+                self.residual_scale,
+                self.reward_weights,
+                self._obs_low,
+                self._obs_high,
+                self.max_steps,
+                MAX_JOINT_SPEED,
+                self._noise_block if self.force_noise > 0 else None,
+            )
+        except native.NativeUnavailable as exc:
+            if backend == "native":
+                raise
+            _warn_numpy_fallback(str(exc))
+            return None
 
     # -- the env's relative-task interface -------------------------------------------------
     def relative_jacobian(self) -> np.ndarray:
@@ -172,6 +225,11 @@ class DualArmEnv(gym.Env):
         return kinematics.relative_pose(self.model, self.data, self.spec_task.reference)
 
     @property
+    def native(self) -> native.NativeStep | None:
+        """The compiled step this env runs, or ``None`` on the numpy path (:attr:`backend`)."""
+        return self._native
+
+    @property
     def time(self) -> float:
         return self._step_count * self.dt
 
@@ -181,13 +239,19 @@ class DualArmEnv(gym.Env):
         friction = self.np_random.uniform(*self.friction_range)
         self.model.geom_friction[self._friction_geoms, 0] = friction
         self._state = start(self.model, self.data, self.spec_task, None, 0.0)
-        self._noise, self._noise_i = np.zeros((0, 6)), 0
+        self._noise_i = NOISE_BLOCK  # used up: the first reading draws a fresh block
         # The robot side holds the arm from the first instant: settle the sensors on it.
         apply_robot_side(self.data, self.ws, np.zeros(self.ws.n))
         mujoco.mj_forward(self.model, self.data)
         self._fresh = True
         self.ws.reset()
         self._step_count = 0
+        if self._native is not None:
+            nat = self._native
+            nat.set_task_state(self._state)
+            self._refill_noise()
+            nat.reset()
+            return nat.obs.copy(), {"friction": friction, "diverged": False}
         self._target = target_at(self.spec_task, self._state, 0.0)
         self._wrench = self._measure_wrench()
         obs = self._observation()
@@ -200,6 +264,8 @@ class DualArmEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise DualArmError(f"action must have shape {self.action_space.shape}, got {action.shape}")
+        if self._native is not None:
+            return self._step_native(action)
         if not math.isfinite(float(action.sum())):
             raise DualArmError(f"action must be finite, got {action}")
         action = np.minimum(np.maximum(action, -1.0), 1.0)  # the Box convention: clip
@@ -249,6 +315,11 @@ class DualArmEnv(gym.Env):
             info = self._info(np.zeros(3), 0.0, {}, diverged=True)
             return self._last_obs.copy(), -10.0, False, True, info
 
+        # MuJoCo's contact force of the last physics step, read while its constraint forces are
+        # current (the next mj_step1 rebuilds the contacts and leaves efc_force stale), in that
+        # step's reference frame: the same instant as the F/T reading, an acceleration-stage sensor.
+        contact = surface_contact_force(m, d, self._state)
+        contact_normal = float(d.site_xmat[ws.ref.ee_site].reshape(3, 3)[:, ws.force_axis] @ contact)
         # Position and velocity stages of the new state (no integration): the observation reads
         # them, and the next step's first physics step reuses them.
         mujoco.mj_step1(m, d)
@@ -257,10 +328,7 @@ class DualArmEnv(gym.Env):
         target_at(self.spec_task, self._state, self.time, self._target)
         obs = self._observation()
         self._last_obs = obs
-        r_2 = self._rel[3]
         rel_err = self._obs_buf[0:3].copy()
-        contact = surface_contact_force(m, d, self._state)
-        contact_normal = float(r_2[:, ws.force_axis] @ contact)
         reward, terms = self._get_rew(rel_err, action)
         info = self._info(rel_err, contact_normal, terms, diverged=False)
         truncated = self._step_count >= self.max_steps
@@ -268,16 +336,66 @@ class DualArmEnv(gym.Env):
             self.render()
         return obs.copy(), reward, False, truncated, info
 
+    def _step_native(self, action: np.ndarray):
+        """:meth:`step` through the compiled step (``action``: float64, shape checked)."""
+        nat = self._native
+        nat.action[:] = action
+        status = nat.step()
+        if status == native.NEED_NOISE:
+            self._refill_noise()
+            status = nat.step()
+        if status == native.BAD_ACTION:
+            raise DualArmError(f"action must be finite, got {action}")
+        self._step_count += 1
+        self._fresh = False
+        o = nat.out.tolist()
+        if status == native.DIVERGED:
+            info = {
+                "normal_force": 0.0,
+                "desired_force": o[native.OUT_DESIRED],
+                "force_error": 0.0,
+                "contact_normal_force": 0.0,
+                "in_contact": False,
+                "rel_pos_error": np.zeros(3),
+                "time": self.time,
+                "diverged": True,
+            }
+            return nat.obs.copy(), -10.0, False, True, info
+        self._fresh = True
+        info = {
+            "normal_force": o[native.OUT_NORMAL],
+            "desired_force": o[native.OUT_DESIRED],
+            "force_error": o[native.OUT_FERR],
+            "contact_normal_force": o[native.OUT_CONTACT],
+            "in_contact": o[native.OUT_IN_CONTACT] > 0.0,
+            "rel_pos_error": np.array(o[native.OUT_REL_ERR : native.OUT_REL_ERR + 3]),
+            "time": self.time,
+            "diverged": False,
+            "reward_force": o[native.OUT_REW_FORCE],
+            "reward_motion": o[native.OUT_REW_MOTION],
+            "reward_action": o[native.OUT_REW_ACTION],
+        }
+        truncated = self._step_count >= self.max_steps
+        if self.render_mode == "human":
+            self.render()
+        return nat.obs.copy(), o[native.OUT_REWARD], False, truncated, info
+
+    def _refill_noise(self) -> None:
+        """Draw the next block of sensor noise from the env's seeded generator (one call per
+        :data:`NOISE_BLOCK` readings instead of one per reading)."""
+        if self.force_noise > 0:
+            self._noise_block[:] = self.np_random.normal(0.0, self.force_noise, (NOISE_BLOCK, 6))
+            self._noise_block[:, 3:] *= 0.05
+        self._noise_i = 0
+        if self._native is not None:
+            self._native.noise_index = 0
+
     def _measure_wrench(self) -> np.ndarray:
         wrench = tool_wrench(self.model, self.data, self.ws)
         if self.force_noise > 0:
-            # Sensor noise is drawn from the env's seeded generator in blocks (one call per 1024
-            # readings instead of one per reading).
-            if self._noise_i >= len(self._noise):
-                self._noise = self.np_random.normal(0.0, self.force_noise, (1024, 6))
-                self._noise[:, 3:] *= 0.05
-                self._noise_i = 0
-            wrench += self._noise[self._noise_i]
+            if self._noise_i >= NOISE_BLOCK:
+                self._refill_noise()
+            wrench += self._noise_block[self._noise_i]
             self._noise_i += 1
         return wrench
 
@@ -344,6 +462,8 @@ class DualArmEnv(gym.Env):
         return None
 
     def close(self):
+        if self._native is not None:
+            self._native.close()
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -184,7 +184,11 @@ def target_at(spec: TaskSpec, state: TaskState, t: float, out: Target | None = N
 
 
 def surface_contact_force(model: mujoco.MjModel, data: mujoco.MjData, state: TaskState) -> np.ndarray:
-    """Total force (world, [N]) the stylus tip exerts on the task's surfaces, from MuJoCo's contacts."""
+    """Total force (world, [N]) the stylus tip exerts on the task's surfaces, from MuJoCo's contacts.
+
+    Valid while the constraint forces are current: after ``mj_forward`` or ``mj_step2``, not after
+    a later ``mj_step1``, which rebuilds the contacts and leaves ``efc_force`` stale.
+    """
     total = np.zeros(3)
     buf = np.zeros(6)
     for i in range(data.ncon):

@@ -1,0 +1,362 @@
+"""The compiled environment step: ``dualarm_step.c``, built once against the installed MuJoCo.
+
+The numpy code in :mod:`dualarm_gym.control` is the reference: readable, and verified against finite
+differences and MuJoCo's own contact forces. An environment step through it costs about 20 numpy
+and MuJoCo calls from Python (≈ 1 µs each) per control update, several times a 1 kHz contact physics
+step. ``dualarm_step.c`` runs the same equations, physics substeps included, in one call; the tests
+check it against the reference, update by update and over whole episodes.
+
+The library is compiled on first use with the system's C compiler (``$CC``, else ``cc``) against
+the headers and the shared library that ship inside the ``mujoco`` wheel, and cached under
+``$DUALARM_GYM_CACHE_DIR`` (default ``~/.cache/dualarm_gym``), keyed by the source, the MuJoCo
+version and the compiler command. Building is atomic, so parallel workers can race safely. Where
+no compiler is found, :func:`load` raises :class:`NativeUnavailable` and the environments fall back
+to the numpy path (``backend="auto"``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from dualarm_gym.errors import DualArmError
+
+SOURCE = Path(__file__).with_name("dualarm_step.c")
+ABI = 1
+MAX_COLUMNS = 20
+MAX_SURFACES = 8
+
+# dag_step's return codes
+OK, BAD_ACTION, DIVERGED, NEED_NOISE = 0, 1, 2, 3
+# indices of the context's ``out`` vector
+OUT_REWARD, OUT_REW_FORCE, OUT_REW_MOTION, OUT_REW_ACTION = 0, 1, 2, 3
+OUT_NORMAL, OUT_DESIRED, OUT_FERR, OUT_CONTACT, OUT_IN_CONTACT = 4, 5, 6, 7, 8
+OUT_REL_ERR, OUT_TIME, OUT_DIVERGED = 9, 12, 13
+
+_CTYPES = {"P": ctypes.c_void_p, "I": ctypes.c_int, "D": ctypes.c_double, "F": ctypes.c_float}
+
+
+class NativeUnavailable(DualArmError):
+    """The compiled step cannot be built or loaded here (the message says why)."""
+
+
+def cache_dir() -> Path:
+    """Where built libraries are kept: ``$DUALARM_GYM_CACHE_DIR``, else ``~/.cache/dualarm_gym``."""
+    if os.environ.get("DUALARM_GYM_CACHE_DIR"):
+        return Path(os.environ["DUALARM_GYM_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "dualarm_gym"
+
+
+def _mujoco_library() -> Path:
+    """The MuJoCo shared library inside the ``mujoco`` package (the one Python has loaded)."""
+    pkg = Path(mujoco.__file__).parent
+    found = sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib"))
+    if not found:
+        raise NativeUnavailable(f"no libmujoco shared library in {pkg} (platform {sys.platform})")
+    return found[0]
+
+
+def _compile_command(output: Path) -> list[str]:
+    compiler = os.environ.get("CC", "cc")
+    if shutil.which(compiler) is None:
+        raise NativeUnavailable(f"no C compiler: {compiler!r} is not on PATH (set $CC to one)")
+    lib = _mujoco_library()
+    include = Path(mujoco.__file__).parent / "include"
+    if not (include / "mujoco" / "mujoco.h").is_file():
+        raise NativeUnavailable(f"the mujoco package has no C headers at {include}")
+    return [
+        compiler,
+        "-O2",
+        "-std=c11",  # ISO C: no contraction of a*b+c into FMA, so results do not depend on the CPU
+        "-fPIC",
+        "-shared",
+        "-I",
+        str(include),
+        str(SOURCE),
+        str(lib),
+        f"-Wl,-rpath,{lib.parent}",
+        "-lm",
+        "-o",
+        str(output),
+    ]
+
+
+def library_path() -> Path:
+    """The cached library's path for this source, MuJoCo and compiler (it may not exist yet)."""
+    key = hashlib.sha256()
+    key.update(SOURCE.read_bytes())
+    key.update(f"{ABI} {mujoco.__version__} {sys.platform}".encode())
+    key.update(" ".join(_compile_command(Path("OUT"))).encode())
+    return cache_dir() / f"dualarm_step-{mujoco.__version__}-{key.hexdigest()[:16]}.so"
+
+
+def build(force: bool = False) -> Path:
+    """Compile ``dualarm_step.c`` into the cache unless it is there already; returns its path.
+
+    Raises:
+        NativeUnavailable: no compiler, no MuJoCo headers, or the compiler failed.
+    """
+    path = library_path()
+    if path.is_file() and not force:
+        return path
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise NativeUnavailable(f"cannot create the cache directory {path.parent}: {exc}") from exc
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        result = subprocess.run(_compile_command(Path(tmp)), capture_output=True, text=True)
+        if result.returncode != 0:
+            raise NativeUnavailable(
+                f"compiling {SOURCE.name} failed (exit {result.returncode}):\n{result.stderr.strip()}"
+            )
+        os.replace(tmp, path)  # atomic: a parallel build replaces an identical file
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+@functools.cache
+def load() -> ctypes.CDLL:
+    """Build if needed and load the library, with its functions' signatures set; once per process.
+
+    Raises:
+        NativeUnavailable: it cannot be built, or the loaded library does not match this package.
+    """
+    path = build()
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:
+        raise NativeUnavailable(f"cannot load {path}: {exc}") from exc
+    if lib.dag_abi() != ABI:
+        raise NativeUnavailable(f"{path} has ABI {lib.dag_abi()}, this package expects {ABI}")
+    if lib.dag_mj_version() != mujoco.mj_version():
+        raise NativeUnavailable(
+            f"{path} was built for MuJoCo {lib.dag_mj_version()}, the loaded one is {mujoco.mj_version()}"
+        )
+    ptr = [ctypes.c_void_p]
+    for name in ("dag_step", "dag_init"):
+        getattr(lib, name).restype = ctypes.c_int
+        getattr(lib, name).argtypes = ptr
+    for name in ("dag_free", "dag_reset", "dag_relative_state", "dag_torque", "dag_noop"):
+        getattr(lib, name).restype = None
+        getattr(lib, name).argtypes = ptr
+    lib.dag_target.restype = None
+    lib.dag_target.argtypes = [ctypes.c_void_p, ctypes.c_double]
+    lib.dag_measure_wrench.restype = None
+    lib.dag_measure_wrench.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    lib.dag_sizeof.restype = ctypes.c_size_t
+    lib.dag_field.restype = ctypes.c_long
+    lib.dag_field.argtypes = [
+        ctypes.c_int,
+        ctypes.POINTER(ctypes.c_char_p),
+        ctypes.POINTER(ctypes.c_char_p),
+        ctypes.POINTER(ctypes.c_int),
+    ]
+    lib.Context = _context_type(lib, path)
+    return lib
+
+
+def _context_type(lib: ctypes.CDLL, path: Path) -> type:
+    """The ctypes mirror of ``dag_ctx``, built from the library's own field table."""
+    fields, offsets = [], []
+    name, kind, count = ctypes.c_char_p(), ctypes.c_char_p(), ctypes.c_int()
+    for i in range(lib.dag_nfields()):
+        offsets.append(lib.dag_field(i, ctypes.byref(name), ctypes.byref(kind), ctypes.byref(count)))
+        fields.append((name.value.decode(), _CTYPES[kind.value.decode()] * count.value))
+
+    class Context(ctypes.Structure):
+        _fields_ = fields
+
+    for (field, _), offset in zip(fields, offsets, strict=True):
+        if getattr(Context, field).offset != offset:
+            raise NativeUnavailable(f"{path}: field {field} is at {offset} in C, ctypes puts it elsewhere")
+    if ctypes.sizeof(Context) != lib.dag_sizeof():
+        size = ctypes.sizeof(Context)
+        raise NativeUnavailable(f"{path}: context size {lib.dag_sizeof()} in C, {size} here")
+    return Context
+
+
+def available() -> tuple[bool, str]:
+    """``(True, library path)`` if the compiled step loads here, else ``(False, why not)``."""
+    try:
+        lib = load()
+    except NativeUnavailable as exc:
+        return False, str(exc)
+    return True, lib._name
+
+
+def _closed() -> int:
+    raise DualArmError("the environment is closed; make a new one")
+
+
+class NativeStep:
+    """One environment's compiled step: the C context, its numpy views and its scratch memory.
+
+    Args:
+        model, data: the env's model and data (``data`` must stay the same object).
+        ws: the env's :class:`dualarm_gym.control.Workspace`.
+        gains: the :class:`dualarm_gym.control.Gains`.
+        jacobian_r: ``True`` for ``J_R``, ``False`` for ``J'_R``.
+        task: the :class:`dualarm_gym.tasks.TaskSpec`.
+        n_substeps: physics steps per control update.
+        residual_scale, reward_weights, obs_low, obs_high, max_steps, max_joint_speed: as the env's.
+        noise: (k, 6) sensor-noise block that the env refills in place, or ``None`` for no noise.
+    """
+
+    def __init__(self, model, data, ws, gains, jacobian_r, task, n_substeps, residual_scale,
+                 reward_weights, obs_low, obs_high, max_steps, max_joint_speed, noise):  # fmt: skip
+        self.ptr = 0  # nothing to free until dag_init has run
+        lib = load()
+        if ws.n > MAX_COLUMNS:
+            raise DualArmError(f"the compiled step handles at most {MAX_COLUMNS} columns, got {ws.n}")
+        if len(task.surfaces) > MAX_SURFACES:
+            raise DualArmError(f"the compiled step handles at most {MAX_SURFACES} surfaces")
+        self._lib = lib
+        self._refs = (model, data, noise)  # what the C context points into
+        c = self.ctx = lib.Context()
+        self.ptr = ctypes.addressof(c)
+        c.m[0], c.d[0] = model._address, data._address
+        c.n[0], c.n_substeps[0] = ws.n, n_substeps
+        c.mode_jr[0], c.mobile[0], c.force_axis[0] = int(jacobian_r), int(ws.mobile), ws.force_axis
+        c.ref_ee[0], c.tool_ee[0] = ws.ref.ee_site, ws.tool.ee_site
+        c.tool_ft[0], c.tool_body[0] = ws.tool.ft_site, ws.tool.tool_body
+        c.force_adr[0], c.torque_adr[0] = ws.tool.force_adr, ws.tool.torque_adr
+        c.ref_col0[0], c.ref_col1[0] = ws.ref_cols.start, ws.ref_cols.stop
+        c.n_tool_base[0] = len(ws.tool_base_cols)
+        self._set(c.tool_base_cols, ws.tool_base_cols)
+        c.n_base[0] = len(ws.base_dofs)
+        self._set(c.base_dofs, ws.base_dofs)
+        self._set(c.base_qpos, ws.base_qpos)
+        self._set(c.dofs, ws.dofs)
+        self._set(c.actuators, ws.actuators)
+        self._set(c.qpos_idx, model.jnt_qposadr[model.dof_jntid[ws.dofs]])
+        c.max_steps[0] = max_steps
+        c.tool_geom[0] = model.geom(f"{task.tool}_tip").id
+        c.n_surface[0] = len(task.surfaces)
+        self._set(c.surface_geoms, [model.geom(s).id for s in task.surfaces])
+        c.n_obs[0] = len(obs_low)
+        self._set(c.obs_low, obs_low)
+        self._set(c.obs_high, obs_high)
+        if noise is not None:
+            c.noise[0] = noise.ctypes.data
+            c.noise_len[0] = len(noise)
+        self._set(c.weight, ws.weight)
+        c.dt[0] = n_substeps * model.opt.timestep
+        c.residual_scale[0] = residual_scale
+        c.max_joint_speed[0] = max_joint_speed
+        self._set(c.reward_weights, reward_weights)
+        c.force_feedforward[0], c.inertia_shaping[0] = gains.force_feedforward, gains.inertia_shaping
+        c.null_ki_any[0] = gains.null_ki_any
+        for name in ("kp", "kd", "null_kp", "null_kd", "null_ki"):
+            self._set(getattr(c, name), getattr(gains, f"{name}_array"))
+        self._set(c.base_kp, ws.base_kp(gains) if ws.mobile else np.zeros(6))
+        self._set(c.base_kd, ws.base_kd(gains) if ws.mobile else np.zeros(6))
+        self._set(c.base_home, ws.base_home)
+        c.kf[0], c.kf_i[0], c.kd_force[0] = gains.kf, gains.kf_i, gains.kd_force
+        c.integral_limit[0] = gains.integral_limit
+        c.task_force[0], c.force_ramp[0] = task.force, task.force_ramp
+        c.amplitude[0], c.omega[0], c.phase[0] = task.amplitude, task.omega, task.phase
+        c.null_amplitude[0] = task.null_amplitude
+        self._set(c.scale_motion, np.ones(6))
+        c.scale_force[0] = 1.0
+        if lib.dag_init(self.ptr) != 0:
+            raise MemoryError("dag_init could not allocate its scratch buffers")
+        # numpy views onto the context
+        view = np.ctypeslib.as_array
+        self.action = view(c.action)
+        self.out = view(c.out)
+        self.obs = view(c.obs)[: len(obs_low)]
+        self.tau = view(c.tau)[: ws.n]
+        self.wrench = view(c.wrench)
+        self.scale_motion = view(c.scale_motion)
+        self.step = functools.partial(lib.dag_step, self.ptr)
+
+    @staticmethod
+    def _set(field, values) -> None:
+        values = np.asarray(values).ravel()
+        field[: len(values)] = values.tolist()
+
+    def set_task_state(self, state) -> None:
+        """The task's start poses (:class:`dualarm_gym.tasks.TaskState`), after each reset."""
+        c = self.ctx
+        self._set(c.p_rel0, state.p_rel0)
+        self._set(c.r_rel0, state.r_rel0)
+        self._set(c.p_null0, state.p_null0)
+        self._set(c.r_null0, state.r_null0)
+
+    @property
+    def noise_index(self) -> int:
+        return self.ctx.noise_i[0]
+
+    @noise_index.setter
+    def noise_index(self, value: int) -> None:
+        self.ctx.noise_i[0] = value
+
+    def reset(self) -> None:
+        """Zero the integrators; target, wrench and observation at the (forwarded) start state."""
+        self._lib.dag_reset(self.ptr)
+
+    def update(
+        self, time: float, scale_motion: np.ndarray | None = None, scale_force: float = 1.0
+    ) -> np.ndarray:
+        """One controller update at the current state (``mj_step1`` done): target at ``time`` [s],
+        noise-free tool wrench, relative state and eq. 14's torque (n,), as
+        :func:`dualarm_gym.control.dual_arm_torque` with the same gain factors.
+
+        For tests and benchmarks; :meth:`step` does this inside the environment step.
+        """
+        self.scale_motion[:] = 1.0 if scale_motion is None else scale_motion
+        self.ctx.scale_force[0] = scale_force
+        self._lib.dag_target(self.ptr, time)
+        self._lib.dag_measure_wrench(self.ptr, 0)
+        self._lib.dag_relative_state(self.ptr)
+        self._lib.dag_torque(self.ptr)
+        return self.tau.copy()
+
+    def parts(self, time: float) -> dict[str, object]:
+        """Zero-argument callables, one per stage of :meth:`update` (for the benchmark's
+        breakdown), plus ``"call overhead"``: an empty C function through the same interface."""
+        lib, ptr = self._lib, self.ptr
+        return {
+            "target": functools.partial(lib.dag_target, ptr, time),
+            "tool_wrench": functools.partial(lib.dag_measure_wrench, ptr, 0),
+            "relative_state (mj_jacSite x2, J_R)": functools.partial(lib.dag_relative_state, ptr),
+            "eq. 14 (mj_solveM, Lambda, hybrid law, null space)": functools.partial(lib.dag_torque, ptr),
+            "call overhead": functools.partial(lib.dag_noop, ptr),
+        }
+
+    @property
+    def integral(self) -> float:
+        """The force law's integral term [N]."""
+        return self.ctx.integral[0]
+
+    @property
+    def relative(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(J (6, nv) in model order, ²p₃ (3,), ²R₃ (3, 3))`` of the last relative-state update."""
+        nv = self._refs[0].nv
+        full = np.ctypeslib.as_array(ctypes.cast(self.ctx.full[0], ctypes.POINTER(ctypes.c_double)), (6, nv))
+        c = self.ctx
+        return full.copy(), np.array(c.p_rel[:]), np.array(c.r_rel[:]).reshape(3, 3)
+
+    def close(self) -> None:
+        if self.ptr:
+            self._lib.dag_free(self.ptr)
+            self.ptr = 0
+            self.step = _closed
+
+    def __del__(self):
+        self.close()

@@ -1,0 +1,570 @@
+/* The compiled step of dualarm_gym's environments: the same equations as the numpy reference
+ * (dualarm_gym/control.py, tasks/__init__.py, envs/dual_arm_env.py), with no Python call inside
+ * an environment step.
+ *
+ * One environment step: read the residual-gain action, advance the task's target, run
+ * `n_substeps` physics steps with the robot side (user torque held plus `qfrc_bias`) and the
+ * user controller (eq. 14) at the first of them, then measure the tool wrench, observe, and score.
+ *
+ * The context struct is declared once, in DAG_FIELDS; Python builds its ctypes mirror from the
+ * field table that dag_field() exports, so the two layouts cannot drift apart.
+ *
+ * Built by dualarm_gym/native/__init__.py against the installed MuJoCo's own headers and library.
+ * No -ffast-math: IEEE arithmetic, so runs are reproducible.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <mujoco/mujoco.h>
+
+#define DAG_ABI 1
+#define DAG_MAXN 20 /* controlled columns: 14, or 20 with mobile bases */
+#define DAG_MAXSURF 8
+#define DAG_MAXOBS (22 + 2 * DAG_MAXN)
+#define DAG_NOUT 16
+
+/* return codes of dag_step */
+#define DAG_OK 0
+#define DAG_BAD_ACTION 1 /* a non-finite action entry; nothing was changed */
+#define DAG_DIVERGED 2   /* the simulation diverged; obs keeps the last good observation */
+#define DAG_NEED_NOISE 3 /* the noise block is used up; refill it and call again */
+
+/* indices of `out` */
+#define OUT_REWARD 0
+#define OUT_REW_FORCE 1
+#define OUT_REW_MOTION 2
+#define OUT_REW_ACTION 3
+#define OUT_NORMAL 4
+#define OUT_DESIRED 5
+#define OUT_FERR 6
+#define OUT_CONTACT 7
+#define OUT_IN_CONTACT 8
+#define OUT_REL_ERR 9 /* 3 entries */
+#define OUT_TIME 12
+#define OUT_DIVERGED 13
+
+/* X(kind, type, name, count): kind P pointer, I int, D double, F float */
+#define DAG_FIELDS(X)                                                                            \
+  /* set once by Python */                                                                     \
+  X(P, const mjModel*, m, 1)                                                                   \
+  X(P, mjData*, d, 1)                                                                          \
+  X(P, double*, noise, 1)      /* (noise_len, 6) sensor noise block, owned by Python */        \
+  X(I, int, n, 1)              /* controlled columns */                                        \
+  X(I, int, n_substeps, 1)                                                                     \
+  X(I, int, mode_jr, 1)        /* 1: J_R, 0: J'_R */                                           \
+  X(I, int, mobile, 1)                                                                         \
+  X(I, int, force_axis, 1)                                                                     \
+  X(I, int, ref_ee, 1)                                                                         \
+  X(I, int, tool_ee, 1)                                                                        \
+  X(I, int, tool_ft, 1)                                                                        \
+  X(I, int, tool_body, 1)                                                                      \
+  X(I, int, force_adr, 1)                                                                      \
+  X(I, int, torque_adr, 1)                                                                     \
+  X(I, int, ref_col0, 1)       /* the reference side's model dofs: [ref_col0, ref_col1) */     \
+  X(I, int, ref_col1, 1)                                                                       \
+  X(I, int, n_tool_base, 1)                                                                    \
+  X(I, int, tool_base_cols, 3)                                                                 \
+  X(I, int, n_base, 1)                                                                         \
+  X(I, int, base_dofs, 6)                                                                      \
+  X(I, int, base_qpos, 6)                                                                      \
+  X(I, int, dofs, DAG_MAXN)    /* model dof of each column */                                  \
+  X(I, int, actuators, DAG_MAXN)                                                               \
+  X(I, int, qpos_idx, DAG_MAXN)                                                                \
+  X(I, int, max_steps, 1)                                                                      \
+  X(I, int, tool_geom, 1)                                                                      \
+  X(I, int, n_surface, 1)                                                                      \
+  X(I, int, surface_geoms, DAG_MAXSURF)                                                        \
+  X(I, int, n_obs, 1)                                                                          \
+  X(I, int, noise_len, 1)      /* rows of `noise`; 0: no sensor noise */                       \
+  X(I, int, force_feedforward, 1)                                                              \
+  X(I, int, inertia_shaping, 1)                                                                \
+  X(I, int, null_ki_any, 1)                                                                    \
+  X(D, double, weight, 3)      /* the tool's weight m g [N], world */                          \
+  X(D, double, dt, 1)          /* control period [s] */                                        \
+  X(D, double, residual_scale, 1)                                                              \
+  X(D, double, max_joint_speed, 1)                                                             \
+  X(D, double, reward_weights, 3)                                                              \
+  X(D, double, kp, 6)                                                                          \
+  X(D, double, kd, 6)                                                                          \
+  X(D, double, kf, 1)                                                                          \
+  X(D, double, kf_i, 1)                                                                        \
+  X(D, double, kd_force, 1)                                                                    \
+  X(D, double, integral_limit, 1)                                                              \
+  X(D, double, null_kp, 6)                                                                     \
+  X(D, double, null_kd, 6)                                                                     \
+  X(D, double, null_ki, 6)                                                                     \
+  X(D, double, base_kp, 6)                                                                     \
+  X(D, double, base_kd, 6)                                                                     \
+  X(D, double, base_home, 6)                                                                   \
+  X(D, double, task_force, 1)                                                                  \
+  X(D, double, force_ramp, 1)                                                                  \
+  X(D, double, amplitude, 1)                                                                   \
+  X(D, double, omega, 1)                                                                       \
+  X(D, double, phase, 1)                                                                       \
+  X(D, double, null_amplitude, 1)                                                              \
+  X(D, double, p_rel0, 3)                                                                      \
+  X(D, double, r_rel0, 9)                                                                      \
+  X(D, double, p_null0, 3)                                                                     \
+  X(D, double, r_null0, 9)                                                                     \
+  X(D, double, obs_low, DAG_MAXOBS)                                                            \
+  X(D, double, obs_high, DAG_MAXOBS)                                                           \
+  /* state */                                                                                  \
+  X(I, int, step_count, 1)                                                                     \
+  X(I, int, fresh, 1)          /* kinematics of mj_step1 are current for this state */         \
+  X(I, int, noise_i, 1)                                                                        \
+  X(D, double, integral, 1)                                                                    \
+  X(D, double, null_integral, 6)                                                               \
+  X(D, double, tau, DAG_MAXN)  /* the user torque, held between updates */                     \
+  X(D, double, wrench, 6)      /* measured tool wrench, S2 coordinates */                      \
+  X(D, double, t_p_rel, 3)     /* the target */                                                \
+  X(D, double, t_v_rel, 3)                                                                     \
+  X(D, double, t_force, 1)                                                                     \
+  X(D, double, t_p_null, 3)                                                                    \
+  X(D, double, action, 6)      /* in: the policy's action */                                   \
+  X(D, double, scale_motion, 6)                                                                \
+  X(D, double, scale_force, 1)                                                                 \
+  X(D, double, out, DAG_NOUT)  /* out: reward, its terms and the info values */                \
+  X(D, double, obs64, DAG_MAXOBS)                                                              \
+  X(F, float, obs, DAG_MAXOBS) /* out: the observation */                                      \
+  /* relative state of the last dag_relative_state call */                                     \
+  X(D, double, p_rel, 3)                                                                       \
+  X(D, double, r_rel, 9)                                                                       \
+  X(D, double, lam_chol, 36)                                                                   \
+  /* scratch, allocated by dag_init */                                                         \
+  X(P, double*, jw, 1)         /* (4, 3, nv): reference lin, ang; tool lin, ang (world) */     \
+  X(P, double*, full, 1)       /* (6, nv) relative Jacobian, model order */                    \
+  X(P, double*, minv_jt, 1)    /* (6, nv) M^-1 J^T, as rows */                                 \
+  X(P, double*, tau_full, 1)   /* (nv) */                                                      \
+  X(P, double*, tau0, 1)       /* (nv) */
+
+#define DAG_DECLARE(kind, type, name, count) type name[count];
+typedef struct {
+  DAG_FIELDS(DAG_DECLARE)
+} dag_ctx;
+
+/* the field table */
+#define DAG_ENTRY(kind, type, name, count) {#name, #kind, count, offsetof(dag_ctx, name)},
+typedef struct {
+  const char* name;
+  const char* kind;
+  int count;
+  size_t offset;
+} dag_field_info;
+static const dag_field_info DAG_TABLE[] = {DAG_FIELDS(DAG_ENTRY)};
+
+int dag_abi(void) { return DAG_ABI; }
+int dag_mj_version(void) { return mjVERSION_HEADER; }
+size_t dag_sizeof(void) { return sizeof(dag_ctx); }
+int dag_nfields(void) { return (int)(sizeof(DAG_TABLE) / sizeof(DAG_TABLE[0])); }
+
+/* Field i's name, kind and count; returns its offset, or -1 past the end. */
+long dag_field(int i, const char** name, const char** kind, int* count) {
+  if (i < 0 || i >= dag_nfields()) return -1;
+  *name = DAG_TABLE[i].name;
+  *kind = DAG_TABLE[i].kind;
+  *count = DAG_TABLE[i].count;
+  return (long)DAG_TABLE[i].offset;
+}
+
+/* ---- scratch ---- */
+int dag_init(dag_ctx* c) {
+  int nv = c->m[0]->nv;
+  c->jw[0] = calloc(12 * (size_t)nv, sizeof(double));
+  c->full[0] = calloc(6 * (size_t)nv, sizeof(double));
+  c->minv_jt[0] = calloc(6 * (size_t)nv, sizeof(double));
+  c->tau_full[0] = calloc((size_t)nv, sizeof(double));
+  c->tau0[0] = calloc((size_t)nv, sizeof(double));
+  return (c->jw[0] && c->full[0] && c->minv_jt[0] && c->tau_full[0] && c->tau0[0]) ? 0 : -1;
+}
+
+void dag_free(dag_ctx* c) {
+  free(c->jw[0]);
+  free(c->full[0]);
+  free(c->minv_jt[0]);
+  free(c->tau_full[0]);
+  free(c->tau0[0]);
+  c->jw[0] = c->full[0] = c->minv_jt[0] = c->tau_full[0] = c->tau0[0] = NULL;
+}
+
+/* ---- small helpers (row-major 3x3) ---- */
+
+/* 0.5 vee(D R^T - R D^T): the orientation error taking r to r_des (control.rotation_error) */
+static void rotation_error(double res[3], const double r_des[9], const double r[9]) {
+  double m[9];
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++)
+      m[3 * i + j] = r_des[3 * i] * r[3 * j] + r_des[3 * i + 1] * r[3 * j + 1] + r_des[3 * i + 2] * r[3 * j + 2];
+  res[0] = 0.5 * (m[7] - m[5]);
+  res[1] = 0.5 * (m[2] - m[6]);
+  res[2] = 0.5 * (m[3] - m[1]);
+}
+
+static double clamp(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
+/* ---- the task's target at time t (tasks.target_at) ---- */
+void dag_target(dag_ctx* c, double t) {
+  double w = c->omega[0], a = c->amplitude[0], phi = c->phase[0];
+  double dz = a * (cos(w * t) - cos(w * t - phi));
+  double vz = -a * w * (sin(w * t) - sin(w * t - phi));
+  double ramp = c->force_ramp[0];
+  c->t_force[0] = ramp > 0 ? c->task_force[0] * fmin(1.0, t / ramp) : c->task_force[0];
+  for (int i = 0; i < 3; i++) c->t_p_rel[i] = c->p_rel0[i];
+  c->t_p_rel[2] += dz;
+  c->t_v_rel[0] = c->t_v_rel[1] = 0.0;
+  c->t_v_rel[2] = vz;
+  if (c->null_amplitude[0] != 0.0) {
+    double travel = c->null_amplitude[0] * 0.5 * (1.0 - cos(w * t));
+    for (int i = 0; i < 3; i++) c->t_p_null[i] = c->p_null0[i] + travel * c->r_null0[3 * i + 1];
+  } else {
+    for (int i = 0; i < 3; i++) c->t_p_null[i] = c->p_null0[i];
+  }
+}
+
+/* ---- the tool wrench from its F/T sensor (control.tool_wrench), plus noise ---- */
+void dag_measure_wrench(dag_ctx* c, int with_noise) {
+  const mjData* d = c->d[0];
+  const double* mat_s = d->site_xmat + 9 * c->tool_ft[0];
+  const double* p_s = d->site_xpos + 3 * c->tool_ft[0];
+  double force_w[3], moment[3], lever[3], tmp[3];
+  mju_mulMatVec3(force_w, mat_s, d->sensordata + c->force_adr[0]);
+  for (int i = 0; i < 3; i++) force_w[i] += c->weight[i];
+  mju_mulMatVec3(moment, mat_s, d->sensordata + c->torque_adr[0]);
+  const double* com = d->xipos + 3 * c->tool_body[0];
+  for (int i = 0; i < 3; i++) lever[i] = com[i] - p_s[i];
+  mju_cross(tmp, lever, c->weight);
+  for (int i = 0; i < 3; i++) moment[i] += tmp[i];
+  const double* p_ee = d->site_xpos + 3 * c->tool_ee[0];
+  for (int i = 0; i < 3; i++) lever[i] = p_s[i] - p_ee[i];
+  mju_cross(tmp, lever, force_w);
+  for (int i = 0; i < 3; i++) moment[i] += tmp[i];
+  const double* mat_2 = d->site_xmat + 9 * c->ref_ee[0];
+  mju_mulMatTVec3(c->wrench, mat_2, force_w);
+  mju_mulMatTVec3(c->wrench + 3, mat_2, moment);
+  if (with_noise && c->noise_len[0] > 0) {
+    const double* row = c->noise[0] + 6 * c->noise_i[0];
+    for (int i = 0; i < 6; i++) c->wrench[i] += row[i];
+    c->noise_i[0]++;
+  }
+}
+
+/* ---- the relative Jacobian and pose (control.relative_state) ---- */
+void dag_relative_state(dag_ctx* c) {
+  const mjModel* m = c->m[0];
+  const mjData* d = c->d[0];
+  int nv = m->nv;
+  double* jw = c->jw[0];
+  double* full = c->full[0];
+  mj_jacSite(m, d, jw, jw + 3 * nv, c->ref_ee[0]);
+  mj_jacSite(m, d, jw + 6 * nv, jw + 9 * nv, c->tool_ee[0]);
+  const double* r2 = d->site_xmat + 9 * c->ref_ee[0];
+  const double* p2 = d->site_xpos + 3 * c->ref_ee[0];
+  const double* p3 = d->site_xpos + 3 * c->tool_ee[0];
+  const double* r3 = d->site_xmat + 9 * c->tool_ee[0];
+  double dp[3] = {p3[0] - p2[0], p3[1] - p2[1], p3[2] - p2[2]};
+  mju_mulMatTVec3(c->p_rel, r2, dp);
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++)
+      c->r_rel[3 * i + j] = r2[i] * r3[j] + r2[3 + i] * r3[3 + j] + r2[6 + i] * r3[6 + j];
+  /* full = blockdiag(R2^T) (J_tool - J_ref) */
+  for (int blk = 0; blk < 2; blk++) {
+    const double* ja = jw + 3 * blk * nv;       /* reference rows */
+    const double* jb = jw + (6 + 3 * blk) * nv; /* tool rows */
+    for (int col = 0; col < nv; col++) {
+      double v0 = jb[col] - ja[col], v1 = jb[nv + col] - ja[nv + col], v2 = jb[2 * nv + col] - ja[2 * nv + col];
+      for (int k = 0; k < 3; k++) full[(3 * blk + k) * nv + col] = r2[k] * v0 + r2[3 + k] * v1 + r2[6 + k] * v2;
+    }
+  }
+  if (c->mode_jr[0] || c->mobile[0]) {
+    const double* p = c->p_rel;
+    /* S(p) w = p x w */
+    if (c->mode_jr[0]) {
+      /* -Psi Omega J_A: the reference columns' linear rows lose S(2p3) times their angular rows */
+      for (int col = c->ref_col0[0]; col < c->ref_col1[0]; col++) {
+        double w[3] = {full[3 * nv + col], full[4 * nv + col], full[5 * nv + col]};
+        full[col] -= p[1] * w[2] - p[2] * w[1];
+        full[nv + col] -= p[2] * w[0] - p[0] * w[2];
+        full[2 * nv + col] -= p[0] * w[1] - p[1] * w[0];
+      }
+    } else {
+      /* without Psi the tool bases' columns are taken back at p2 */
+      for (int k = 0; k < c->n_tool_base[0]; k++) {
+        int col = c->tool_base_cols[k];
+        double w[3] = {full[3 * nv + col], full[4 * nv + col], full[5 * nv + col]};
+        full[col] += p[1] * w[2] - p[2] * w[1];
+        full[nv + col] += p[2] * w[0] - p[0] * w[2];
+        full[2 * nv + col] += p[0] * w[1] - p[1] * w[0];
+      }
+    }
+  }
+}
+
+/* ---- eq. (14) (control.dual_arm_torque), into c->tau; needs dag_relative_state first ---- */
+void dag_torque(dag_ctx* c) {
+  const mjModel* m = c->m[0];
+  mjData* d = c->d[0];
+  int nv = m->nv, fa = c->force_axis[0];
+  const double* full = c->full[0];
+  double* minv_jt = c->minv_jt[0];
+  double* chol = c->lam_chol;
+  const double* qvel = d->qvel;
+  double twist[6];
+  for (int r = 0; r < 6; r++) {
+    double s = 0.0;
+    for (int k = 0; k < nv; k++) s += full[r * nv + k] * qvel[k];
+    twist[r] = s;
+  }
+  mj_solveM(m, d, minv_jt, full, 6);
+  for (int i = 0; i < 6; i++)
+    for (int j = 0; j < 6; j++) {
+      double s = 0.0;
+      for (int k = 0; k < nv; k++) s += minv_jt[i * nv + k] * full[j * nv + k];
+      chol[6 * i + j] = s;
+    }
+  mju_cholFactor(chol, 6, 1e-10);
+
+  double err[6], accel[6], wcmd[6];
+  for (int i = 0; i < 3; i++) err[i] = c->t_p_rel[i] - c->p_rel[i];
+  rotation_error(err + 3, c->r_rel0, c->r_rel);
+  for (int i = 0; i < 6; i++) {
+    double sm = c->scale_motion[i];
+    double derr = -twist[i] + (i < 3 ? c->t_v_rel[i] : 0.0);
+    accel[i] = c->kp[i] * sm * err[i] + c->kd[i] * sqrt(sm) * derr;
+  }
+  double f_err = c->t_force[0] - c->wrench[fa];
+  double kf = c->kf[0] * c->scale_force[0];
+  double kf_i = c->kf_i[0] * c->scale_force[0];
+  if (kf_i > 0)
+    c->integral[0] = clamp(c->integral[0] + kf_i * f_err * c->dt[0], -c->integral_limit[0], c->integral_limit[0]);
+  double f_cmd = kf * f_err + c->integral[0] + (c->force_feedforward[0] ? c->t_force[0] : 0.0);
+  if (c->inertia_shaping[0]) {
+    accel[fa] = -c->kd_force[0] * twist[fa];
+    mju_cholSolve(wcmd, chol, accel, 6); /* Lambda_R a */
+    wcmd[fa] += f_cmd;
+  } else {
+    for (int i = 0; i < 6; i++) wcmd[i] = accel[i];
+    wcmd[fa] = f_cmd - c->kd_force[0] * twist[fa];
+  }
+
+  /* null space: hold the reference end-effector's world pose through [J_A 0]^T F_N */
+  const double* jref = c->jw[0]; /* (6, nv): the reference site's world Jacobian */
+  const double* p2 = d->site_xpos + 3 * c->ref_ee[0];
+  const double* r2 = d->site_xmat + 9 * c->ref_ee[0];
+  double f_null[6];
+  for (int i = 0; i < 3; i++) f_null[i] = c->t_p_null[i] - p2[i];
+  rotation_error(f_null + 3, c->r_null0, r2);
+  if (c->null_ki_any[0])
+    for (int i = 0; i < 6; i++) {
+      c->null_integral[i] += c->null_ki[i] * f_null[i] * c->dt[0];
+      f_null[i] += c->null_integral[i];
+    }
+  for (int i = 0; i < 6; i++) {
+    double v = 0.0;
+    for (int k = 0; k < nv; k++) v += jref[i * nv + k] * qvel[k];
+    f_null[i] = c->null_kp[i] * f_null[i] - c->null_kd[i] * v;
+  }
+  double* tau0 = c->tau0[0];
+  for (int k = 0; k < nv; k++) {
+    double s = 0.0;
+    for (int i = 0; i < 6; i++) s += jref[i * nv + k] * f_null[i];
+    tau0[k] = s;
+  }
+  for (int i = 0; i < c->n_base[0]; i++) {
+    int dof = c->base_dofs[i];
+    tau0[dof] += c->base_kp[i] * (c->base_home[i] - d->qpos[c->base_qpos[i]]) - c->base_kd[i] * qvel[dof];
+  }
+  /* tau = J^T F_R + N tau0, with N tau0 = tau0 - J^T Lambda (J M^-1 tau0) */
+  double y[6], lam_y[6];
+  for (int i = 0; i < 6; i++) {
+    double s = 0.0;
+    for (int k = 0; k < nv; k++) s += minv_jt[i * nv + k] * tau0[k];
+    y[i] = s;
+  }
+  mju_cholSolve(lam_y, chol, y, 6);
+  for (int i = 0; i < 6; i++) wcmd[i] -= lam_y[i];
+  double* tau_full = c->tau_full[0];
+  for (int k = 0; k < nv; k++) {
+    double s = 0.0;
+    for (int i = 0; i < 6; i++) s += full[i * nv + k] * wcmd[i];
+    tau_full[k] = s + tau0[k];
+  }
+  for (int i = 0; i < c->n[0]; i++) c->tau[i] = tau_full[c->dofs[i]];
+}
+
+/* ---- the robot side (control.apply_robot_side): held user torque plus compensation ---- */
+static void robot_side(dag_ctx* c) {
+  mjData* d = c->d[0];
+  for (int i = 0; i < c->n[0]; i++) d->ctrl[c->actuators[i]] = c->tau[i] + d->qfrc_bias[c->dofs[i]];
+}
+
+/* ---- the observation at a fresh state (DualArmEnv._observation); needs dag_relative_state ---- */
+static void observe(dag_ctx* c) {
+  const mjData* d = c->d[0];
+  int n = c->n[0], nv = c->m[0]->nv, no = c->n_obs[0];
+  double* b = c->obs64;
+  const double* full = c->full[0];
+  for (int i = 0; i < 3; i++) b[i] = c->t_p_rel[i] - c->p_rel[i];
+  rotation_error(b + 3, c->r_rel0, c->r_rel);
+  for (int r = 0; r < 6; r++) {
+    double s = 0.0;
+    for (int k = 0; k < n; k++) s += full[r * nv + c->dofs[k]] * d->qvel[c->dofs[k]];
+    b[6 + r] = s;
+  }
+  for (int i = 0; i < 6; i++) b[12 + i] = c->wrench[i];
+  b[18] = c->t_force[0];
+  double phase = c->omega[0] * (c->step_count[0] * c->dt[0]);
+  b[19] = sin(phase);
+  b[20] = cos(phase);
+  b[21] = (double)c->step_count[0] / c->max_steps[0];
+  for (int k = 0; k < n; k++) {
+    b[22 + k] = d->qpos[c->qpos_idx[k]];
+    b[22 + n + k] = d->qvel[c->dofs[k]];
+  }
+  for (int i = 0; i < no; i++) {
+    double v = b[i];
+    if (isnan(v)) v = 0.0;
+    c->obs[i] = (float)clamp(v, c->obs_low[i], c->obs_high[i]);
+  }
+}
+
+/* total force [N, world] of the stylus tip on the task's surfaces (tasks.surface_contact_force) */
+static void contact_force(dag_ctx* c, double total[3]) {
+  const mjModel* m = c->m[0];
+  const mjData* d = c->d[0];
+  double buf[6], f[3];
+  total[0] = total[1] = total[2] = 0.0;
+  for (int i = 0; i < d->ncon; i++) {
+    const mjContact* con = d->contact + i;
+    int g1 = con->geom[0], g2 = con->geom[1], tool = c->tool_geom[0];
+    int s1 = 0, s2 = 0;
+    for (int k = 0; k < c->n_surface[0]; k++) {
+      s1 |= g1 == c->surface_geoms[k];
+      s2 |= g2 == c->surface_geoms[k];
+    }
+    double sign;
+    if (g1 == tool && s2)
+      sign = 1.0;
+    else if (g2 == tool && s1)
+      sign = -1.0;
+    else
+      continue;
+    mj_contactForce(m, d, i, buf);
+    mju_mulMatTVec3(f, con->frame, buf);
+    for (int k = 0; k < 3; k++) total[k] += sign * f[k];
+  }
+}
+
+/* the stylus's normal contact force along y_R, in the current reference frame */
+static double contact_normal(dag_ctx* c) {
+  double total[3];
+  contact_force(c, total);
+  const double* r2 = c->d[0]->site_xmat + 9 * c->ref_ee[0];
+  int fa = c->force_axis[0];
+  return r2[fa] * total[0] + r2[3 + fa] * total[1] + r2[6 + fa] * total[2];
+}
+
+/* reward terms (DualArmEnv._get_rew) and info values into c->out */
+static void score(dag_ctx* c, const double* action, double normal) {
+  double* out = c->out;
+  int fa = c->force_axis[0];
+  double f_err = c->t_force[0] - c->wrench[fa];
+  double scale_f = fmax(fabs(c->task_force[0]), 1.0);
+  double motion_err = hypot(c->obs64[0], c->obs64[2]);
+  double aa = 0.0;
+  for (int i = 0; i < 6; i++) aa += action[i] * action[i];
+  double ef = f_err / scale_f, em = motion_err / 0.02;
+  out[OUT_REW_FORCE] = -c->reward_weights[0] * fmin(ef * ef, 4.0);
+  out[OUT_REW_MOTION] = -c->reward_weights[1] * fmin(em * em, 4.0);
+  out[OUT_REW_ACTION] = -c->reward_weights[2] * aa;
+  out[OUT_REWARD] = out[OUT_REW_FORCE] + out[OUT_REW_MOTION] + out[OUT_REW_ACTION];
+  out[OUT_NORMAL] = c->wrench[fa];
+  out[OUT_DESIRED] = c->t_force[0];
+  out[OUT_FERR] = c->t_force[0] - c->wrench[fa];
+  out[OUT_CONTACT] = normal;
+  out[OUT_IN_CONTACT] = normal < -0.1;
+  for (int i = 0; i < 3; i++) out[OUT_REL_ERR + i] = c->obs64[i];
+  out[OUT_TIME] = c->step_count[0] * c->dt[0];
+  out[OUT_DIVERGED] = 0.0;
+}
+
+/* After reset: target at t = 0, wrench and observation at the (fresh) start state. */
+void dag_reset(dag_ctx* c) {
+  c->integral[0] = 0.0;
+  for (int i = 0; i < 6; i++) c->null_integral[i] = 0.0;
+  c->step_count[0] = 0;
+  c->fresh[0] = 1;
+  dag_target(c, 0.0);
+  dag_measure_wrench(c, 1);
+  dag_relative_state(c);
+  observe(c);
+}
+
+/* One environment step (DualArmEnv.step after its argument checks). */
+int dag_step(dag_ctx* c) {
+  const mjModel* m = c->m[0];
+  mjData* d = c->d[0];
+  double action[6];
+  for (int i = 0; i < 6; i++) {
+    if (!isfinite(c->action[i])) return DAG_BAD_ACTION;
+    action[i] = fmin(fmax(c->action[i], -1.0), 1.0); /* the Box convention: clip */
+  }
+  /* one reading per step (two after a diverged step without reset) */
+  int readings = c->fresh[0] ? 1 : 2;
+  if (c->noise_len[0] > 0 && c->noise_i[0] + readings > c->noise_len[0]) return DAG_NEED_NOISE;
+  static const int motion_axes[5] = {0, 2, 3, 4, 5};
+  for (int i = 0; i < 5; i++) c->scale_motion[motion_axes[i]] = exp2(c->residual_scale[0] * action[i]);
+  c->scale_motion[1] = 1.0;
+  c->scale_force[0] = exp2(c->residual_scale[0] * action[5]);
+
+  dag_target(c, c->step_count[0] * c->dt[0]);
+  int diverged = 0;
+  for (int k = 0; k < c->n_substeps[0]; k++) {
+    if (k > 0 || !c->fresh[0]) mj_step1(m, d);
+    if (k == 0) {
+      if (!c->fresh[0]) dag_measure_wrench(c, 1);
+      dag_relative_state(c);
+      dag_torque(c);
+      double s = 0.0;
+      for (int i = 0; i < c->n[0]; i++) s += c->tau[i];
+      if (!isfinite(s)) {
+        diverged = 1;
+        break;
+      }
+    }
+    robot_side(c);
+    mj_step2(m, d);
+  }
+  c->step_count[0]++;
+  c->fresh[0] = 0;
+  if (!diverged) {
+    /* a NaN fails the comparison too */
+    for (int i = 0; i < m->nv; i++)
+      if (!(fabs(d->qvel[i]) < c->max_joint_speed[0])) diverged = 1;
+    double qsum = 0.0;
+    for (int i = 0; i < m->nq; i++) qsum += d->qpos[i];
+    if (!isfinite(qsum)) diverged = 1;
+  }
+  if (diverged) {
+    memset(c->out, 0, sizeof(c->out));
+    c->out[OUT_DESIRED] = c->t_force[0];
+    c->out[OUT_TIME] = c->step_count[0] * c->dt[0];
+    c->out[OUT_DIVERGED] = 1.0;
+    return DAG_DIVERGED;
+  }
+  /* the last physics step's contact force, while efc_force is current (mj_step1 rebuilds the
+     contacts), at the F/T sensor's instant */
+  double normal = contact_normal(c);
+  /* position and velocity stages of the new state: observed now, reused by the next step */
+  mj_step1(m, d);
+  c->fresh[0] = 1;
+  dag_measure_wrench(c, 1);
+  dag_target(c, c->step_count[0] * c->dt[0]);
+  dag_relative_state(c);
+  observe(c);
+  score(c, action, normal);
+  return DAG_OK;
+}
+
+/* Nothing: the cost of one call from Python, for the benchmark's breakdown. */
+void dag_noop(dag_ctx* c) { (void)c; }

@@ -1,0 +1,164 @@
+"""The compiled step (``dualarm_gym/native``) against the numpy reference it mirrors."""
+
+import mujoco
+import numpy as np
+import pytest
+from helpers import random_config
+
+from dualarm_gym import control as C
+from dualarm_gym import native
+from dualarm_gym import tasks as T
+from dualarm_gym.envs import DualArmEnv
+from dualarm_gym.errors import DualArmError
+
+TASKS = ("table", "cabinet", "mobile_table")
+
+
+def test_builds_and_loads_here():
+    ok, where = native.available()
+    assert ok, where
+    lib = native.load()
+    # the ctypes mirror is built from the library's own field table; spot-check its size
+    assert native.ctypes.sizeof(lib.Context) == lib.dag_sizeof()
+
+
+def _env_at_random_state(task, jacobian, gains, seed):
+    env = DualArmEnv(task=task, jacobian=jacobian, gains=gains, force_noise=0.0, backend="native")
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    m, d = env.model, env.data
+    rand = random_config(m, rng, mobile_bases=task == "mobile_table")
+    d.qpos[:] = rand.qpos
+    d.qvel[:] = rng.normal(0.0, 0.3, m.nv)
+    mujoco.mj_forward(m, d)
+    return env, rng
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("jacobian", ["JR", "JR_prime"])
+@pytest.mark.parametrize("gains", ["paper", "tuned"])
+def test_controller_update_equals_the_numpy_reference(task, jacobian, gains):
+    """Relative state, tool wrench, eq. 14's torque and the force integrator, on random states
+    with random gain factors, agree with control.py to rounding."""
+    for seed in range(3):
+        env, rng = _env_at_random_state(task, jacobian, gains, seed)
+        m, d, ws, nat = env.model, env.data, env.ws, env.native
+        scale_motion = np.exp2(rng.uniform(-2, 2, 6))
+        scale_force = float(np.exp2(rng.uniform(-2, 2)))
+        t = float(rng.uniform(0.0, 5.0))
+        ws.reset()
+        for _ in range(2):  # twice: the integrators carry over
+            tau_native = nat.update(t, scale_motion, scale_force)
+            target = T.target_at(env.spec_task, env._state, t)
+            wrench = C.tool_wrench(m, d, ws)
+            tau = C.dual_arm_torque(
+                m, d, ws, env.gains, env.mode, target, wrench, env.dt, scale_motion, scale_force
+            )
+            full, p_rel, r_rel = nat.relative
+            np.testing.assert_allclose(nat.wrench, wrench, rtol=1e-12, atol=1e-10)
+            np.testing.assert_allclose(full, ws.jac_full, rtol=1e-12, atol=1e-12)
+            _, p_ref, r_ref, _ = C.relative_state(m, d, ws, env.mode)
+            np.testing.assert_allclose(p_rel, p_ref, atol=1e-14)
+            np.testing.assert_allclose(r_rel, r_ref, atol=1e-14)
+            np.testing.assert_allclose(tau_native, tau, rtol=1e-9, atol=1e-9 * np.abs(tau).max())
+            assert nat.integral == pytest.approx(ws.integral, rel=1e-12, abs=1e-12)
+        env.close()
+
+
+def _rollout(backend, task, jacobian, gains, steps, seed=3, **kwargs):
+    env = DualArmEnv(task=task, jacobian=jacobian, gains=gains, backend=backend, **kwargs)
+    assert env.backend == backend
+    obs0, info0 = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [(obs0, 0.0, False, False, info0)]
+    for k in range(steps):
+        action = rng.uniform(-1.3, 1.3, 6).astype(np.float32) if k % 2 else np.zeros(6, np.float32)
+        out.append(env.step(action))
+    env.close()
+    return out
+
+
+def _assert_same_rollout(a, b):
+    for k, ((oa, ra, ta, tra, ia), (ob, rb, tb, trb, ib)) in enumerate(zip(a, b, strict=True)):
+        np.testing.assert_allclose(oa, ob, rtol=1e-5, atol=1e-6, err_msg=f"obs at step {k}")
+        assert ra == pytest.approx(rb, rel=1e-7, abs=1e-9), k
+        assert (ta, tra) == (tb, trb), k
+        assert ia.keys() == ib.keys(), k
+        for key, va in ia.items():
+            vb = ib[key]
+            if isinstance(va, (bool, np.bool_)):
+                assert va == vb, (k, key)
+            else:
+                np.testing.assert_allclose(va, vb, rtol=1e-7, atol=1e-8, err_msg=f"{key} at step {k}")
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("jacobian", ["JR", "JR_prime"])
+def test_episode_equals_the_numpy_reference(task, jacobian):
+    """Observations, rewards, flags and every info value over 250 steps of random residual actions
+    (some outside the Box) agree between the two backends."""
+    _assert_same_rollout(
+        _rollout("numpy", task, jacobian, "tuned", 250), _rollout("native", task, jacobian, "tuned", 250)
+    )
+
+
+@pytest.mark.slow
+def test_noise_blocks_and_truncation_match_the_numpy_reference():
+    """Past the first 1024 noise readings (a refill mid-episode) and up to truncation."""
+    kwargs = {"episode_seconds": 9.0, "force_noise": 0.5}
+    a = _rollout("numpy", "table", "JR", "paper", 1125, **kwargs)
+    b = _rollout("native", "table", "JR", "paper", 1125, **kwargs)
+    assert a[-1][3] and b[-1][3]  # truncated at 9 s
+    _assert_same_rollout(a, b)
+
+
+def test_native_runs_are_deterministic():
+    a = _rollout("native", "cabinet", "JR_prime", "tuned", 150)
+    b = _rollout("native", "cabinet", "JR_prime", "tuned", 150)
+    for (oa, ra, *_, ia), (ob, rb, *_, ib) in zip(a[1:], b[1:], strict=True):
+        np.testing.assert_array_equal(oa, ob)
+        assert ra == rb and ia["contact_normal_force"] == ib["contact_normal_force"]
+
+
+def test_native_rejects_nan_actions_without_stepping():
+    env = DualArmEnv(task="table", backend="native")
+    env.reset(seed=0)
+    t = env.data.time
+    with pytest.raises(DualArmError, match="finite"):
+        env.step(np.array([0, 0, np.nan, 0, 0, 0], np.float32))
+    assert env.data.time == t
+    env.close()
+    with pytest.raises(DualArmError, match="closed"):
+        env.step(np.zeros(6, np.float32))
+
+
+def test_build_is_cached_and_keyed(tmp_path, monkeypatch):
+    monkeypatch.setenv("DUALARM_GYM_CACHE_DIR", str(tmp_path))
+    path = native.build()
+    assert path.parent == tmp_path and path.is_file()
+    mtime = path.stat().st_mtime_ns
+    assert native.build() == path and path.stat().st_mtime_ns == mtime  # cached, not rebuilt
+    assert not list(tmp_path.glob("*.tmp"))  # the atomic build left no temporary file
+    monkeypatch.setenv("CC", "gcc")  # another compiler command: another library
+    assert native.library_path() != path
+
+
+def test_without_a_compiler_auto_falls_back_and_native_says_why(tmp_path, monkeypatch):
+    import dualarm_gym.envs.dual_arm_env as env_mod
+
+    monkeypatch.setenv("DUALARM_GYM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", "no-such-compiler")
+    monkeypatch.setattr(env_mod, "_FALLBACK_WARNED", False)
+    native.load.cache_clear()
+    try:
+        with pytest.raises(native.NativeUnavailable, match="no-such-compiler"):
+            DualArmEnv(task="table", backend="native")
+        with pytest.warns(RuntimeWarning, match="numpy reference"):
+            env = DualArmEnv(task="table", backend="auto")
+        assert env.backend == "numpy" and env.native is None
+        env.reset(seed=0)
+        env.step(np.zeros(6, np.float32))
+    finally:
+        native.load.cache_clear()
+    with pytest.raises(DualArmError, match="backend"):
+        DualArmEnv(task="table", backend="cuda")
