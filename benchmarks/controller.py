@@ -1,11 +1,17 @@
 """The controller update, ``tool_wrench`` + ``dual_arm_torque``, and a breakdown of its cost.
 
-The total calls :mod:`dualarm_gym.control`'s functions by name on a state in contact. The breakdown
-times equivalent sub-steps written here with the same MuJoCo calls and numpy operations (the
-controller does not expose them one by one), so it shows where a straightforward implementation
-spends its time; the difference between the total and the items' sum is the rest (Python glue,
-allocations, and whatever the real implementation does differently). An item whose inputs the
-installed version no longer provides is reported as ``None`` ("n/a") instead of failing.
+:func:`measure_native` times the update the environment runs by default, the compiled step's
+(``env.unwrapped.native``), stage by stage through its C entry points; a call from Python to an
+empty C function is timed too, as the interface's own cost. :func:`measure` times the numpy
+reference path of :mod:`dualarm_gym.control`, where the env falls back without a C compiler.
+
+For the numpy path, the total calls :mod:`dualarm_gym.control`'s functions by name on a state
+in contact. The breakdown times equivalent sub-steps written here with the same MuJoCo calls and
+numpy operations (the controller does not expose them one by one), so it shows where a
+straightforward implementation spends its time; the difference between the total and the items'
+sum is the rest (Python glue, allocations, and whatever the real implementation does
+differently). An item whose inputs the installed version no longer provides is reported as
+``None`` ("n/a") instead of failing.
 """
 
 from __future__ import annotations
@@ -257,5 +263,32 @@ def measure(
     else:
         result["rest_us"] = None
     result["errors"] = errors
+    env.close()
+    return result
+
+
+def measure_native(
+    calls: int, repeats: int, control_hz: float = 125, settle_steps: int = 300, seed: int = 0
+) -> dict:
+    """Median cost [µs] of the compiled controller update and of its stages, on a state in contact;
+    ``total_us`` is ``None`` (with the reason in ``errors``) where the env runs the numpy path."""
+    env = make_env(control_hz)
+    u = env.unwrapped
+    result: dict = {"calls": calls, "repeats": repeats, "state": f"after {settle_steps} env steps"}
+    nat = getattr(u, "native", None)
+    if nat is None:
+        env.close()
+        return {**result, "total_us": None, "stages_us": {}, "errors": {"native": "the env runs numpy"}}
+    env.reset(seed=seed)
+    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    for _ in range(settle_steps):
+        env.step(action)
+    t = u.time
+    tau = nat.update(t)
+    if tau.shape != (14,) or not np.all(np.isfinite(tau)):
+        raise ValueError(f"the compiled update returned {tau!r}")
+    result["total_us"] = time_per_call_us(lambda: nat.update(t), calls, repeats)
+    result["stages_us"] = {name: time_per_call_us(fn, calls, repeats) for name, fn in nat.parts(t).items()}
+    result["errors"] = {}
     env.close()
     return result

@@ -122,6 +122,7 @@ def measure(control_hz: float, n_steps: int, warmup: int, repeats: int, seed: in
         "n_steps": n_steps,
         "repeats": repeats,
         "wrappers": wrappers,
+        "backend": getattr(u, "backend", "numpy"),
         "replay_max_qpos_deviation": deviation,
     }
     for name, s in samples.items():

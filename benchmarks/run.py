@@ -163,7 +163,8 @@ def run_overhead(rep: Report, sizes: Sizes) -> None:
                 f"{v['ratio']:>8.2f}x   {verdicts}"
             )
         rep.line(
-            f"   {label}: {n} steps x {reps} repeats; wrappers {'+'.join(r['wrappers']) or 'none'}; "
+            f"   {label}: {n} steps x {reps} repeats; {r['backend']} step; "
+            f"wrappers {'+'.join(r['wrappers']) or 'none'}; "
             f"replay follows the env's trajectory to {r['replay_max_qpos_deviation']:.1e} (max |qpos| gap)"
         )
     rep.results["overhead"] = out
@@ -173,18 +174,35 @@ def run_controller(rep: Report, sizes: Sizes) -> None:
     from benchmarks import controller
 
     calls, reps = sizes.controller
+    n = controller.measure_native(calls, reps)
     r = controller.measure(calls, reps)
     rep.results["controller"] = r
-    rep.line(
-        f"   controller update (tool_wrench + dual_arm_torque): {_fmt(r['total_us'], '.1f', ' us')}   "
-        + rep.check("controller_us", "controller update [us]", r["total_us"])
+    rep.results["controller_native"] = n
+    if n["total_us"] is not None:
+        rep.line(
+            f"   controller update, compiled step (the env's default): {_fmt(n['total_us'], '.2f', ' us')}   "
+            + rep.check("controller_us", "controller update [us]", n["total_us"])
+        )
+        rep.line("   its stages, each called from Python on its own:")
+        for name, value in n["stages_us"].items():
+            rep.line(f"     {name:<52}{_fmt(value, '6.2f', ' us')}")
+    else:
+        rep.line(f"   compiled step n/a: {n['errors']}")
+    verdict = (
+        ""
+        if n["total_us"] is not None
+        else "   " + rep.check("controller_us", "controller update [us]", r["total_us"])
     )
-    rep.line("   breakdown (lean equivalent sub-steps, each timed on its own):")
+    rep.line(
+        "   numpy reference path (tool_wrench + dual_arm_torque): "
+        f"{_fmt(r['total_us'], '.1f', ' us')}{verdict}"
+    )
+    rep.line("   its breakdown (lean equivalent sub-steps, each timed on its own):")
     for name, value in r["breakdown_us"].items():
         rep.line(f"     {name:<30}{_fmt(value, '8.1f', ' us')}")
     rep.line(f"     {'sum of items':<30}{_fmt(r['breakdown_sum_us'], '8.1f', ' us')}")
     rep.line(f"     {'rest (total - sum)':<30}{_fmt(r['rest_us'], '8.1f', ' us')}")
-    rep.line(f"   control.relative_state alone: {_fmt(r['relative_state_us'], '.1f', ' us')}")
+    rep.line(f"   numpy control.relative_state alone: {_fmt(r['relative_state_us'], '.1f', ' us')}")
     for name, err in r["errors"].items():
         rep.line(f"   n/a {name}: {err}")
 
