@@ -4,7 +4,9 @@ Runs the analytic controllers (zero residual) for each task × Jacobian × contr
 preset × seed, in parallel worker processes, and writes to the results folder:
 
 * ``episodes/*.npz``: one file per episode (written atomically; a rerun skips finished ones, so
-  an interrupted evaluation resumes where it stopped);
+  an interrupted evaluation resumes where it stopped). Each file records a fingerprint of the code,
+  the model files, the MuJoCo version, the backend and the episode length that made it; a rerun
+  recomputes any episode whose fingerprint differs, so results of other code are never mixed in;
 * ``summary.csv`` / ``summary.json``: per case, mean and 5-95 % range of the normal force, force
   RMSE, fraction of time out of contact, mean absolute relative position error per axis (mean
   and 95 % confidence interval over seeds);
@@ -26,6 +28,7 @@ import json
 import math
 import os
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -142,6 +145,38 @@ def mean_ci(values) -> tuple[float, float, float]:
     return stats.mean_ci(finite)
 
 
+def fingerprint(duration: float) -> str:
+    """What an episode's numbers depend on: this package's sources and model files, the MuJoCo
+    version, the step backend (numpy or compiled) and the episode length."""
+    import hashlib
+
+    import mujoco
+
+    import envs_assets
+    from dualarm_gym import native
+
+    root = Path(__file__).parent
+    h = hashlib.sha256()
+    files = sorted(
+        [*root.rglob("*.py"), *root.rglob("*.c"), *Path(envs_assets.__file__).parent.glob("*.xml")]
+    )
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    backend = "native" if native.available()[0] else "numpy"
+    h.update(f"mujoco {mujoco.__version__} backend {backend} duration {duration!r}".encode())
+    return h.hexdigest()[:16]
+
+
+def _is_done(path: Path, key: str) -> bool:
+    """An episode file that exists, reads, and was made by the same code and settings."""
+    try:
+        with np.load(path) as z:
+            return str(z["fingerprint"]) == key
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):  # missing, cut short, or older
+        return False
+
+
 def _atomic_savez(path: Path, **arrays) -> None:
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
@@ -149,10 +184,10 @@ def _atomic_savez(path: Path, **arrays) -> None:
 
 
 def _work(args) -> tuple[str, int, str]:
-    case, seed, duration, out = args
+    case, seed, duration, out, key = args
     path = Path(out) / "episodes" / f"{case.name}_s{seed}.npz"
     result = run_episode(case, seed, duration)
-    _atomic_savez(path, **result)
+    _atomic_savez(path, **result, fingerprint=np.array(key))
     return case.name, seed, str(path)
 
 
@@ -186,10 +221,11 @@ def evaluate(
     (out_dir / "episodes").mkdir(parents=True, exist_ok=True)
     cases = [Case(t, j, int(r), g) for t, g, r, j in itertools.product(tasks, gains, rates, jacobians)]
     jobs = [(c, s) for c in cases for s in seeds]
+    key = fingerprint(duration)
     todo = [
-        (c, s, duration, str(out_dir))
+        (c, s, duration, str(out_dir), key)
         for c, s in jobs
-        if not (out_dir / "episodes" / f"{c.name}_s{s}.npz").exists()
+        if not _is_done(out_dir / "episodes" / f"{c.name}_s{s}.npz", key)
     ]
     atomic_write_text(
         out_dir / "config.json",
@@ -201,6 +237,7 @@ def evaluate(
                 "gains": list(gains),
                 "seeds": list(seeds),
                 "duration": duration,
+                "fingerprint": key,
                 "command": sys.argv,
             },
             indent=2,

@@ -77,6 +77,17 @@ def test_evaluation_runs_resumes_and_parallel_equals_serial(tmp_path, capsys):
     stamp = {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
     ev.evaluate(out, workers=1, **kwargs)
     assert stamp == {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
+    # ... but an episode made by other code or settings (another fingerprint) or cut short is
+    stale = out / "episodes" / "table_paper_JR_250hz_s0.npz"
+    with np.load(stale) as z:
+        arrays = dict(z)
+    np.savez(stale, **{**arrays, "fingerprint": np.array("other code")})
+    cut = out / "episodes" / "table_paper_JR_250hz_s1.npz"
+    cut.write_bytes(cut.read_bytes()[:100])
+    again = ev.evaluate(out, workers=1, **kwargs)
+    rerun = {p.name for p in (out / "episodes").glob("*.npz") if p.stat().st_mtime_ns != stamp[p.name]}
+    assert rerun == {stale.name, cut.name}
+    assert again["cases"] == serial["cases"]
 
 
 def test_bad_arguments(tmp_path):
