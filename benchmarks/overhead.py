@@ -2,10 +2,11 @@
 
 The env is rolled out with the zero action while the integration state (``mjSTATE_INTEGRATION``:
 time, qpos, qvel, act, warm start, ctrl, applied forces, ...) is recorded before every step and
-``ctrl`` after it. The denominator then restores each recorded state into a second ``MjData`` of the
+``ctrl`` after it. The denominator restores each recorded state into a second ``MjData`` of the
 same model, sets that step's ``ctrl`` (the robot side's last torque, held) and times exactly as many
 ``mj_step`` calls as the env step advanced ``data.time`` by. Both sides therefore run the same
-states, contacts included.
+states, contacts included. Each env step's bare replay is timed right after it, so that a shared
+machine's slow and fast moments fall on numerator and denominator alike.
 """
 
 from __future__ import annotations
@@ -22,13 +23,16 @@ STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 def _rollout(env, step, reset, n_steps: int, warmup: int, seed: int):
-    """Times ``n_steps`` zero-action steps after ``warmup`` untimed ones; resets are untimed.
+    """Times ``n_steps`` zero-action steps after ``warmup`` untimed ones, each followed by the
+    timed bare replay of its physics on a second ``MjData``; resets are untimed.
 
     Returns:
-        ``(step_s (n,), states (n, k), ctrls (n, nu), n_physics (n,) int)``.
+        ``(step_s (n,), bare_s (n,), states (n, k), n_physics (n,) int)``.
     """
     u = env.unwrapped
     m, d = u.model, u.data
+    bare = mujoco.MjData(m)
+    mj_step = mujoco.mj_step
     action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
     reset(seed=seed)
     for _ in range(warmup):
@@ -36,8 +40,8 @@ def _rollout(env, step, reset, n_steps: int, warmup: int, seed: int):
         if terminated or truncated:
             reset()
     states = np.empty((n_steps, mujoco.mj_stateSize(m, STATE_SPEC)))
-    ctrls = np.empty((n_steps, m.nu))
     step_s = np.empty(n_steps)
+    bare_s = np.empty(n_steps)
     n_physics = np.empty(n_steps, dtype=int)
     h = m.opt.timestep
     for i in range(n_steps):
@@ -46,27 +50,16 @@ def _rollout(env, step, reset, n_steps: int, warmup: int, seed: int):
         t0 = time.perf_counter()
         _, _, terminated, truncated, _ = step(action)
         step_s[i] = time.perf_counter() - t0
-        ctrls[i] = d.ctrl
-        n_physics[i] = round((d.time - t_sim) / h)
-        if terminated or truncated:
-            reset()
-    return step_s, states, ctrls, n_physics
-
-
-def _bare_replay(model, states, ctrls, n_physics) -> np.ndarray:
-    """Wall time [s] of the bare ``mj_step`` calls of each recorded env step."""
-    data = mujoco.MjData(model)
-    out = np.empty(len(states))
-    step = mujoco.mj_step
-    for i in range(len(states)):
-        mujoco.mj_setState(model, data, states[i], STATE_SPEC)
-        data.ctrl[:] = ctrls[i]
-        k = int(n_physics[i])
+        k = n_physics[i] = round((d.time - t_sim) / h)
+        mujoco.mj_setState(m, bare, states[i], STATE_SPEC)
+        bare.ctrl[:] = d.ctrl
         t0 = time.perf_counter()
         for _ in range(k):
-            step(model, data)
-        out[i] = time.perf_counter() - t0
-    return out
+            mj_step(m, bare)
+        bare_s[i] = time.perf_counter() - t0
+        if terminated or truncated:
+            reset()
+    return step_s, bare_s, states, n_physics
 
 
 def replay_deviation(model, states, n_physics) -> float:
@@ -105,8 +98,7 @@ def measure(control_hz: float, n_steps: int, warmup: int, repeats: int, seed: in
         e = e.env
     for _ in range(repeats):
         for name, (step, reset) in variants.items():
-            step_s, states, ctrls, n_physics = _rollout(env, step, reset, n_steps, warmup, seed)
-            bare_s = _bare_replay(u.model, states, ctrls, n_physics)
+            step_s, bare_s, states, n_physics = _rollout(env, step, reset, n_steps, warmup, seed)
             if deviation is None:
                 deviation = replay_deviation(u.model, states, n_physics)
             physics_per_step = float(np.mean(n_physics))

@@ -56,7 +56,7 @@ SIZES = {
         (1000, 100, 5),
         (3000, 500, 5),
         (2000, 7),
-        (2000, 100, 3),
+        (500, 100, 9),
         (8192, 2048, 256),
         (100_000, 10_000),
         (2000, 200, 3),
@@ -212,19 +212,28 @@ def run_vector(rep: Report, sizes: Sizes) -> None:
 
     steps, warm, reps = sizes.vector
     out: dict = {}
-    rep.line(f"   125 Hz, zero action, env steps/s summed over workers ({steps} vector steps x {reps})")
+    rep.line(
+        f"   125 Hz, zero action, env steps/s summed over workers ({steps} vector steps x {reps}, "
+        "1 and 2 workers alternating; ratio = median of the paired ratios)"
+    )
     for key, label, fn in (
         ("gym_async", "gymnasium AsyncVectorEnv", vector.gym_async),
         ("sb3_subproc", "SB3 SubprocVecEnv", vector.sb3_subproc),
     ):
-        one = fn(1, steps, warm, reps)
-        two = fn(2, steps, warm, reps)
-        ratio = two["steps_per_s"] / one["steps_per_s"]
-        out[key] = {"1": one, "2": two, "ratio_2_over_1": ratio}
+        r = fn(steps, warm, reps)
+        one, two, ratio = r["1"], r["2"], r["ratio_2_over_1"]
+        out[key] = r
         rep.line(
             f"   {label:<26} 1 worker {one['steps_per_s']:7.0f}/s  2 workers {two['steps_per_s']:7.0f}/s  "
             f"ratio {ratio:.2f}x   " + rep.check("vector_2_over_1", f"{label} 2 vs 1 workers", ratio)
         )
+    noop = vector.sb3_subproc_noop(steps, warm, reps)
+    out["sb3_subproc_noop"] = noop
+    rep.line(
+        f"   {'SubprocVecEnv, no-op env':<26} 1 worker {noop['1']['steps_per_s']:7.0f}/s  2 workers "
+        f"{noop['2']['steps_per_s']:7.0f}/s  (the machinery's ceiling: "
+        f"{1e6 / noop['1']['steps_per_s']:.0f} us per round trip with 1 worker)"
+    )
     total, rollout, batch = sizes.ppo
     p1 = vector.ppo(1, total, rollout, batch)
     p2 = vector.ppo(2, total, rollout, batch)
