@@ -42,16 +42,22 @@ def _rot_error(r_des: np.ndarray, r: np.ndarray) -> np.ndarray:
     return 0.5 * np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]])
 
 
-def _setup(control_hz: float, settle_steps: int, seed: int):
-    """An env settled in contact, and the controller's inputs built from public names."""
-    from dualarm_gym import control
-
+def _settled_env(control_hz: float, settle_steps: int, seed: int):
+    """The benchmarked env after ``settle_steps`` zero-action steps (in contact)."""
     env = make_env(control_hz)
-    u = env.unwrapped
     env.reset(seed=seed)
     action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
     for _ in range(settle_steps):
         env.step(action)
+    return env
+
+
+def _setup(control_hz: float, settle_steps: int, seed: int):
+    """An env settled in contact, and the controller's inputs built from public names."""
+    from dualarm_gym import control
+
+    env = _settled_env(control_hz, settle_steps, seed)
+    u = env.unwrapped
     m = u.model
     d = mujoco.MjData(m)
     mujoco.mj_copyData(d, m, u.data)  # the env's state after its step: kinematics and qM factor current
@@ -272,17 +278,13 @@ def measure_native(
 ) -> dict:
     """Median cost [µs] of the compiled controller update and of its stages, on a state in contact;
     ``total_us`` is ``None`` (with the reason in ``errors``) where the env runs the numpy path."""
-    env = make_env(control_hz)
+    env = _settled_env(control_hz, settle_steps, seed)
     u = env.unwrapped
     result: dict = {"calls": calls, "repeats": repeats, "state": f"after {settle_steps} env steps"}
     nat = getattr(u, "native", None)
     if nat is None:
         env.close()
         return {**result, "total_us": None, "stages_us": {}, "errors": {"native": "the env runs numpy"}}
-    env.reset(seed=seed)
-    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-    for _ in range(settle_steps):
-        env.step(action)
     t = u.time
     tau = nat.update(t)
     if tau.shape != (14,) or not np.all(np.isfinite(tau)):
