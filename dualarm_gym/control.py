@@ -237,7 +237,6 @@ class Workspace:
         nv = model.nv
         # rows: reference linear, reference angular, tool linear, tool angular (world frame)
         self.jac_world = np.zeros((4, 3, nv))
-        self.jac_world_ref = self.jac_world[:2].reshape(6, nv)  # a view: the reference site's
         self.jac_raw = np.zeros((2, 3, nv))
         self.jac_full = np.zeros((6, nv))
         self.minv_jt = np.zeros((6, nv))
@@ -249,6 +248,12 @@ class Workspace:
         self.vec6b = np.zeros(6)
         self.integral = 0.0
         self.null_integral = np.zeros(6)
+
+    @property
+    def jac_world_ref(self) -> np.ndarray:
+        """(6, nv) the reference site's world Jacobian: a view of :attr:`jac_world` (made on access,
+        so that a copied workspace views its own buffer)."""
+        return self.jac_world[:2].reshape(6, -1)
 
     def reset(self) -> None:
         self.integral = 0.0

@@ -162,3 +162,37 @@ def test_without_a_compiler_auto_falls_back_and_native_says_why(tmp_path, monkey
         native.load.cache_clear()
     with pytest.raises(DualArmError, match="backend"):
         DualArmEnv(task="table", backend="cuda")
+
+
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copied_env_continues_exactly_and_independently(backend, how):
+    import copy
+    import pickle
+
+    env = DualArmEnv(task="cabinet", gains="tuned", backend=backend)
+    env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        env.step(rng.uniform(-1, 1, 6).astype(np.float32))
+    twin = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
+    assert twin.backend == backend and twin.data is not env.data
+    if backend == "native":
+        assert twin.native is not env.native
+    actions = rng.uniform(-1, 1, (40, 6)).astype(np.float32)
+    a = [env.step(x) for x in actions]
+    b = [twin.step(x) for x in actions]
+    for (oa, ra, *_), (ob, rb, *_) in zip(a, b, strict=True):
+        np.testing.assert_array_equal(oa, ob)
+        assert ra == rb
+    twin.reset(seed=9)  # the twin's reset leaves the original alone
+    assert env.time == pytest.approx(100 * env.dt)
+    env.close()
+    twin.close()
+
+
+def test_settings_the_compiled_step_holds_are_read_only():
+    env = DualArmEnv(task="table")
+    for name in ("gains", "mode", "residual_scale", "reward_weights", "force_noise", "dt", "max_steps"):
+        with pytest.raises(AttributeError):
+            setattr(env, name, getattr(env, name))

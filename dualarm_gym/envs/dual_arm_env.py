@@ -64,6 +64,15 @@ BACKENDS = ("auto", "native", "numpy")
 _FALLBACK_WARNED = False
 
 
+def _make_camera() -> mujoco.MjvCamera:
+    camera = mujoco.MjvCamera()
+    camera.lookat[:] = (0.0, 0.45, 0.95)
+    camera.distance = 2.4
+    camera.azimuth = -90.0
+    camera.elevation = -25.0
+    return camera
+
+
 def _warn_numpy_fallback(reason: str) -> None:
     global _FALLBACK_WARNED
     if not _FALLBACK_WARNED:
@@ -119,8 +128,8 @@ class DualArmEnv(gym.Env):
         backend: str = "auto",
     ):
         self.spec_task: TaskSpec = get_task(task)
-        self.mode = JacobianMode.parse(jacobian)
-        self.gains = make_gains(gains)
+        self._mode = JacobianMode.parse(jacobian)
+        self._gains = make_gains(gains)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise choice_error("render_mode", render_mode, self.metadata["render_modes"])
         if not (isinstance(episode_seconds, (int, float)) and episode_seconds > 0):
@@ -133,17 +142,17 @@ class DualArmEnv(gym.Env):
         if force_noise < 0:
             raise DualArmError(f"force_noise must be >= 0, got {force_noise!r}")
         self.render_mode = render_mode
-        self.residual_scale = float(residual_scale)
+        self._residual_scale = float(residual_scale)
         self.friction_range = (float(lo), float(hi))
-        self.force_noise = float(force_noise)
-        self.reward_weights = tuple(float(w) for w in reward_weights)
+        self._force_noise = float(force_noise)
+        self._reward_weights = tuple(float(w) for w in reward_weights)
 
         self.model = load_model(self.spec_task.scene)
         self.data = mujoco.MjData(self.model)
-        self.n_substeps = substeps_per_control(self.model, control_hz)
-        self.control_hz = float(control_hz)
-        self.dt = self.n_substeps * self.model.opt.timestep
-        self.max_steps = int(round(episode_seconds / self.dt))
+        self._n_substeps = substeps_per_control(self.model, control_hz)
+        self._control_hz = float(control_hz)
+        self._dt = self.n_substeps * self.model.opt.timestep
+        self._max_steps = int(round(episode_seconds / self.dt))
         self.ws = Workspace(self.model, self.spec_task.reference)
         self._friction_geoms = [self.model.geom(f"{self.spec_task.tool}_tip").id] + [
             self.model.geom(name).id for name in self.spec_task.surfaces
@@ -175,11 +184,7 @@ class DualArmEnv(gym.Env):
         self._wrench = np.zeros(6)
         self._renderer = None
         self._viewer = None
-        self._camera = mujoco.MjvCamera()
-        self._camera.lookat[:] = (0.0, 0.45, 0.95)
-        self._camera.distance = 2.4
-        self._camera.azimuth = -90.0
-        self._camera.elevation = -25.0
+        self._camera = _make_camera()
         self._width, self._height = int(width), int(height)
         self._noise_block = np.zeros((NOISE_BLOCK, 6))
         self._native = self._make_native(backend)
@@ -212,6 +217,35 @@ class DualArmEnv(gym.Env):
                 raise
             _warn_numpy_fallback(str(exc))
             return None
+
+    # -- settings, fixed at construction (the compiled step holds a copy of them) ---------------
+    gains = property(lambda self: self._gains, doc="The :class:`~dualarm_gym.control.Gains`.")
+    mode = property(lambda self: self._mode, doc="The :class:`~dualarm_gym.control.JacobianMode`.")
+    residual_scale = property(lambda self: self._residual_scale, doc="k in the ``2 ** (k a)`` factors.")
+    reward_weights = property(lambda self: self._reward_weights, doc="Force, motion, action weights.")
+    force_noise = property(lambda self: self._force_noise, doc="F/T force noise std [N].")
+    n_substeps = property(lambda self: self._n_substeps, doc="Physics steps per env step.")
+    dt = property(lambda self: self._dt, doc="Control period [s].")
+    max_steps = property(lambda self: self._max_steps, doc="Env steps per episode.")
+    control_hz = property(lambda self: self._control_hz, doc="Control rate [Hz].")
+
+    # -- copies and pickles ----------------------------------------------------------------
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        # The compiled step points into this env's model and data; a copy gets its own, made
+        # from its copied model and data, carrying the episode's state over.
+        state["_native"] = None
+        state["_native_snapshot"] = None if self._native is None else self._native.snapshot()
+        state["_renderer"] = state["_viewer"] = state["_camera"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        snapshot = state.pop("_native_snapshot", None)
+        self.__dict__.update(state)
+        self._camera = _make_camera()
+        if snapshot is not None:
+            self._native = self._make_native("native")
+            self._native.restore(snapshot)
 
     # -- the env's relative-task interface -------------------------------------------------
     def relative_jacobian(self) -> np.ndarray:

@@ -172,14 +172,16 @@ def load() -> ctypes.CDLL:
 
 def _context_type(lib: ctypes.CDLL, path: Path) -> type:
     """The ctypes mirror of ``dag_ctx``, built from the library's own field table."""
-    fields, offsets = [], []
+    fields, offsets, kinds = [], [], []
     name, kind, count = ctypes.c_char_p(), ctypes.c_char_p(), ctypes.c_int()
     for i in range(lib.dag_nfields()):
         offsets.append(lib.dag_field(i, ctypes.byref(name), ctypes.byref(kind), ctypes.byref(count)))
-        fields.append((name.value.decode(), _CTYPES[kind.value.decode()] * count.value))
+        kinds.append(kind.value.decode())
+        fields.append((name.value.decode(), _CTYPES[kinds[-1]] * count.value))
 
     class Context(ctypes.Structure):
         _fields_ = fields
+        _kinds_ = tuple(zip([f for f, _ in fields], kinds, strict=True))
 
     for (field, _), offset in zip(fields, offsets, strict=True):
         if getattr(Context, field).offset != offset:
@@ -297,6 +299,17 @@ class NativeStep:
         self._set(c.r_rel0, state.r_rel0)
         self._set(c.p_null0, state.p_null0)
         self._set(c.r_null0, state.r_null0)
+
+    def snapshot(self) -> dict[str, list]:
+        """Every value of the context but its pointers: settings, episode state, buffers."""
+        c = self.ctx
+        return {name: list(getattr(c, name)) for name, kind in self._lib.Context._kinds_ if kind != "P"}
+
+    def restore(self, snapshot: dict[str, list]) -> None:
+        """Put back what :meth:`snapshot` took (from an env of the same settings)."""
+        c = self.ctx
+        for name, values in snapshot.items():
+            getattr(c, name)[:] = values
 
     @property
     def noise_index(self) -> int:
