@@ -223,6 +223,8 @@ class NativeStep:
                  reward_weights, obs_low, obs_high, max_steps, max_joint_speed, noise):  # fmt: skip
         self.ptr = 0  # nothing to free until dag_init has run
         lib = load()
+        if not hasattr(model, "_address") or not hasattr(data, "_address"):
+            raise NativeUnavailable(f"mujoco {mujoco.__version__} does not expose its structs' addresses")
         if ws.n > MAX_COLUMNS:
             raise DualArmError(f"the compiled step handles at most {MAX_COLUMNS} columns, got {ws.n}")
         if len(task.surfaces) > MAX_SURFACES:
