@@ -196,3 +196,29 @@ def test_settings_the_compiled_step_holds_are_read_only():
     for name in ("gains", "mode", "residual_scale", "reward_weights", "force_noise", "dt", "max_steps"):
         with pytest.raises(AttributeError):
             setattr(env, name, getattr(env, name))
+
+
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+def test_info_contact_force_is_mujocos_force_of_the_last_physics_step(backend):
+    """``contact_normal_force`` is what mj_forward computes at the state the last physics step
+    started from (with the torque it applied), not a stale constraint force."""
+    env = DualArmEnv(task="cabinet", gains="tuned", control_hz=1000, force_noise=0.0, backend=backend)
+    env.reset(seed=1)
+    m, d = env.model, env.data
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    before = np.empty(mujoco.mj_stateSize(m, spec))
+    check = mujoco.MjData(m)
+    compared = 0
+    for k in range(1500):
+        mujoco.mj_getState(m, d, before, spec)
+        *_, info = env.step(np.zeros(6, np.float32))
+        if k % 100 == 99:
+            mujoco.mj_setState(m, check, before, spec)
+            check.ctrl[:] = d.ctrl  # the torque the robot side applied in that step
+            mujoco.mj_forward(m, check)
+            truth = check.site_xmat[env.ws.ref.ee_site].reshape(3, 3)[:, 1] @ T.surface_contact_force(
+                m, check, env._state
+            )
+            assert info["contact_normal_force"] == pytest.approx(truth, rel=1e-6, abs=1e-6)
+            compared += truth < -1.0
+    assert compared >= 10  # in contact for most of them
