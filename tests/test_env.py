@@ -119,6 +119,8 @@ def test_bad_input_is_a_clear_error():
         gym.make("DualArmTable-v0", control_hz=300)
     with pytest.raises(DualArmError, match="render_mode"):
         DualArmEnv(render_mode="window")
+    with pytest.raises(DualArmError, match="shorter than one control period"):
+        DualArmEnv(episode_seconds=0.001)
     env = DualArmEnv()
     with pytest.raises(DualArmError, match="before reset"):
         env.step(np.zeros(6, np.float32))

@@ -153,6 +153,10 @@ class DualArmEnv(gym.Env):
         self._control_hz = float(control_hz)
         self._dt = self.n_substeps * self.model.opt.timestep
         self._max_steps = int(round(episode_seconds / self.dt))
+        if self._max_steps < 1:
+            raise DualArmError(
+                f"episode_seconds={episode_seconds!r} is shorter than one control period ({self.dt} s)"
+            )
         self.ws = Workspace(self.model, self.spec_task.reference)
         self._friction_geoms = [self.model.geom(f"{self.spec_task.tool}_tip").id] + [
             self.model.geom(name).id for name in self.spec_task.surfaces
