@@ -192,7 +192,6 @@ class DualArmEnv(gym.Env):
         self._width, self._height = int(width), int(height)
         self._noise_block = np.zeros((NOISE_BLOCK, 6))
         self._native = self._make_native(backend)
-        self.backend = "numpy" if self._native is None else "native"
 
     def _make_native(self, backend: str) -> native.NativeStep | None:
         if backend not in BACKENDS:
@@ -232,6 +231,10 @@ class DualArmEnv(gym.Env):
     dt = property(lambda self: self._dt, doc="Control period [s].")
     max_steps = property(lambda self: self._max_steps, doc="Env steps per episode.")
     control_hz = property(lambda self: self._control_hz, doc="Control rate [Hz].")
+    backend = property(
+        lambda self: "numpy" if self._native is None else "native",
+        doc='The step this env runs: ``"native"`` (compiled) or ``"numpy"`` (the reference).',
+    )
 
     # -- copies and pickles ----------------------------------------------------------------
     def __getstate__(self) -> dict[str, Any]:
