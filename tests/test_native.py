@@ -1,5 +1,7 @@
 """The compiled step (``dualarm_gym/native``) against the numpy reference it mirrors."""
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -222,3 +224,14 @@ def test_info_contact_force_is_mujocos_force_of_the_last_physics_step(backend):
             assert info["contact_normal_force"] == pytest.approx(truth, rel=1e-6, abs=1e-6)
             compared += truth < -1.0
     assert compared >= 10  # in contact for most of them
+
+
+def test_an_unwritable_home_cache_falls_back_to_the_temporary_directory(tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.delenv("DUALARM_GYM_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert native.cache_dir() == tmp_path / "dualarm_gym"
+    # a cache folder that cannot be written (as for a read-only home; root would write anyway)
+    monkeypatch.setattr(native.os, "access", lambda path, mode: Path(path) != tmp_path / "dualarm_gym")
+    assert native.cache_dir().parent == Path(tempfile.gettempdir())

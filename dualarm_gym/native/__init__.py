@@ -51,11 +51,19 @@ class NativeUnavailable(DualArmError):
 
 
 def cache_dir() -> Path:
-    """Where built libraries are kept: ``$DUALARM_GYM_CACHE_DIR``, else ``~/.cache/dualarm_gym``."""
+    """Where built libraries are kept: ``$DUALARM_GYM_CACHE_DIR``, else ``~/.cache/dualarm_gym``
+    (``$XDG_CACHE_HOME`` honoured), else, where that cannot be written, the temporary directory."""
     if os.environ.get("DUALARM_GYM_CACHE_DIR"):
         return Path(os.environ["DUALARM_GYM_CACHE_DIR"])
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "dualarm_gym"
+    path = Path(base) / "dualarm_gym"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        if os.access(path, os.W_OK):
+            return path
+    except OSError:
+        pass
+    return Path(tempfile.gettempdir()) / f"dualarm_gym-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
 
 
 def _mujoco_library() -> Path:
