@@ -353,7 +353,7 @@ class DualArmEnv(gym.Env):
                 float(np.abs(d.qvel).max()) < MAX_JOINT_SPEED and math.isfinite(float(d.qpos.sum()))
             )
         if diverged:
-            info = self._info(np.zeros(3), 0.0, {}, diverged=True)
+            info = self._info(0.0, float(self._target.force), np.zeros(3), 0.0, {}, diverged=True)
             return self._last_obs.copy(), -10.0, False, True, info
 
         # MuJoCo's contact force of the last physics step, read while its constraint forces are
@@ -371,7 +371,8 @@ class DualArmEnv(gym.Env):
         self._last_obs = obs
         rel_err = self._obs_buf[0:3].copy()
         reward, terms = self._get_rew(rel_err, action)
-        info = self._info(rel_err, contact_normal, terms, diverged=False)
+        normal = float(self._wrench[ws.force_axis])
+        info = self._info(normal, float(self._target.force), rel_err, contact_normal, terms, diverged=False)
         truncated = self._step_count >= self.max_steps
         if self.render_mode == "human":
             self.render()
@@ -388,34 +389,19 @@ class DualArmEnv(gym.Env):
         if status == native.BAD_ACTION:
             raise DualArmError(f"action must be finite, got {action}")
         self._step_count += 1
-        self._fresh = False
         o = nat.out.tolist()
         if status == native.DIVERGED:
-            info = {
-                "normal_force": 0.0,
-                "desired_force": o[native.OUT_DESIRED],
-                "force_error": 0.0,
-                "contact_normal_force": 0.0,
-                "in_contact": False,
-                "rel_pos_error": np.zeros(3),
-                "time": self.time,
-                "diverged": True,
-            }
+            info = self._info(0.0, o[native.OUT_DESIRED], np.zeros(3), 0.0, {}, diverged=True)
             return nat.obs.copy(), -10.0, False, True, info
-        self._fresh = True
-        info = {
-            "normal_force": o[native.OUT_NORMAL],
-            "desired_force": o[native.OUT_DESIRED],
-            "force_error": o[native.OUT_FERR],
-            "contact_normal_force": o[native.OUT_CONTACT],
-            "in_contact": o[native.OUT_IN_CONTACT] > 0.0,
-            "rel_pos_error": np.array(o[native.OUT_REL_ERR : native.OUT_REL_ERR + 3]),
-            "time": self.time,
-            "diverged": False,
+        terms = {
             "reward_force": o[native.OUT_REW_FORCE],
             "reward_motion": o[native.OUT_REW_MOTION],
             "reward_action": o[native.OUT_REW_ACTION],
         }
+        rel_err = o[native.OUT_REL_ERR : native.OUT_REL_ERR + 3]
+        info = self._info(
+            o[native.OUT_NORMAL], o[native.OUT_DESIRED], rel_err, o[native.OUT_CONTACT], terms, diverged=False
+        )
         truncated = self._step_count >= self.max_steps
         if self.render_mode == "human":
             self.render()
@@ -472,16 +458,15 @@ class DualArmEnv(gym.Env):
         }
         return float(sum(terms.values())), terms
 
-    def _info(self, rel_err, contact_normal, terms, diverged: bool) -> dict[str, Any]:
-        fa = self.ws.force_axis
-        normal = float(self._wrench[fa]) if not diverged else 0.0
+    def _info(self, normal, desired, rel_err, contact_normal, terms, diverged: bool) -> dict[str, Any]:
+        """The step's ``info``; a diverged step reports zeros for what it could not measure."""
         return {
             "normal_force": normal,
-            "desired_force": float(self._target.force),
-            "force_error": float(self._target.force - normal) if not diverged else 0.0,
+            "desired_force": desired,
+            "force_error": desired - normal if not diverged else 0.0,
             "contact_normal_force": contact_normal,
             "in_contact": bool(contact_normal < -0.1),
-            "rel_pos_error": np.asarray(rel_err, dtype=float).copy(),
+            "rel_pos_error": np.array(rel_err, dtype=float),
             "time": self.time,
             "diverged": diverged,
             **terms,

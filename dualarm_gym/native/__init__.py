@@ -40,8 +40,7 @@ MAX_SURFACES = 8
 OK, BAD_ACTION, DIVERGED, NEED_NOISE = 0, 1, 2, 3
 # indices of the context's ``out`` vector
 OUT_REWARD, OUT_REW_FORCE, OUT_REW_MOTION, OUT_REW_ACTION = 0, 1, 2, 3
-OUT_NORMAL, OUT_DESIRED, OUT_FERR, OUT_CONTACT, OUT_IN_CONTACT = 4, 5, 6, 7, 8
-OUT_REL_ERR, OUT_TIME, OUT_DIVERGED = 9, 12, 13
+OUT_NORMAL, OUT_DESIRED, OUT_CONTACT, OUT_REL_ERR = 4, 5, 6, 7  # OUT_REL_ERR: 3 entries
 
 _CTYPES = {"P": ctypes.c_void_p, "I": ctypes.c_int, "D": ctypes.c_double, "F": ctypes.c_float}
 

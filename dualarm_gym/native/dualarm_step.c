@@ -23,7 +23,7 @@
 #define DAG_MAXN 20 /* controlled columns: 14, or 20 with mobile bases */
 #define DAG_MAXSURF 8
 #define DAG_MAXOBS (22 + 2 * DAG_MAXN)
-#define DAG_NOUT 16
+#define DAG_NOUT 10
 
 /* return codes of dag_step */
 #define DAG_OK 0
@@ -38,12 +38,8 @@
 #define OUT_REW_ACTION 3
 #define OUT_NORMAL 4
 #define OUT_DESIRED 5
-#define OUT_FERR 6
-#define OUT_CONTACT 7
-#define OUT_IN_CONTACT 8
-#define OUT_REL_ERR 9 /* 3 entries */
-#define OUT_TIME 12
-#define OUT_DIVERGED 13
+#define OUT_CONTACT 6
+#define OUT_REL_ERR 7 /* 3 entries */
 
 /* X(kind, type, name, count): kind P pointer, I int, D double, F float */
 #define DAG_FIELDS(X)                                                                            \
@@ -480,12 +476,8 @@ static void score(dag_ctx* c, const double* action, double normal) {
   out[OUT_REWARD] = out[OUT_REW_FORCE] + out[OUT_REW_MOTION] + out[OUT_REW_ACTION];
   out[OUT_NORMAL] = c->wrench[fa];
   out[OUT_DESIRED] = c->t_force[0];
-  out[OUT_FERR] = c->t_force[0] - c->wrench[fa];
   out[OUT_CONTACT] = normal;
-  out[OUT_IN_CONTACT] = normal < -0.1;
   for (int i = 0; i < 3; i++) out[OUT_REL_ERR + i] = c->obs64[i];
-  out[OUT_TIME] = c->step_count[0] * c->dt[0];
-  out[OUT_DIVERGED] = 0.0;
 }
 
 /* After reset: target at t = 0, wrench and observation at the (fresh) start state. */
@@ -548,8 +540,6 @@ int dag_step(dag_ctx* c) {
   if (diverged) {
     memset(c->out, 0, sizeof(c->out));
     c->out[OUT_DESIRED] = c->t_force[0];
-    c->out[OUT_TIME] = c->step_count[0] * c->dt[0];
-    c->out[OUT_DIVERGED] = 1.0;
     return DAG_DIVERGED;
   }
   /* the last physics step's contact force, while efc_force is current (mj_step1 rebuilds the
