@@ -345,6 +345,7 @@ def make_config(
     hyperparams: str | Path = DEFAULT_HYPERPARAMS,
     vec_env: str = "batch",
     n_threads: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> RunConfig:
     """A checked run config: the YAML's hyperparameters and env kwargs, with the given overrides.
 
@@ -358,12 +359,15 @@ def make_config(
         hyperparams: the YAML file.
         vec_env: ``"batch"``, ``"subproc"`` or ``"dummy"`` (:attr:`RunConfig.vec_env`).
         n_threads: the batched env's native threads (``None``: the usable cores).
+        env_kwargs: further env kwargs over the YAML's (e.g. ``{"action_mode": "impedance"}``),
+            applied before the named overrides above.
     """
     env_id = check_env_id(env_id)
     timesteps = None if timesteps is None else _int_value("timesteps", timesteps, 1)
     n_envs = None if n_envs is None else _int_value("n_envs", n_envs, 1)
     seed = _int_value("seed", seed, 0)
-    ppo, env_kwargs = load_hyperparams(env_id, hyperparams)
+    ppo, yaml_kwargs = load_hyperparams(env_id, hyperparams)
+    env_kwargs = {**yaml_kwargs, **{k: _plain(v) for k, v in (env_kwargs or {}).items()}}
     overrides = dict(jacobian=jacobian, control_hz=control_hz, gains=gains, episode_seconds=episode_seconds)
     overrides = {k: _plain(v) for k, v in overrides.items()}  # config.json holds plain numbers
     env_kwargs = {**env_kwargs, **{k: v for k, v in overrides.items() if v is not None}}

@@ -13,7 +13,7 @@ import numpy as np
 
 from dualarm_gym.conditions import Conditions
 from dualarm_gym.errors import ConfigError, choice_error, parse_settings
-from dualarm_gym.layout import MAX_DELAY_CYCLES
+from dualarm_gym.layout import ACTION_MODES, MAX_DELAY_CYCLES, action_map
 
 BACKENDS = ("auto", "native", "numpy")
 RENDER_MODES = ("human", "rgb_array")
@@ -222,6 +222,9 @@ class EnvConfig:
     robot: Any = "ideal"
     conditions: Any = None
     split: str | None = None
+    action_mode: str = "gains"
+    target_scale: tuple[float, float] = (0.02, 0.05)
+    force_target_scale: float = 0.25
 
     def __post_init__(self):
         from dualarm_gym.control import NULL_SPACES, JacobianMode, make_gains
@@ -274,3 +277,29 @@ class EnvConfig:
                 "(a preset such as 'all', or a mapping of ranges)"
             )
         self.conditions.check_split(self.split)
+        set_(self, "action_mode", _name(self.action_mode))
+        if self.action_mode not in ACTION_MODES:
+            raise choice_error("action_mode", self.action_mode, ACTION_MODES)
+        try:
+            pos, rot = self.target_scale
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"target_scale must be (position [m], rotation [rad]), got {self.target_scale!r}"
+            ) from None
+        set_(
+            self,
+            "target_scale",
+            (_number("target_scale[0]", pos, 0.0, 0.5), _number("target_scale[1]", rot, 0.0, 1.0)),
+        )
+        set_(self, "force_target_scale", _number("force_target_scale", self.force_target_scale, 0.0, 2.0))
+
+    def action_map(self, task_force: float) -> np.ndarray:
+        """The (N_EFFECTS, n_action) matrix from a clipped action to its effects
+        (:func:`dualarm_gym.layout.action_map`); the force set-point shift at ``a = ±1`` is
+        ``force_target_scale × |task_force|``."""
+        return action_map(
+            self.action_mode,
+            self.residual_scale,
+            self.target_scale,
+            self.force_target_scale * abs(task_force),
+        )

@@ -361,6 +361,50 @@ def skew(p: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
 
 
+@dataclasses.dataclass(frozen=True)
+class Residual:
+    """What one action changes in one update of the law: gain factors and target shifts.
+
+    Made from the effect vector ``M a`` of :data:`dualarm_gym.layout.EFFECTS` (the env's action
+    map times the clipped action); the zero vector is the analytic law.
+
+    Attributes:
+        kp: (6,) factors on the motion stiffness per relative axis (the damping follows with
+            their square root, keeping the damping ratio).
+        kd: (6,) further factors on the motion damping.
+        kf, kf_i, kd_force: factors on the force law's gains.
+        pose_offset: (6,) shift of the relative target, S2 [m ×3, rad ×3]; the rotation part is
+            added to the orientation error.
+        force_offset: shift of the force set-point [N].
+    """
+
+    kp: np.ndarray
+    kd: np.ndarray
+    kf: float
+    kf_i: float
+    kd_force: float
+    pose_offset: np.ndarray
+    force_offset: float
+
+    @classmethod
+    def from_effects(cls, effect: np.ndarray) -> Residual:
+        from dualarm_gym.layout import EFFECT
+
+        e = {name: np.asarray(effect[sl], dtype=float) for name, sl in EFFECT.items()}
+        return cls(
+            kp=np.exp2(e["log2_kp"]),
+            kd=np.exp2(e["log2_kd"]),
+            kf=float(np.exp2(e["log2_kf"][0])),
+            kf_i=float(np.exp2(e["log2_kf_i"][0])),
+            kd_force=float(np.exp2(e["log2_kd_force"][0])),
+            pose_offset=e["pose_offset"],
+            force_offset=float(e["force_offset"][0]),
+        )
+
+
+NO_RESIDUAL = Residual(np.ones(6), np.ones(6), 1.0, 1.0, 1.0, np.zeros(6), 0.0)
+
+
 class RelativeController:
     """Eq. (14), ``τ = J_Rᵀ F_R + N [J_A 0]ᵀ F_N``, as one object: the numpy reference.
 
@@ -403,8 +447,7 @@ class RelativeController:
         data: mujoco.MjData,
         target: Target,
         wrench: np.ndarray,
-        scale_motion: np.ndarray | None = None,
-        scale_force: float = 1.0,
+        residual: Residual = NO_RESIDUAL,
         rel: RelativeState | None = None,
     ) -> np.ndarray:
         """One user-controller update at the current state.
@@ -413,9 +456,8 @@ class RelativeController:
             data: the model's data, kinematics and ``qM`` current (e.g. right after ``mj_step1``).
             target: the relative and null-space targets.
             wrench: (6,) measured tool wrench in the relative frame (:func:`tool_wrench`).
-            scale_motion: (6,) factors on the motion stiffness per relative axis (damping scales
-                with their square root, keeping the damping ratio); ``None``: all ones.
-            scale_force: factor on the force gains ``kf`` and ``kf_i``.
+            residual: what the action changes in this update (:class:`Residual`); the default
+                is none, the analytic law.
             rel: :func:`relative_state` at this very state, if the caller has it already.
 
         Returns:
@@ -431,29 +473,31 @@ class RelativeController:
         mujoco.mj_solveM(model, data, minv_jt, jac)  # rows: (M⁻¹ Jᵀ)ᵀ
         lam_inv = minv_jt @ jac.T
 
-        scale = np.ones(6) if scale_motion is None else np.asarray(scale_motion)
-        kp = g.kp_array * scale
-        kd = g.kd_array * np.sqrt(scale)
+        res = residual
+        kp = g.kp_array * res.kp
+        kd = g.kd_array * np.sqrt(res.kp) * res.kd
         err = np.concatenate([target.p_rel - rel.p_rel, rotation_error(target.r_rel, rel.r_rel)])
+        err = err + res.pose_offset  # the shifted target
         derr = np.concatenate([target.v_rel, np.zeros(3)]) - twist
 
         fa = cols.force_axis
-        f_err = target.force - wrench[fa]
-        kf, kf_i = g.kf * scale_force, g.kf_i * scale_force
+        force = target.force + res.force_offset  # the shifted set-point
+        f_err = force - wrench[fa]
+        kf, kf_i, kd_force = g.kf * res.kf, g.kf_i * res.kf_i, g.kd_force * res.kd_force
         if kf_i > 0:
             self.integral = float(
                 np.clip(self.integral + kf_i * f_err * self.dt, -g.integral_limit, g.integral_limit)
             )
-        f_cmd = kf * f_err + self.integral + (target.force if g.force_feedforward else 0.0)
+        f_cmd = kf * f_err + self.integral + (force if g.force_feedforward else 0.0)
 
         accel = kp * err + kd * derr
         if g.inertia_shaping:
-            accel[fa] = -g.kd_force * twist[fa]
+            accel[fa] = -kd_force * twist[fa]
             wrench_cmd = np.linalg.solve(lam_inv, accel)  # Λ_R a
             wrench_cmd[fa] += f_cmd
         else:
             wrench_cmd = accel
-            wrench_cmd[fa] = f_cmd - g.kd_force * twist[fa]
+            wrench_cmd[fa] = f_cmd - kd_force * twist[fa]
 
         # Null space: hold the reference end-effector's world pose; [J_A 0]ᵀ F_N is the transpose
         # of the reference site's world Jacobian (zero outside the reference chain).

@@ -63,19 +63,98 @@ OBSERVATION: tuple[Entry, ...] = (
     Entry("joint_vel", "n", 100.0, doc="controlled joint velocities [rad/s] ([m/s])"),
 )
 
-# The action: a residual on the analytic controller's gains, each entry in [-1, 1] giving the factor
-# 2 ** (residual_scale · a). (name, relative axis whose motion stiffness it scales; None: the force
-# gains kf and kf_i).
-ACTION: tuple[tuple[str, int | None], ...] = (
-    ("stiffness_x", 0),
-    ("stiffness_z", 2),
-    ("stiffness_rx", 3),
-    ("stiffness_ry", 4),
-    ("stiffness_rz", 5),
-    ("force_gains", None),
+# What an action changes in the controller for one update (its "effects"), in order: (name, size).
+# The compiled step and the numpy reference apply them the same way (control.Residual):
+#   log2_kp: log2 of the factor on the motion stiffness per relative axis (the damping follows
+#       with the square root of that factor, keeping the damping ratio);
+#   log2_kd: log2 of a further factor on the motion damping per relative axis;
+#   log2_kf, log2_kf_i, log2_kd_force: log2 of the factors on the force law's gains;
+#   pose_offset: a shift of the relative target pose, S2 coordinates [m ×3, rad ×3] (the rotation
+#       part is added to the orientation error: a small-angle rotation of the target);
+#   force_offset: a shift of the force set-point along y_R [N].
+# The reward and the observation keep the task's own target: the shifts act on the controller only.
+EFFECTS: tuple[tuple[str, int], ...] = (
+    ("log2_kp", 6),
+    ("log2_kd", 6),
+    ("log2_kf", 1),
+    ("log2_kf_i", 1),
+    ("log2_kd_force", 1),
+    ("pose_offset", 6),
+    ("force_offset", 1),
 )
-MOTION_AXES = tuple(axis for _, axis in ACTION if axis is not None)
-FORCE_GAIN_ACTION = next(i for i, (_, axis) in enumerate(ACTION) if axis is None)
+
+# The relative axes of motion (the force axis y_R, index 1, is force-controlled in every task).
+MOTION_AXES = (0, 2, 3, 4, 5)
+_AXIS_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+
+# An action entry: its name, the effects it drives as (effect, index) pairs, and the kind of scale
+# that turns a ∈ [-1, 1] into the effect's value: "gain" (residual_scale: factors 2 ** (k a)),
+# "position" / "rotation" (target_scale [m] / [rad]) or "force" (force_target_scale × |F_des|).
+ActionEntry = tuple[str, tuple[tuple[str, int], ...], str]
+
+_STIFFNESS = tuple((f"stiffness_{_AXIS_NAMES[i]}", (("log2_kp", i),), "gain") for i in MOTION_AXES)
+_DAMPING = tuple((f"damping_{_AXIS_NAMES[i]}", (("log2_kd", i),), "gain") for i in MOTION_AXES)
+_TARGET = tuple(
+    (f"target_{_AXIS_NAMES[i]}", (("pose_offset", i),), "position" if i < 3 else "rotation")
+    for i in MOTION_AXES
+)
+_FORCE_TARGET: ActionEntry = ("force_target", (("force_offset", 0),), "force")
+
+# The action spaces (the env's ``action_mode``); every entry of an action lies in [-1, 1], and the
+# all-zero action is the analytic controller in each of them.
+ACTION_MODES: dict[str, tuple[ActionEntry, ...]] = {
+    # a residual on the analytic gains: stiffness per motion axis, one factor on kf and kf_i
+    "gains": (*_STIFFNESS, ("force_gains", (("log2_kf", 0), ("log2_kf_i", 0)), "gain")),
+    # VICES-style variable impedance (Martín-Martín et al. 2019) in the hybrid law: stiffness and
+    # damping on each motion axis, the force axis's own impedance (kf, kf_i, kd_force), and the
+    # target pose and force set-point that the impedance acts on
+    "impedance": (
+        *_STIFFNESS,
+        *_DAMPING,
+        ("force_p", (("log2_kf", 0),), "gain"),
+        ("force_i", (("log2_kf_i", 0),), "gain"),
+        ("force_damping", (("log2_kd_force", 0),), "gain"),
+        *_TARGET,
+        _FORCE_TARGET,
+    ),
+    # the usual RL baseline (robosuite's OSC_POSE): shift the relative target pose and the force
+    # set-point, gains fixed
+    "delta_pose": (*_TARGET, _FORCE_TARGET),
+}
+ACTION_MODE_NAMES = tuple(ACTION_MODES)
+MAX_ACTION = max(len(v) for v in ACTION_MODES.values())
+# The default action (``action_mode="gains"``): (name, relative axis whose stiffness it scales;
+# None: the force gains kf and kf_i).
+ACTION: tuple[tuple[str, int | None], ...] = tuple(
+    (name, effects[0][1] if effects[0][0] == "log2_kp" else None)
+    for name, effects, _ in ACTION_MODES["gains"]
+)
+
+
+def action_map(
+    mode: str, residual_scale: float, target_scale: tuple[float, float], force_target_scale: float
+) -> np.ndarray:
+    """The (N_EFFECTS, n_action) matrix that turns a clipped action into its effects (``M a``).
+
+    Args:
+        mode: a key of :data:`ACTION_MODES`.
+        residual_scale: k of the gain factors ``2 ** (k a)``.
+        target_scale: (position [m], rotation [rad]) shift of the target at ``a = ±1``.
+        force_target_scale: force set-point shift at ``a = ±1`` [N].
+    """
+    entries = ACTION_MODES[mode]
+    scale = {
+        "gain": residual_scale,
+        "position": target_scale[0],
+        "rotation": target_scale[1],
+        "force": force_target_scale,
+    }
+    out = np.zeros((N_EFFECTS, len(entries)))
+    for j, (_, effects, kind) in enumerate(entries):
+        for name, index in effects:
+            out[EFFECT[name].start + index, j] = scale[kind]
+    return out
+
 
 # What one compiled step returns besides the observation, in order: (name, size).
 STEP_OUTPUTS: tuple[tuple[str, int], ...] = (
@@ -112,6 +191,8 @@ def _offsets(table) -> dict[str, slice]:
 
 OUT = _offsets(STEP_OUTPUTS)
 N_OUT = sum(size for _, size in STEP_OUTPUTS)
+EFFECT = _offsets(EFFECTS)
+N_EFFECTS = sum(size for _, size in EFFECTS)
 
 
 class ObservationLayout:
@@ -158,14 +239,13 @@ def c_header() -> str:
         f"#define DAG_MAXDELAY {MAX_DELAY_CYCLES}",
         f"#define DAG_NOUT {N_OUT}",
         f"#define DAG_NREWARD {len(REWARD_TERMS)}",
-        f"#define DAG_NACTION {len(ACTION)}",
-        f"#define DAG_NMOTION_ACTION {len(MOTION_AXES)}",
-        f"#define DAG_MOTION_AXES {{{', '.join(map(str, MOTION_AXES))}}}",
-        f"#define DAG_FORCE_GAIN_ACTION {FORCE_GAIN_ACTION}",
+        f"#define DAG_MAXACTION {MAX_ACTION}",
+        f"#define DAG_NEFFECT {N_EFFECTS}",
     ]
     lines += [f"#define DAG_{name} {i}" for i, name in enumerate(STATUS)]
     lines += [f"#define OBS_{e.name.upper()} {i} /* {e.doc} */" for i, e in enumerate(OBSERVATION)]
     lines += [f"#define OUT_{name.upper()} {OUT[name].start}" for name, _ in STEP_OUTPUTS]
     lines += [f"#define W_{name.upper()} {i}" for i, name in enumerate(REWARD_TERMS)]
+    lines += [f"#define EFF_{name.upper()} {EFFECT[name].start}" for name, _ in EFFECTS]
     lines.append("#endif")
     return "\n".join(lines) + "\n"

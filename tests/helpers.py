@@ -93,7 +93,8 @@ def measured_step(env, action=None):
     qpos, qvel, bias = u.data.qpos.copy(), u.data.qvel.copy(), u.data.qfrc_bias.copy()
     before = data_at(u.model, qpos, qvel)
     np.testing.assert_allclose(before.qfrc_bias, bias, rtol=0, atol=1e-9)  # the state is the state
-    obs, *_ = env.step(np.zeros(6, np.float32) if action is None else np.asarray(action, np.float32))
+    zero = np.zeros(env.action_space.shape, np.float32)
+    obs, *_ = env.step(zero if action is None else np.asarray(action, np.float32))
     return obs, applied_user_torque(u.model, u.data, bias), before
 
 

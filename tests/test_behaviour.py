@@ -408,3 +408,118 @@ def test_mobile_bases_are_held_at_their_start_pose(backend):
     free = excursion(dataclasses.replace(GAIN_PRESETS["paper"], base_kp=(0.0,) * 3, base_kd=(0.0,) * 3))
     assert held.max() < 0.02, held
     assert free.max() > 4 * held.max(), (free, held)
+
+
+# -- the other action spaces (action_mode), on the same applied torque --------------------------
+
+# entry names of the VICES-style action, in order, written out here rather than read from layout
+IMPEDANCE_ENTRIES = (
+    *(f"stiffness_{a}" for a in ("x", "z", "rx", "ry", "rz")),
+    *(f"damping_{a}" for a in ("x", "z", "rx", "ry", "rz")),
+    "force_p",
+    "force_i",
+    "force_damping",
+    *(f"target_{a}" for a in ("x", "z", "rx", "ry", "rz")),
+    "force_target",
+)
+MOTION = (0, 2, 3, 4, 5)  # relative axes x, z, rx, ry, rz
+TARGET_M, TARGET_RAD, FORCE_FRACTION, TABLE_FORCE = 0.02, 0.05, 0.25, 20.0  # the documented scales
+
+
+def _wrench_after_settling(backend, action, gains=NO_NULL, mode="gains", settle=300, qvel=None):
+    """``(F_R, obs, twist - target rate, state)`` of one step with ``action`` after ``settle`` zero-action steps (the same
+    state for every action); ``qvel``, if given, replaces the joint velocities before that step."""
+    env = _env(backend, gains=gains, action_mode=mode)
+    env.reset(seed=4)
+    n = env.action_space.shape[0]
+    obs = None
+    for _ in range(settle):
+        obs, *_ = env.step(np.zeros(n, np.float32))
+    u = env.unwrapped
+    if qvel is not None:
+        u.data.qvel[:] = qvel
+        mujoco.mj_forward(u.model, u.data)
+        obs = u._native.obs.copy() if u._native is not None else u._observation_numpy()
+    state = data_at(u.model, u.data.qpos, u.data.qvel)
+    twist = (
+        kinematics.relative_jacobian(u.model, state, REF, True)
+        @ u.data.qvel[kinematics.relative_dofs(u.model, REF)]
+    )
+    # the rate error: the task's trajectory velocity (z only) less the twist
+    twist[:3] -= u.task.target(u.task_state, u.time).v_rel
+    _, tau, before = _step(env, np.asarray(action, np.float32))
+    return _wrench_from_torque(u.model, before, tau), obs, twist, before
+
+
+@pytest.mark.parametrize("mode", ["impedance", "delta_pose"])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_every_action_mode_is_the_analytic_law_at_zero(backend, mode):
+    """The zero action of each action space applies exactly the torque of the gains residual's
+    zero action (the analytic controller), with the tuned preset and its null space on."""
+    env = gym.make("DualArmTable-v0", action_mode=mode)
+    assert env.action_space.shape == ({"impedance": (19,), "delta_pose": (6,)}[mode])
+    kinds = []
+    for m in ("gains", mode):
+        e = gym.make("DualArmTable-v0", gains="tuned", backend=backend, action_mode=m, force_noise=0.0)
+        taus, _ = torques_at_one_moving_state([e], np.random.default_rng(1).normal(size=14) * 0.2, 3)
+        kinds.append(taus[0])
+    np.testing.assert_array_equal(kinds[0], kinds[1])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_delta_pose_shifts_the_target_and_the_set_point_by_the_documented_scales(backend):
+    """Under the paper's law, ``target_<axis> = a`` shifts that axis's error by 0.02 m or 0.05 rad
+    times ``a`` and ``force_target = a`` the desired force by ``0.25 · 20 N · a``: ``F_R`` from the
+    observation with those shifts, and nothing else changed."""
+    for entry, axis in enumerate((*MOTION, FORCE_AXIS)):
+        for a in (1.0, -0.5):
+            action = np.zeros(6)
+            action[entry] = a
+            wrench, obs, _, _ = _wrench_after_settling(backend, action, mode="delta_pose")
+            shifted = obs.astype(float).copy()
+            if axis == FORCE_AXIS:
+                shifted[18] += FORCE_FRACTION * TABLE_FORCE * a
+            else:
+                shifted[axis] += (TARGET_M if axis < 3 else TARGET_RAD) * a
+            _close(wrench, _paper_law(shifted), rel=1e-5)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_impedance_action_entries_each_change_their_own_term(backend):
+    """Each of the 19 entries of the VICES-style action at +1, on the tuned law (null space off)
+    at one moving state: ``Λ_R⁻¹ ΔF_R`` (inertia shaping) is the change of that entry's own term
+    alone: stiffness ×4 (damping ×2 with it), damping ×4, the force axis's damping ×4, kf ×4,
+    a shifted target or set-point, kf_i ×4 (the integral's first increment)."""
+    gains = dataclasses.replace(GAIN_PRESETS["tuned"], null_kp=(0.0,) * 6, null_kd=(0.0,) * 6)
+    qvel = np.random.default_rng(3).normal(size=14) * 0.3
+    base, obs, twist, state = _wrench_after_settling(backend, np.zeros(19), gains, "impedance", 50, qvel)
+    lam_inv = _lambda_inv(state.model, state)
+    obs = obs.astype(float)
+    err = obs[0:6]
+    e_force = obs[18] - obs[12 + FORCE_AXIS]
+    for entry, name in enumerate(IMPEDANCE_ENTRIES):
+        action = np.zeros(19)
+        action[entry] = 1.0
+        wrench, _, _, _ = _wrench_after_settling(backend, action, gains, "impedance", 50, qvel)
+        delta = np.zeros(6)  # expected change of the commanded acceleration (motion axes) or force
+        kind, _, axis_name = name.partition("_")
+        axis = {"x": 0, "z": 2, "rx": 3, "ry": 4, "rz": 5}.get(axis_name)
+        if kind == "stiffness":
+            delta[axis] = 3 * TUNED_KP * err[axis] + (2 - 1) * TUNED_KD * (-twist[axis])
+        elif kind == "damping":
+            delta[axis] = 3 * TUNED_KD * (-twist[axis])
+        elif kind == "target":
+            delta[axis] = TUNED_KP * (TARGET_M if axis < 3 else TARGET_RAD)
+        force_delta = {
+            "force_p": 3 * TUNED_KF * e_force,
+            "force_i": 3 * TUNED_KI * e_force * 0.001,  # the integral's first increment, ×4
+            "force_target": FORCE_FRACTION * TABLE_FORCE * (1 + TUNED_KF + TUNED_KI * 0.001),
+        }.get(name, 0.0)
+        if name == "force_damping":
+            delta[FORCE_AXIS] = 3 * 30.0 * (-twist[FORCE_AXIS])  # kd_force 30 of the tuned preset
+        # F_R = Λ_R a + f y_R: the acceleration part through Λ_R, the force command added directly
+        got = wrench - base
+        got[FORCE_AXIS] -= force_delta
+        scale = 1e-6 * (1.0 + np.abs(delta).max())
+        np.testing.assert_allclose(lam_inv @ got, delta, rtol=0, atol=scale, err_msg=name)
+        assert np.abs(delta).max() > 1e-3 or abs(force_delta) > 1e-3, name  # the entry did something

@@ -8,6 +8,7 @@ import pytest
 from helpers import random_config
 
 from dualarm_gym import control as C
+from dualarm_gym import layout
 from dualarm_gym import native
 from dualarm_gym.envs import DualArmEnv
 from dualarm_gym.errors import DualArmError
@@ -40,19 +41,25 @@ def _env_at_random_state(task, jacobian, gains, seed):
 @pytest.mark.parametrize("gains", ["paper", "tuned"])
 def test_controller_update_equals_the_numpy_reference(task, jacobian, gains):
     """Relative state, tool wrench, eq. 14's torque and the force integrator, on random states
-    with random gain factors, agree with control.py to rounding."""
+    with random action effects (every gain factor and target shift), agree with control.py to
+    rounding."""
     for seed in range(3):
         env, rng = _env_at_random_state(task, jacobian, gains, seed)
         m, d, cols, nat = env.model, env.data, env.cols, env.native
-        scale_motion = np.exp2(rng.uniform(-2, 2, 6))
-        scale_force = float(np.exp2(rng.uniform(-2, 2)))
+        effect = np.concatenate(
+            [
+                rng.uniform(-2, 2, layout.EFFECT["pose_offset"].start),
+                rng.uniform(-0.03, 0.03, 6),
+                [rng.uniform(-5, 5)],
+            ]
+        )
         t = float(rng.uniform(0.0, 5.0))
         controller = C.RelativeController(m, cols, env.gains, env.mode, env.dt)
         for _ in range(2):  # twice: the integrators carry over
-            tau_native = nat.update(t, scale_motion, scale_force)
+            tau_native = nat.update(t, effect)
             target = env.task.target(env.task_state, t)
             wrench = C.tool_wrench(m, d, cols)
-            tau = controller.torque(d, target, wrench, scale_motion, scale_force)
+            tau = controller.torque(d, target, wrench, C.Residual.from_effects(effect))
             full, p_rel, r_rel = nat.relative
             ref = C.relative_state(m, d, cols, env.mode)
             np.testing.assert_allclose(nat.wrench, wrench, rtol=1e-12, atol=1e-10)
@@ -73,8 +80,9 @@ def _rollout(backend, task, jacobian, gains, steps, seed=3, **kwargs):
         obs0, info0 = env.reset(seed=s)
         rng = np.random.default_rng(s)
         out.append((obs0, 0.0, False, False, info0))
+        n = env.action_space.shape[0]
         for k in range(steps):
-            action = rng.uniform(-1.3, 1.3, 6).astype(np.float32) if k % 2 else np.zeros(6, np.float32)
+            action = rng.uniform(-1.3, 1.3, n).astype(np.float32) if k % 2 else np.zeros(n, np.float32)
             out.append(env.step(action))
     env.close()
     return out
@@ -107,6 +115,18 @@ def test_episode_equals_the_numpy_reference(task, jacobian):
     (some outside the Box) agree between the two backends."""
     _assert_same_rollout(
         _rollout("numpy", task, jacobian, "tuned", 250), _rollout("native", task, jacobian, "tuned", 250)
+    )
+
+
+@pytest.mark.parametrize("mode", ["impedance", "delta_pose"])
+@pytest.mark.parametrize("task", TASKS)
+def test_every_action_mode_episode_equals_the_numpy_reference(task, mode):
+    """The VICES-style and delta-pose actions (random, some outside the Box) on the FRI robot with
+    randomised conditions, in both backends."""
+    kwargs = {"action_mode": mode, "robot": "fri", "conditions": "all", "split": "train"}
+    _assert_same_rollout(
+        _rollout("numpy", task, "JR", "tuned", 150, **kwargs),
+        _rollout("native", task, "JR", "tuned", 150, **kwargs),
     )
 
 

@@ -14,9 +14,9 @@ from dualarm_gym.errors import DualArmError, InvalidAction, StateError
 ABSURD = Gains(kp=(1e7,) * 6, kd=(0.0,) * 6, kf=50.0)  # diverges once the torque limits are lifted
 
 
-def _actions(rng, n, steps):
+def _actions(rng, n, steps, dim=6):
     """Random residual actions, some entries outside the Box (clipped by the envs)."""
-    return rng.uniform(-1.3, 1.3, (steps, n, 6)).astype(np.float32)
+    return rng.uniform(-1.3, 1.3, (steps, n, dim)).astype(np.float32)
 
 
 def _single_episodes(env_id, kwargs, seed, actions, lift_limits=False):
@@ -51,13 +51,15 @@ def _assert_env_i(vec_step, i, single_step, where):
         assert np.asarray(infos[key][i]).dtype == np.asarray(value).dtype, (where, key)
 
 
-@pytest.mark.parametrize("env_id", list(ENV_IDS))
-def test_each_env_of_the_batch_is_a_gym_make_env(env_id):
+@pytest.mark.parametrize("env_id, mode", [*((e, "gains") for e in ENV_IDS), ("DualArmTable-v0", "impedance")])
+def test_each_env_of_the_batch_is_a_gym_make_env(env_id, mode):
     """N = 3 on two threads, random actions, 0.1 s episodes (12 steps): every env's observations,
-    rewards, flags and info values, across two autoresets, are a single env's with its seed."""
-    kwargs = {"episode_seconds": 0.1}
+    rewards, flags and info values, across two autoresets, are a single env's with its seed (also
+    with the 19-entry VICES-style action)."""
+    kwargs = {"episode_seconds": 0.1, "action_mode": mode}
     n, steps, seed = 3, 30, 11
-    actions = _actions(np.random.default_rng(0), n, steps)
+    dim = 19 if mode == "impedance" else 6
+    actions = _actions(np.random.default_rng(0), n, steps, dim)
     vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", n_threads=2, **kwargs)
     assert isinstance(vec, DualArmVectorEnv) and vec.backend == "native" and vec.n_threads == 2
     obs, infos = vec.reset(seed=seed)

@@ -13,6 +13,7 @@ Ctrl-C or SIGTERM saves a checkpoint and exits with status 128 + signal number.
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 
@@ -27,6 +28,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--control-hz", type=float, help="control and policy rate [Hz]")
     p.add_argument("--gains", help="gain preset: paper or tuned")
     p.add_argument("--episode-seconds", type=float, help="episode length [s]")
+    p.add_argument(
+        "--env-kwargs",
+        help="JSON of further env kwargs over the hyperparameter file's, e.g. "
+        '\'{"action_mode": "impedance"}\'',
+    )
     p.add_argument("--seed", type=int, help="run seed (default 0)")
     p.add_argument("--timesteps", type=int, help="total env steps (with --resume: the new total)")
     p.add_argument("--n-envs", type=int, help="parallel envs (default: the hyperparameter file's n_envs)")
@@ -55,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
             fixed = {"env_id": args.env_id, "--jacobian": args.jacobian, "--control-hz": args.control_hz,
                      "--gains": args.gains, "--episode-seconds": args.episode_seconds, "--seed": args.seed,
                      "--hyperparams": args.hyperparams, "--run-dir": args.run_dir,
-                     "--vec-env": args.vec_env, "--threads": args.threads}  # fmt: skip
+                     "--vec-env": args.vec_env, "--threads": args.threads,
+                     "--env-kwargs": args.env_kwargs}  # fmt: skip
             given = [k for k, v in fixed.items() if v is not None]
             if given:
                 raise DualArmError(
@@ -74,8 +81,15 @@ def main(argv: list[str] | None = None) -> int:
                 raise DualArmError(
                     "give an env id (DualArmTable-v0 or DualArmCabinet-v0) or --resume RUN_DIR"
                 )
+            try:
+                extra = json.loads(args.env_kwargs) if args.env_kwargs else {}
+            except json.JSONDecodeError as e:
+                raise DualArmError(f"--env-kwargs must be a JSON object: {e}") from None
+            if not isinstance(extra, dict):
+                raise DualArmError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
             config = training.make_config(
                 args.env_id,
+                env_kwargs=extra,
                 jacobian=args.jacobian,
                 control_hz=args.control_hz,
                 gains=args.gains,

@@ -1,9 +1,10 @@
 """Gymnasium environments: the paper's experiments with the analytic controller as base action layer.
 
-The action is a residual on the analytic controller's gains: ``a ∈ [-1, 1]⁶``, the first five
-entries scale the motion stiffness of the relative axes ``x, z, rx, ry, rz`` and the sixth the force
-gains, each by ``2 ** (residual_scale · a)`` (:data:`dualarm_gym.layout.ACTION`). The all-zero
-action is exactly the analytic controller. The policy acts at ``control_hz``; between its actions
+By default the action is a residual on the analytic controller's gains: ``a ∈ [-1, 1]⁶``, the
+first five entries scale the motion stiffness of the relative axes ``x, z, rx, ry, rz`` and the
+sixth the force gains, each by ``2 ** (residual_scale · a)`` (:data:`dualarm_gym.layout.ACTION`);
+``action_mode`` picks a VICES-style variable impedance or a delta-pose action instead
+(:data:`dualarm_gym.layout.ACTION_MODES`). The all-zero action is exactly the analytic controller. The policy acts at ``control_hz``; between its actions
 the robot side holds the torque (zero-order hold) while physics runs at 1 kHz.
 
 The env composes its parts; it does not contain them:
@@ -46,6 +47,7 @@ from dualarm_gym.control import (
     JacobianMode,
     RelativeController,
     RelativeState,
+    Residual,
     Robot,
     Target,
     add_joint_friction,
@@ -132,6 +134,15 @@ class DualArmEnv(gym.Env):
             ``{"surface_friction": (0.1, 0.8), "tool_mass": (-0.3, 0.3)}``.
         split: which part of each condition's range is drawn: ``"train"`` (the inner part),
             ``"heldout"`` (the outer parts, disjoint from it) or ``None`` (the whole range).
+        action_mode: what the action is (:data:`dualarm_gym.layout.ACTION_MODES`): ``"gains"``
+            (6: a residual on the stiffness of the five motion axes and on the force gains),
+            ``"impedance"`` (19, VICES-style: stiffness and damping of each motion axis, the
+            force law's kf, kf_i and damping, and shifts of the target pose and force set-point)
+            or ``"delta_pose"`` (6: shifts of the target pose on the motion axes and of the force
+            set-point, gains fixed). The zero action is the analytic controller in each.
+        target_scale: (position [m], rotation [rad]) shift of the relative target at ``a = ±1``.
+        force_target_scale: force set-point shift at ``a = ±1``, as a fraction of the task's
+            desired force [-].
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -155,6 +166,9 @@ class DualArmEnv(gym.Env):
         robot: str | RobotConfig | dict[str, Any] = "ideal",
         conditions: str | Conditions | dict[str, Any] | None = None,
         split: str | None = None,
+        action_mode: str = "gains",
+        target_scale: tuple[float, float] = (0.02, 0.05),
+        force_target_scale: float = 0.25,
     ):
         self._config = config = EnvConfig(
             task=task,
@@ -174,6 +188,9 @@ class DualArmEnv(gym.Env):
             robot=robot,
             conditions=conditions,
             split=split,
+            action_mode=action_mode,
+            target_scale=target_scale,
+            force_target_scale=force_target_scale,
         )
         self._task: Task = get_task(config.task)
         self._mode = JacobianMode.parse(config.jacobian)
@@ -218,7 +235,9 @@ class DualArmEnv(gym.Env):
         )
         self.relative_jacobian_joints = joints(self.model, self.task.reference)
 
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(len(layout.ACTION),), dtype=np.float32)
+        self._action_map = config.action_map(self.task.force)  # (N_EFFECTS, n_action)
+        n_action = self._action_map.shape[1]
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n_action,), dtype=np.float32)
         self.observation_space = spaces.Box(self.obs_layout.low, self.obs_layout.high, dtype=np.float32)
 
         self._state: TaskState | None = None
@@ -435,10 +454,7 @@ class DualArmEnv(gym.Env):
         if not np.all(np.isfinite(action)):
             raise InvalidAction(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)  # the Box convention: clip
-        factors = np.exp2(self.residual_scale * action)
-        scale_motion = np.ones(6)
-        scale_motion[list(layout.MOTION_AXES)] = factors[: len(layout.MOTION_AXES)]
-        scale_force = float(factors[layout.FORCE_GAIN_ACTION])
+        residual = Residual.from_effects(self._action_map @ action)
 
         m, d = self.model, self.data
         out = np.zeros(layout.N_OUT)
@@ -454,9 +470,7 @@ class DualArmEnv(gym.Env):
                     self._wrench = self._measure_wrench()
                     if self._kin is not None:
                         rel = relative_state(*self._controller_kinematics(), self.cols, self.mode)
-                self._tau = self.controller.torque(
-                    d, self._target, self._wrench, scale_motion, scale_force, rel
-                )
+                self._tau = self.controller.torque(d, self._target, self._wrench, residual, rel)
                 if not np.all(np.isfinite(self._tau)):
                     diverged = True
                     break

@@ -43,7 +43,7 @@ from dualarm_gym.errors import DualArmError, StateError
 
 SOURCE = Path(__file__).with_name("dualarm_step.c")
 HEADER_NAME = "dualarm_layout.h"  # written from dualarm_gym.layout at build time
-ABI = 2
+ABI = 3
 CC_TIMEOUT_ENV = "DUALARM_GYM_CC_TIMEOUT"
 DEFAULT_CC_TIMEOUT = 120.0  # [s]; a cold build takes about 1 s
 # loads a freshly built library in a child process and reports what it is
@@ -444,7 +444,11 @@ class NativeStep:
             c.noise_len[0] = len(noise)
         self._set(c.weight, cols.weight)
         c.dt[0] = n_substeps * model.opt.timestep
-        c.residual_scale[0] = config.residual_scale
+        action_map = config.action_map(task.force)  # (N_EFFECTS, n_action)
+        c.n_action[0] = action_map.shape[1]
+        padded = np.zeros((layout.N_EFFECTS, layout.MAX_ACTION))
+        padded[:, : action_map.shape[1]] = action_map
+        self._set(c.action_map, padded)
         c.max_joint_speed[0] = max_joint_speed
         self._set(c.reward_weights, config.reward_weights.as_tuple())
         c.motion_scale[0] = task.motion_scale
@@ -461,8 +465,6 @@ class NativeStep:
         c.task_force[0], c.force_ramp[0] = task.force, task.force_ramp
         c.amplitude[0], c.omega[0], c.phase_lag[0] = task.amplitude, task.omega, task.phase_lag
         c.null_amplitude[0] = task.null_amplitude
-        self._set(c.scale_motion, np.ones(6))
-        c.scale_force[0] = 1.0
         # the robot side (control.Robot is its numpy reference)
         c.arm_site[0], c.arm_site[1] = cols.ref.ee_site, cols.tool.ee_site
         self._set(c.arm_dofs, cols.arm_dofs)
@@ -480,12 +482,12 @@ class NativeStep:
             raise MemoryError("dag_init could not allocate its scratch buffers")
         # numpy views onto the context
         view = np.ctypeslib.as_array
-        self.action = view(c.action)
+        self.action = view(c.action)[: action_map.shape[1]]
         self.out = view(c.out)
         self.obs = view(c.obs)[: obs_layout.size]
         self.tau = view(c.tau)[: cols.n]
         self.wrench = view(c.wrench)
-        self.scale_motion = view(c.scale_motion)
+        self.effect = view(c.effect)
         self.step = functools.partial(lib.dag_step, self.ptr)
 
     @staticmethod
@@ -536,17 +538,15 @@ class NativeStep:
         """Zero the integrators; target, wrench and observation at the (forwarded) start state."""
         self._lib.dag_reset(self.ptr)
 
-    def update(
-        self, time: float, scale_motion: np.ndarray | None = None, scale_force: float = 1.0
-    ) -> np.ndarray:
+    def update(self, time: float, effect: np.ndarray | None = None) -> np.ndarray:
         """One controller update at the current state (``mj_step1`` done): target at ``time`` [s],
         noise-free tool wrench, relative state and eq. 14's torque (n,), as
-        :meth:`dualarm_gym.control.RelativeController.torque` with the same gain factors.
+        :meth:`dualarm_gym.control.RelativeController.torque` with the same action effects
+        (:data:`dualarm_gym.layout.EFFECTS`; ``None``: none, the analytic law).
 
         For tests and benchmarks; :meth:`step` does this inside the environment step.
         """
-        self.scale_motion[:] = 1.0 if scale_motion is None else scale_motion
-        self.ctx.scale_force[0] = scale_force
+        self.effect[:] = 0.0 if effect is None else effect
         self._lib.dag_target(self.ptr, time)
         self._lib.dag_measure_wrench(self.ptr, 0)
         self._lib.dag_relative_state(self.ptr)
@@ -608,7 +608,8 @@ class BatchStep:
             takes tens of µs to wake.
 
     Attributes:
-        actions: (n, 6) float64, written by the caller before :meth:`step`.
+        actions: (n, n_action) float64, written by the caller before :meth:`step` (a view into
+            the (n, MAX_ACTION) block that C reads).
         obs: (n, obs) float32 and out: (n, N_OUT) float64, the rows of the stepped environments.
         status: (n,) the :data:`dualarm_gym.layout.STATUS` code of each stepped environment.
     """
@@ -632,14 +633,18 @@ class BatchStep:
         self.threading = threading
         self._ptrs = np.array([s.ptr for s in steps], dtype=np.uintp)
         self._active = self._ptrs.copy()
-        self.actions = np.zeros((n, len(layout.ACTION)))
+        n_actions = {s.action.size for s in steps}
+        if len(n_actions) != 1:
+            raise DualArmError(f"the batched envs must share one action size, got {sorted(n_actions)}")
+        self._action_block = np.zeros((n, layout.MAX_ACTION))
+        self.actions = self._action_block[:, : n_actions.pop()]
         self.obs = np.zeros((n, self.obs_size), dtype=np.float32)
         self.out = np.zeros((n, layout.N_OUT))
         self.status = np.zeros(n, dtype=np.intc)
         self._args = (
             self._active.ctypes.data,
             n,
-            self.actions.ctypes.data,
+            self._action_block.ctypes.data,
             self.obs.ctypes.data,
             self.obs_size,
             self.out.ctypes.data,

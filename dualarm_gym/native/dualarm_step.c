@@ -23,7 +23,7 @@
  * come from the tables in dualarm_gym/layout.py, which writes this header at build time. */
 #include "dualarm_layout.h"
 
-#define DAG_ABI 2
+#define DAG_ABI 3
 
 /* X(kind, type, name, count): kind P pointer, I int, D double, F float */
 #define DAG_FIELDS(X)                                                                            \
@@ -82,7 +82,8 @@
   X(I, int, null_static, 1)    /* 1: eq. (14)'s printed projector; 0: dynamically consistent */ \
   X(D, double, weight, 3)      /* the tool's weight m g [N], world */                          \
   X(D, double, dt, 1)          /* control period [s] */                                        \
-  X(D, double, residual_scale, 1)                                                              \
+  X(I, int, n_action, 1)       /* entries of this env's action (its action_mode) */          \
+  X(D, double, action_map, DAG_NEFFECT * DAG_MAXACTION) /* effects = map . action (layout) */ \
   X(D, double, max_joint_speed, 1)                                                             \
   X(D, double, reward_weights, DAG_NREWARD)                                                    \
   X(D, double, motion_scale, 1) /* relative error that costs one unit of motion reward [m] */  \
@@ -131,9 +132,8 @@
   X(D, double, t_v_rel, 3)                                                                     \
   X(D, double, t_force, 1)                                                                     \
   X(D, double, t_p_null, 3)                                                                    \
-  X(D, double, action, DAG_NACTION) /* in: the policy's action */                                   \
-  X(D, double, scale_motion, 6)                                                                \
-  X(D, double, scale_force, 1)                                                                 \
+  X(D, double, action, DAG_MAXACTION) /* in: the policy's action (n_action entries) */        \
+  X(D, double, effect, DAG_NEFFECT) /* what the action changes in this update (layout.py) */  \
   X(D, double, out, DAG_NOUT)  /* out: reward, its terms and the info values */                \
   X(D, double, obs64, DAG_MAXOBS)                                                              \
   X(F, float, obs, DAG_MAXOBS) /* out: the observation */                                      \
@@ -376,27 +376,33 @@ void dag_torque(dag_ctx* c) {
     }
   mju_cholFactor(chol, 6, 1e-10);
 
+  /* the action's effects (control.Residual): gain factors and shifts of the target */
+  const double* eff = c->effect;
+  const double* offset = eff + EFF_POSE_OFFSET;
   double err[6], accel[6], wcmd[6];
-  for (int i = 0; i < 3; i++) err[i] = c->t_p_rel[i] - c->p_rel[i];
+  for (int i = 0; i < 3; i++) err[i] = c->t_p_rel[i] + offset[i] - c->p_rel[i];
   rotation_error(err + 3, c->r_rel0, c->r_rel);
+  for (int i = 3; i < 6; i++) err[i] += offset[i];
   for (int i = 0; i < 6; i++) {
-    double sm = c->scale_motion[i];
+    double sm = exp2(eff[EFF_LOG2_KP + i]);
     double derr = -twist[i] + (i < 3 ? c->t_v_rel[i] : 0.0);
-    accel[i] = c->kp[i] * sm * err[i] + c->kd[i] * sqrt(sm) * derr;
+    accel[i] = c->kp[i] * sm * err[i] + c->kd[i] * sqrt(sm) * exp2(eff[EFF_LOG2_KD + i]) * derr;
   }
-  double f_err = c->t_force[0] - c->wrench[fa];
-  double kf = c->kf[0] * c->scale_force[0];
-  double kf_i = c->kf_i[0] * c->scale_force[0];
+  double t_force = c->t_force[0] + eff[EFF_FORCE_OFFSET];
+  double f_err = t_force - c->wrench[fa];
+  double kf = c->kf[0] * exp2(eff[EFF_LOG2_KF]);
+  double kf_i = c->kf_i[0] * exp2(eff[EFF_LOG2_KF_I]);
+  double kd_force = c->kd_force[0] * exp2(eff[EFF_LOG2_KD_FORCE]);
   if (kf_i > 0)
     c->integral[0] = clamp(c->integral[0] + kf_i * f_err * c->dt[0], -c->integral_limit[0], c->integral_limit[0]);
-  double f_cmd = kf * f_err + c->integral[0] + (c->force_feedforward[0] ? c->t_force[0] : 0.0);
+  double f_cmd = kf * f_err + c->integral[0] + (c->force_feedforward[0] ? t_force : 0.0);
   if (c->inertia_shaping[0]) {
-    accel[fa] = -c->kd_force[0] * twist[fa];
+    accel[fa] = -kd_force * twist[fa];
     mju_cholSolve(wcmd, chol, accel, 6); /* Lambda_R a */
     wcmd[fa] += f_cmd;
   } else {
     for (int i = 0; i < 6; i++) wcmd[i] = accel[i];
-    wcmd[fa] = f_cmd - c->kd_force[0] * twist[fa];
+    wcmd[fa] = f_cmd - kd_force * twist[fa];
   }
 
   /* null space: hold the reference end-effector's world pose through [J_A 0]^T F_N */
@@ -680,7 +686,7 @@ static void score(dag_ctx* c, const double* action, double normal) {
   double scale_f = fmax(fabs(c->task_force[0]), 1.0);
   double motion_err = hypot(e[0], e[2]);
   double aa = 0.0;
-  for (int i = 0; i < DAG_NACTION; i++) aa += action[i] * action[i];
+  for (int i = 0; i < c->n_action[0]; i++) aa += action[i] * action[i];
   double ef = f_err / scale_f, em = motion_err / c->motion_scale[0];
   out[OUT_REWARD_FORCE] = -c->reward_weights[W_FORCE] * fmin(ef * ef, 4.0);
   out[OUT_REWARD_MOTION] = -c->reward_weights[W_MOTION] * fmin(em * em, 4.0);
@@ -721,19 +727,21 @@ void dag_reset(dag_ctx* c) {
 int dag_step(dag_ctx* c) {
   const mjModel* m = c->m[0];
   mjData* d = c->d[0];
-  double action[DAG_NACTION];
-  for (int i = 0; i < DAG_NACTION; i++) {
+  double action[DAG_MAXACTION];
+  int na = c->n_action[0];
+  for (int i = 0; i < na; i++) {
     if (!isfinite(c->action[i])) return DAG_BAD_ACTION;
     action[i] = fmin(fmax(c->action[i], -1.0), 1.0); /* the Box convention: clip */
   }
   /* one reading per step (two after a diverged step without reset) */
   int readings = c->fresh[0] ? 1 : 2;
   if (c->noise_len[0] > 0 && c->noise_i[0] + readings > c->noise_len[0]) return DAG_NEED_NOISE;
-  static const int motion_axes[DAG_NMOTION_ACTION] = DAG_MOTION_AXES;
-  for (int i = 0; i < 6; i++) c->scale_motion[i] = 1.0;
-  for (int i = 0; i < DAG_NMOTION_ACTION; i++)
-    c->scale_motion[motion_axes[i]] = exp2(c->residual_scale[0] * action[i]);
-  c->scale_force[0] = exp2(c->residual_scale[0] * action[DAG_FORCE_GAIN_ACTION]);
+  for (int r = 0; r < DAG_NEFFECT; r++) {
+    const double* row = c->action_map + r * DAG_MAXACTION;
+    double s = 0.0;
+    for (int i = 0; i < na; i++) s += row[i] * action[i];
+    c->effect[r] = s;
+  }
 
   dag_target(c, c->step_count[0] * c->dt[0]);
   int diverged = 0;
@@ -791,7 +799,7 @@ void dag_noop(dag_ctx* c) { (void)c; }
  * Many environments' dag_step in one call from Python, spread over threads; the GIL is released
  * for the whole call (ctypes). Each context owns its mjModel and mjData, so the steps share nothing
  * but read-only code. Contexts whose pointer is NULL are skipped (their rows are left as they are).
- * The actions come in as one (n, DAG_NACTION) block and the observations and step outputs go out
+ * The actions come in as one (n, DAG_MAXACTION) block and the observations and step outputs go out
  * into (n, obs_stride) and (n, DAG_NOUT) blocks, so Python touches no context per step.
  * Two ways to run it, both measured by benchmarks/batch.py: threads made for each call
  * (dag_step_batch), or a persistent pool whose workers sleep between calls (dag_pool_step). */
@@ -801,7 +809,7 @@ void dag_noop(dag_ctx* c) { (void)c; }
 typedef struct {
   dag_ctx* const* ctxs;
   int n;
-  const double* actions; /* (n, DAG_NACTION) */
+  const double* actions; /* (n, DAG_MAXACTION) */
   float* obs;            /* (n, obs_stride) */
   int obs_stride;
   double* out;           /* (n, DAG_NOUT) */
@@ -815,7 +823,7 @@ static void batch_work(dag_batch* b) {
     if (i >= b->n) return;
     dag_ctx* c = b->ctxs[i];
     if (c == NULL) continue;
-    memcpy(c->action, b->actions + (size_t)i * DAG_NACTION, sizeof(c->action));
+    memcpy(c->action, b->actions + (size_t)i * DAG_MAXACTION, sizeof(c->action));
     b->status[i] = dag_step(c);
     memcpy(b->obs + (size_t)i * b->obs_stride, c->obs, (size_t)b->obs_stride * sizeof(float));
     memcpy(b->out + (size_t)i * DAG_NOUT, c->out, sizeof(c->out));
