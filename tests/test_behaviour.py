@@ -427,8 +427,9 @@ TARGET_M, TARGET_RAD, FORCE_FRACTION, TABLE_FORCE = 0.02, 0.05, 0.25, 20.0  # th
 
 
 def _wrench_after_settling(backend, action, gains=NO_NULL, mode="gains", settle=300, qvel=None):
-    """``(F_R, obs, twist - target rate, state)`` of one step with ``action`` after ``settle`` zero-action steps (the same
-    state for every action); ``qvel``, if given, replaces the joint velocities before that step."""
+    """``(F_R, obs, twist - target rate, state)`` of one step with ``action`` after ``settle``
+    zero-action steps (the same state for every action); ``qvel``, if given, replaces the joint
+    velocities before that step."""
     env = _env(backend, gains=gains, action_mode=mode)
     env.reset(seed=4)
     n = env.action_space.shape[0]

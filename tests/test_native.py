@@ -8,8 +8,7 @@ import pytest
 from helpers import random_config
 
 from dualarm_gym import control as C
-from dualarm_gym import layout
-from dualarm_gym import native
+from dualarm_gym import layout, native
 from dualarm_gym.envs import DualArmEnv
 from dualarm_gym.errors import DualArmError
 

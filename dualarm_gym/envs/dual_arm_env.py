@@ -4,8 +4,9 @@ By default the action is a residual on the analytic controller's gains: ``a ∈ 
 first five entries scale the motion stiffness of the relative axes ``x, z, rx, ry, rz`` and the
 sixth the force gains, each by ``2 ** (residual_scale · a)`` (:data:`dualarm_gym.layout.ACTION`);
 ``action_mode`` picks a VICES-style variable impedance or a delta-pose action instead
-(:data:`dualarm_gym.layout.ACTION_MODES`). The all-zero action is exactly the analytic controller. The policy acts at ``control_hz``; between its actions
-the robot side holds the torque (zero-order hold) while physics runs at 1 kHz.
+(:data:`dualarm_gym.layout.ACTION_MODES`). The all-zero action is exactly the analytic controller.
+The policy acts at ``control_hz``; between its actions the robot side holds the torque
+(zero-order hold) while physics runs at 1 kHz.
 
 The env composes its parts; it does not contain them:
 
