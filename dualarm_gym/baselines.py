@@ -3,10 +3,12 @@
 A *constant residual* is one action held for a whole episode: a fixed change of the analytic
 controller's gains (``2 ** (residual_scale · a)`` per axis). It is the baseline a learned,
 state-dependent gain schedule has to beat; searched separately for each held-out condition it is
-the per-condition oracle, the most any fixed gain can do there.
+the per-condition oracle (:func:`oracle`, ``--oracle``), the most any fixed gain can do there.
 
     python -m dualarm_gym.baselines DualArmTable-v0 --env-kwargs '{"robot": "fri"}' \\
         --seeds 0-9 --budget 2000000 --out results/constant_JR.json
+    python -m dualarm_gym.baselines DualArmTable-v0 --env-kwargs '{..., "split": "heldout"}' \\
+        --oracle --seeds 1000-1029 --budget 30000 --start results/constant_JR.json --out oracle.json
 
 The search is CMA-ES (the ``cma`` package) over ``a ∈ [-1, 1]⁶`` on full episodes of the given
 seeds; its objective is the mean episode return (the quantity PPO maximises) unless
@@ -59,12 +61,40 @@ class ConstantAgent:
         return f"ConstantAgent({np.round(self.action, 4).tolist()})"
 
 
-def load_constant(path: str | Path) -> tuple[ConstantAgent, str, dict[str, Any]]:
-    """``(agent, env_id, env_kwargs)`` from a search's result file."""
+class PerSeedConstant:
+    """The per-condition oracle as an agent: a constant residual of its own for each seed (each
+    seed draws one condition). The evaluation asks :meth:`for_seed` before an episode; it knows
+    only the seeds it was searched on.
+
+    Args:
+        actions: seed -> the held action of that seed's episode.
+    """
+
+    def __init__(self, actions: dict[int, Sequence[float]]):
+        self.actions = {int(k): ConstantAgent(v) for k, v in actions.items()}
+
+    def for_seed(self, seed: int) -> ConstantAgent:
+        if int(seed) not in self.actions:
+            raise DualArmError(
+                f"the oracle was searched on seeds {sorted(self.actions)}, not on seed {seed}; "
+                "search that seed with `python -m dualarm_gym.baselines --oracle`"
+            )
+        return self.actions[int(seed)]
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        raise DualArmError("a per-seed oracle acts only on the seed it was searched on: use for_seed(seed)")
+
+
+def load_constant(path: str | Path) -> tuple[ConstantAgent | PerSeedConstant, str, dict[str, Any]]:
+    """``(agent, env_id, env_kwargs)`` from a search's (or an oracle's) result file."""
     doc = json.loads(Path(path).read_text())
-    if "constant_action" not in doc:
-        raise DualArmError(f"{path} is not a constant-residual result (no 'constant_action')")
-    return ConstantAgent(doc["constant_action"]), doc["env_id"], doc["env_kwargs"]
+    if "constant_action" in doc:
+        return ConstantAgent(doc["constant_action"]), doc["env_id"], doc["env_kwargs"]
+    if "actions_by_seed" in doc:
+        return PerSeedConstant(doc["actions_by_seed"]), doc["env_id"], doc["env_kwargs"]
+    raise DualArmError(
+        f"{path} is not a constant-residual result (no 'constant_action' or 'actions_by_seed')"
+    )
 
 
 def episode_score(env, action: np.ndarray, seed: int) -> tuple[dict[str, float], int]:
@@ -87,11 +117,13 @@ def search(
     seed: int = 0,
     state_file: str | Path | None = None,
     progress: bool = True,
+    x0: Sequence[float] | None = None,
 ) -> dict[str, Any]:
     """CMA-ES for the best constant residual on ``seeds`` within ``budget_steps`` env steps.
 
     Returns the best action, its mean objective, the steps used and the history of generations;
     with ``state_file`` the search resumes from it and saves itself there after each generation.
+    ``x0`` is the search's start (default: the zero action, the analytic controller).
     """
     import cma
     import gymnasium as gym
@@ -113,7 +145,8 @@ def search(
         es, steps, history = saved["es"], saved["steps"], saved["history"]
     else:
         opts = {"bounds": [-1.0, 1.0], "seed": seed + 1, "verbose": -9}
-        es, steps, history = cma.CMAEvolutionStrategy(np.zeros(dim), sigma0, opts), 0, []
+        start = np.zeros(dim) if x0 is None else np.clip(np.asarray(x0, dtype=float), -1, 1)
+        es, steps, history = cma.CMAEvolutionStrategy(start, sigma0, opts), 0, []
     sign = -1.0 if objective == "return" else 1.0  # CMA-ES minimises
     try:
         while steps < budget_steps and not es.stop():
@@ -154,6 +187,87 @@ def search(
     }
 
 
+def oracle(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    seeds: Sequence[int],
+    budget_steps: int,
+    start_actions: Sequence[Sequence[float]] = (),
+    out_file: str | Path | None = None,
+    sigma0: float = 0.3,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The per-condition oracle: for each seed (one condition), the constant residual with the
+    lowest force RMSE on that very episode, within ``budget_steps`` env steps per seed.
+
+    The zero action (the analytic preset) and ``start_actions`` (e.g. the best constant residual)
+    are scored first and stay candidates, so the oracle is never worse than they are on its seed;
+    CMA-ES starts from the best of them. With ``out_file`` the result is written after each seed
+    and a rerun resumes with the seeds not yet done.
+    """
+    import gymnasium as gym
+
+    import dualarm_gym  # noqa: F401  (registers the env ids)
+
+    out_path = Path(out_file) if out_file is not None else None
+    doc: dict[str, Any] = {
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "objective": "force_rmse",
+        "budget_steps_per_seed": int(budget_steps),
+        "start_actions": [list(map(float, a)) for a in start_actions],
+        "actions_by_seed": {},
+        "force_rmse_by_seed": {},
+        "steps_by_seed": {},
+    }
+    if out_path is not None and out_path.is_file():
+        saved = json.loads(out_path.read_text())
+        if {k: saved.get(k) for k in ("env_id", "env_kwargs", "budget_steps_per_seed")} != {
+            k: doc[k] for k in ("env_id", "env_kwargs", "budget_steps_per_seed")
+        }:
+            raise DualArmError(f"{out_path} holds an oracle of other settings; give another --out")
+        doc = saved
+    env = gym.make(env_id, **env_kwargs)
+    shape = env.action_space.shape
+    assert shape is not None
+    try:
+        for seed in seeds:
+            key = str(int(seed))
+            if key in doc["actions_by_seed"]:
+                continue
+            candidates = [np.zeros(shape[0]), *(np.asarray(a, dtype=float) for a in start_actions)]
+            scored, steps = [], 0
+            for a in candidates:
+                score, n = episode_score(env, a, int(seed))
+                steps += n
+                rmse = score["force_rmse"]
+                scored.append((rmse if math.isfinite(rmse) and not score["diverged"] else math.inf, a))
+            best_rmse, best = min(scored, key=lambda t: t[0])
+            if budget_steps > steps:
+                found = search(
+                    env_id, env_kwargs, [int(seed)], budget_steps - steps, "force_rmse", sigma0,
+                    seed=int(seed), progress=False, x0=best,
+                )  # fmt: skip
+                steps += found["steps_used"]
+                if found["best_objective"] < best_rmse:
+                    best_rmse, best = found["best_objective"], np.asarray(found["constant_action"])
+            doc["actions_by_seed"][key] = list(map(float, best))
+            doc["force_rmse_by_seed"][key] = float(best_rmse)
+            doc["steps_by_seed"][key] = int(steps)
+            if progress:
+                print(
+                    f"  seed {key}: force RMSE {best_rmse:.4f} after {steps} steps",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            if out_path is not None:
+                atomic_write_json(out_path, doc)
+    finally:
+        env.close()
+    doc["steps_used"] = int(sum(doc["steps_by_seed"].values()))
+    return doc
+
+
 def _seeds(text: str) -> list[int]:
     """``"0-9"`` or ``"1,4,7"`` as seeds."""
     if "-" in text:
@@ -173,7 +287,28 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--objective", default="return", choices=OBJECTIVES)
     parser.add_argument("--seed", type=int, default=0, help="the search's own seed")
     parser.add_argument("--out", type=Path, required=True, help="result JSON (its .state beside it resumes)")
+    parser.add_argument(
+        "--oracle",
+        action="store_true",
+        help="the per-condition oracle: a search per seed, --budget env steps each (resumable)",
+    )
+    parser.add_argument(
+        "--start", type=Path, action="append", default=[],
+        help="with --oracle: a constant-residual result whose action is also a candidate (repeatable)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    if args.oracle:
+        try:
+            kwargs = json.loads(args.env_kwargs)
+            starts = [load_constant(p)[0].action for p in args.start]  # type: ignore[union-attr]
+            doc = oracle(args.env_id, kwargs, _seeds(args.seeds), args.budget, starts, args.out)
+        except (DualArmError, json.JSONDecodeError, OSError) as err:
+            parser.error(str(err))
+        atomic_write_json(args.out, doc)
+        rmse = list(doc["force_rmse_by_seed"].values())
+        print(f"oracle on {len(rmse)} seeds: mean force RMSE {np.mean(rmse):.4f} after "
+              f"{doc['steps_used']} steps; wrote {args.out}")  # fmt: skip
+        return 0
     try:
         kwargs = json.loads(args.env_kwargs)
         result = search(

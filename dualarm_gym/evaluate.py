@@ -428,6 +428,8 @@ def _run(c: Contender, seed: int, video: Path | None = None) -> Episode:
         agent = (
             AnalyticAgent(env.action_space.shape[0]) if c.agent_path is None else _load_agent(c.agent_path)
         )
+        if hasattr(agent, "for_seed"):  # the per-condition oracle: an action of its own per seed
+            agent = agent.for_seed(seed)
         return run_episode(agent, env, seed, video=video)
     finally:
         env.close()
@@ -1149,6 +1151,14 @@ def build_parser(prog: str = "dualarm-eval") -> argparse.ArgumentParser:
         "J_R and J'_R, both projectors, ideal to robot='fri'); default folder results/ablation",
     )
     parser.add_argument(
+        "--heldout",
+        action="store_true",
+        help="the held-out comparison instead (dualarm_gym.heldout: the randomised FRI robot's held-out "
+        "conditions; analytic presets, best constant residual, per-condition oracle, residual, "
+        "VICES-style and delta-pose PPO; table and cabinet; 30 seeds from 1000 unless --seeds/--seed-start); "
+        "default folder results/heldout",
+    )
+    parser.add_argument(
         "--ray",
         nargs="?",
         const="",
@@ -1170,7 +1180,21 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--seeds must be >= 1, got {n_seeds}")
     seeds = tuple(range(seed_start, seed_start + n_seeds))
     try:
-        if args.ablation:
+        if args.heldout:
+            if agent_mode or args.ablation:
+                raise DualArmError("--heldout scores its own rows; give no --agent or --ablation")
+            from dualarm_gym import heldout
+
+            n = args.seeds if args.seeds is not None else len(heldout.SEEDS)
+            start = args.seed_start if args.seed_start is not None else heldout.SEEDS[0]
+            report = heldout.heldout(
+                args.out or Path("results/heldout"),
+                seeds=range(start, start + n),
+                tasks=args.tasks or tuple(heldout.TASK_IDS),
+                workers=args.workers,
+            )
+            print(heldout.format_report(report))
+        elif args.ablation:
             if agent_mode:
                 raise DualArmError("--ablation scores the analytic controllers; give no --agent")
             from dualarm_gym import ablation

@@ -1,0 +1,371 @@
+"""The held-out comparison: where the best fixed controller falls short, does learning do better?
+
+Every controller runs the same held-out episodes of the randomised FRI robot (``robot="fri"``,
+``conditions="all"``, ``split="heldout"``: the outer parts of every condition's range, which no
+training saw; docs/conditions.md), on the table and the cabinet, with ``J_R`` and ``J'_R``:
+
+* the fixed controllers: the analytic ``paper`` and ``tuned`` presets, and the best constant
+  residual on the tuned preset (CMA-ES on the training conditions, :func:`dualarm_gym.baselines.search`);
+* the per-condition oracle: the best constant residual searched on each held-out episode itself
+  (:func:`dualarm_gym.baselines.oracle`), the most any fixed gain can do there;
+* the learned policies on the tuned preset, trained on the training conditions
+  (``train/hyperparams/heldout.yml``): the gains residual, the VICES-style impedance action and
+  the delta-pose action (:data:`dualarm_gym.layout.ACTION_MODES`).
+
+    python -m dualarm_gym.heldout            # = dualarm-eval --heldout; results/heldout/
+
+The controllers come from :data:`HELDOUT_DIR` (``agents/pretrained/heldout``: the policies, with
+their model cards, and ``baselines/``: the constant residuals and the oracles); ``--dir`` points
+elsewhere. Episodes are files of the unified evaluation (:func:`dualarm_gym.evaluate.run_all`:
+resumable, fingerprinted), one per controller and seed, the seeds shared by every row.
+
+Per task and Jacobian the report gives each row's metrics (mean and 95 % t-interval over seeds)
+and, for each learned row, its force-RMSE reduction against the best fixed controller (the lowest
+mean force RMSE of paper, tuned and constant), with a paired bootstrap interval, the change of
+contact loss and of the x/z errors, and whether it meets the target (a reduction of at least
+:data:`TARGET_REDUCTION` with no more contact loss and no larger x or z error); the oracle's
+reduction says how much room any fixed gain had; for ``J'_R``, the share of the tuned
+``J'_R``-to-``J_R`` gap that each row closes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dualarm_gym import stats
+from dualarm_gym.errors import DualArmError
+from dualarm_gym.files import atomic_write_json, atomic_write_text
+
+TASK_IDS = {"table": "DualArmTable-v0", "cabinet": "DualArmCabinet-v0"}
+JACOBIANS = ("JR", "JR_prime")
+# the episodes every row runs (the learned rows' own env kwargs must agree, split aside)
+HELDOUT_ENV: dict[str, Any] = {
+    "gains": "tuned",
+    "control_hz": 125,
+    "episode_seconds": 10,
+    "robot": "fri",
+    "conditions": "all",
+    "split": "heldout",
+    "reward_weights": {"force": 4.0, "motion": 1.0, "action": 0.01},
+}
+# row -> (label, kind); the learned rows' folders are <task>_<jacobian><suffix>
+ROWS: dict[str, tuple[str, str]] = {
+    "paper": ("analytic paper", "fixed"),
+    "tuned": ("analytic tuned", "fixed"),
+    "constant": ("best constant residual", "fixed"),
+    "oracle": ("per-condition oracle", "oracle"),
+    "residual": ("residual PPO (gains)", "learned"),
+    "impedance": ("VICES-style PPO (impedance)", "learned"),
+    "delta_pose": ("delta-pose PPO", "learned"),
+}
+FOLDER_SUFFIX = {"residual": "", "impedance": "_impedance", "delta_pose": "_delta_pose"}
+TARGET_REDUCTION = 0.25
+SEEDS = tuple(range(1000, 1030))
+
+
+def _heldout_dir() -> Path:
+    from dualarm_gym.agents.policies import PRETRAINED_DIR
+
+    return PRETRAINED_DIR / "heldout"
+
+
+def source(directory: Path, task: str, jacobian: str, row: str) -> Path | None:
+    """Where row ``row`` of ``task`` x ``jacobian`` comes from (``None``: an analytic row)."""
+    if row in ("paper", "tuned"):
+        return None
+    if row in ("constant", "oracle"):
+        return directory / "baselines" / f"{row}_{task}_{jacobian}.json"
+    return directory / f"{task}_{jacobian}{FOLDER_SUFFIX[row]}"
+
+
+def _settings(path: Path) -> tuple[str, dict[str, Any]]:
+    from dualarm_gym.evaluate import _agent_settings
+
+    return _agent_settings(path)
+
+
+def contenders(
+    directory: Path, tasks: Sequence[str] = tuple(TASK_IDS), env: dict[str, Any] | None = None
+) -> tuple[list, list[str]]:
+    """The rows that exist in ``directory`` as evaluation contenders, and notes on those missing.
+
+    A learned or constant row runs on its own env kwargs with ``split="heldout"``; those must be
+    ``env``'s (default :data:`HELDOUT_ENV`; action mode and Jacobian aside), else the comparison
+    would not be on identical episodes and this is an error.
+    """
+    env = HELDOUT_ENV if env is None else env
+    from dualarm_gym.evaluate import Contender
+
+    out, missing = [], []
+    for task in tasks:
+        env_id = TASK_IDS[task]
+        for jac in JACOBIANS:
+            for row, (label, _) in ROWS.items():
+                path = source(directory, task, jac, row)
+                kwargs = {**env, "jacobian": jac}
+                if row == "paper":
+                    kwargs["gains"] = "paper"
+                if path is not None:
+                    if not path.exists():
+                        missing.append(f"{task} {jac} {label}: {path} not found")
+                        continue
+                    found_id, found = _settings(path)
+                    found = {**found, "split": "heldout"}
+                    mode = found.pop("action_mode", "gains")
+                    if found_id != env_id or found != kwargs:
+                        raise DualArmError(
+                            f"{path} was made for {found_id} {found}, not for the held-out episodes "
+                            f"{env_id} {kwargs}; the rows would not be comparable"
+                        )
+                    if mode != "gains":
+                        kwargs["action_mode"] = mode
+                name = f"heldout_{task}_{jac}_{row}"
+                out.append(
+                    Contender(name, label, row, env_id, kwargs, None if path is None else str(path.resolve()))
+                )
+    return out, missing
+
+
+def _series(episodes: list[dict], name: str) -> list[float]:
+    return [float(e[name]) for e in episodes]
+
+
+def _reduction(base, new):
+    return 1.0 - np.mean(new) / np.mean(base)
+
+
+def _gap_closed(prime, jr, new_prime):
+    return (np.mean(prime) - np.mean(new_prime)) / (np.mean(prime) - np.mean(jr))
+
+
+def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resamples: int) -> dict[str, Any]:
+    """The comparisons of one task x Jacobian: rows by key -> per-seed metrics (the same seeds)."""
+    from dualarm_gym.evaluate import _summary
+
+    fixed = [r for r in ("paper", "tuned", "constant") if r in rows]
+    means = {r: float(np.nanmean(_series(rows[r], "force_rmse"))) for r in fixed}
+    best = min(fixed, key=lambda r: means[r])
+    base = rows[best]
+    out: dict[str, Any] = {
+        "summaries": {r: _summary(eps) for r, eps in rows.items()},
+        "best_fixed": best,
+        "against_best_fixed": {},
+    }
+    for r, eps in rows.items():
+        if r == best:
+            continue
+        red = stats.bootstrap_ci(
+            _reduction, [_series(base, "force_rmse"), _series(eps, "force_rmse")], n_resamples
+        )
+        entry: dict[str, Any] = {"force_rmse_reduction": {"estimate": red[0], "ci95": [red[1], red[2]]}}
+        worse = []
+        for metric in ("out_of_contact", "err_x", "err_z"):
+            mean, lo, hi = stats.mean_ci(np.subtract(_series(eps, metric), _series(base, metric)))
+            entry[f"{metric}_change"] = {"mean": mean, "ci95": [lo, hi]}
+            if mean > (1e-4 if metric == "out_of_contact" else 0.0):
+                worse.append(metric)
+        entry["worse_on"] = worse
+        if ROWS[r][1] == "learned":
+            entry["target_met"] = bool(red[0] >= TARGET_REDUCTION and not worse)
+        out["against_best_fixed"][r] = entry
+    if tuned_jr is not None and "tuned" in rows:  # J'_R: the share of the tuned J'_R-J_R gap closed
+        prime, jr = _series(rows["tuned"], "force_rmse"), _series(tuned_jr, "force_rmse")
+        out["tuned_gap_N"] = float(np.mean(prime) - np.mean(jr))
+        out["gap_closed"] = {}
+        for r, eps in rows.items():
+            if r in ("paper", "tuned"):
+                continue
+            g = stats.bootstrap_ci(_gap_closed, [prime, jr, _series(eps, "force_rmse")], n_resamples)
+            out["gap_closed"][r] = {"estimate": g[0], "ci95": [g[1], g[2]]}
+    return out
+
+
+def _budget(path: str | None) -> dict[str, Any]:
+    """The env steps (and, for a policy, the wall time) that made a row."""
+    if path is None:
+        return {}
+    p = Path(path)
+    if p.suffix == ".json":
+        doc = json.loads(p.read_text())
+        if "steps_by_seed" in doc:
+            return {"env_steps_per_condition": float(np.mean(list(doc["steps_by_seed"].values())))}
+        return {"env_steps": int(doc["steps_used"])}
+    meta = json.loads((p / "agent.json").read_text())
+    out: dict[str, Any] = {"env_steps": int(meta["num_timesteps"])}
+    config = p / "config.json"
+    if config.is_file():
+        sessions = json.loads(config.read_text()).get("sessions", [])
+        out["wall_seconds"] = float(sum(s.get("seconds", 0.0) for s in sessions))
+    return out
+
+
+def heldout(
+    out_dir: str | Path = "results/heldout",
+    directory: str | Path | None = None,
+    seeds: Sequence[int] = SEEDS,
+    tasks: Sequence[str] = tuple(TASK_IDS),
+    workers: int | None = None,
+    n_resamples: int = 10_000,
+    progress: bool = True,
+    env: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Run (or resume) every row on ``seeds``; write ``report.json`` and ``table.md``; return the
+    report. ``env``: the episodes' env kwargs (default :data:`HELDOUT_ENV`)."""
+    from dualarm_gym.evaluate import SETTLE_RULES, SETTLE_SECONDS, load_metrics, run_all
+
+    out_dir = Path(out_dir)
+    directory = Path(directory) if directory is not None else _heldout_dir()
+    for t in tasks:
+        if t not in TASK_IDS:
+            raise DualArmError(f"unknown task {t!r}; valid choices: {list(TASK_IDS)}")
+    seeds = [int(s) for s in seeds]
+    if len(seeds) < 2:
+        raise DualArmError(f"give at least two seeds for intervals, got {seeds}")
+    env = HELDOUT_ENV if env is None else env
+    rows, missing = contenders(directory, tasks, env)
+    keys = run_all(out_dir, rows, seeds, workers, progress)
+    strict = SETTLE_RULES["agents"]
+    metrics = {
+        c.name: [load_metrics(out_dir, c, s, SETTLE_SECONDS, strict, keys[c.name]) for s in seeds]
+        for c in rows
+    }
+    report: dict[str, Any] = {
+        "seeds": seeds,
+        "env": env,
+        "target": f"force RMSE >= {TARGET_REDUCTION:.0%} below the best fixed controller (paper, tuned, best "
+        "constant residual), with no more contact loss and no larger mean |e_x| or |e_z|",
+        "missing": missing,
+        "cases": {},
+    }
+    for task in tasks:
+        for jac in JACOBIANS:
+            here = {c.kind: metrics[c.name] for c in rows if c.name.startswith(f"heldout_{task}_{jac}_")}
+            if not any(r in here for r in ("paper", "tuned", "constant")):
+                continue
+            tuned_jr = None
+            if jac == "JR_prime":
+                jr_name = f"heldout_{task}_JR_tuned"
+                tuned_jr = metrics.get(jr_name)
+            case = compare(here, tuned_jr, n_resamples)
+            case["budgets"] = {
+                c.kind: _budget(c.agent_path) for c in rows if c.name.startswith(f"heldout_{task}_{jac}_")
+            }
+            case["sources"] = {
+                c.kind: c.agent_path for c in rows if c.name.startswith(f"heldout_{task}_{jac}_")
+            }
+            case["per_seed"] = here
+            report["cases"][f"{task} {jac}"] = case
+    atomic_write_json(out_dir / "report.json", report)
+    atomic_write_text(out_dir / "table.md", format_report(report))
+    return report
+
+
+def _ci(stat: dict[str, Any], scale: float = 1.0, digits: int = 2) -> str:
+    lo, hi = stat["ci95"]
+    return f"{stat['mean'] * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
+
+
+def _pct(stat: dict[str, Any]) -> str:
+    lo, hi = stat["ci95"]
+    return f"{stat['estimate']:+.1%} [{lo:+.1%}, {hi:+.1%}]".replace("%", " %")
+
+
+def _budget_text(b: dict[str, Any]) -> str:
+    if "env_steps_per_condition" in b:
+        return f"{b['env_steps_per_condition'] / 1e3:.0f}k per condition"
+    if "env_steps" not in b:
+        return "-"
+    text = f"{b['env_steps'] / 1e3:.0f}k"
+    if "wall_seconds" in b:
+        text += f" ({b['wall_seconds']:.0f} s)"
+    return text
+
+
+def _jname(jac: str) -> str:
+    return "J'_R" if jac == "JR_prime" else "J_R"
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """The report as Markdown: one table of every row, then one of the comparisons."""
+    n = len(report["seeds"])
+    lines = [
+        f"Held-out conditions (randomised FRI robot, split heldout), {n} seeds "
+        f"{report['seeds'][0]}-{report['seeds'][-1]}, {report['env']['episode_seconds']:g} s episodes; "
+        "mean [95 % CI] over seeds; forces on MuJoCo's contact force.",
+        "",
+        "| task | Jacobian | controller | force RMSE (N) | F/T reading RMSE (N) | out of contact | "
+        "\\|e_x\\| (mm) | \\|e_z\\| (mm) | env steps to make it |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, case in report["cases"].items():
+        task, jac = key.split()
+        for r, s in case["summaries"].items():
+            budget = _budget_text(case["budgets"].get(r, {}))
+            lines.append(
+                f"| {task} | {_jname(jac)} | {ROWS[r][0]} | {_ci(s['force_rmse'])} | "
+                f"{_ci(s['reading_rmse'])} | {s['out_of_contact']['mean']:.1%} | "
+                f"{_ci(s['err_x'], 1e3, 1)} | {_ci(s['err_z'], 1e3, 1)} | {budget} |"
+            )
+    lines += [
+        "",
+        "| task | Jacobian | best fixed | controller | force RMSE change vs best fixed [95 % CI] | "
+        "Δ out of contact (pp) | Δ \\|e_x\\| / Δ \\|e_z\\| (mm) | target (≥ 25 % lower, no worse) | "
+        "J'_R gap closed [95 % CI] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, case in report["cases"].items():
+        task, jac = key.split()
+        for r, c in case["against_best_fixed"].items():
+            red = c["force_rmse_reduction"]
+            change = {"estimate": -red["estimate"], "ci95": [-red["ci95"][1], -red["ci95"][0]]}
+            gap = case.get("gap_closed", {}).get(r)
+            target = "-" if "target_met" not in c else ("**met**" if c["target_met"] else "not met")
+            errors = f"{c['err_x_change']['mean'] * 1e3:+.1f} / {c['err_z_change']['mean'] * 1e3:+.1f}"
+            lines.append(
+                f"| {task} | {_jname(jac)} | {ROWS[case['best_fixed']][0]} | {ROWS[r][0]} | {_pct(change)} | "
+                f"{c['out_of_contact_change']['mean'] * 100:+.1f} | {errors} | {target} | "
+                f"{'-' if gap is None else _pct(gap)} |"
+            )
+    if report["missing"]:
+        lines += ["", "Not in this table (no file): " + "; ".join(report["missing"])]
+    return "\n".join(lines) + "\n"
+
+
+def build_parser(prog: str = "python -m dualarm_gym.heldout") -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="results/heldout", help="results folder, resumable")
+    p.add_argument("--dir", help="where the policies and baselines are (default agents/pretrained/heldout)")
+    p.add_argument("--seeds", type=int, default=len(SEEDS), help="number of held-out seeds (default 30)")
+    p.add_argument("--seed-start", type=int, default=SEEDS[0], help="first seed (default 1000)")
+    p.add_argument("--tasks", nargs="+", default=list(TASK_IDS), help="table cabinet")
+    p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        report = heldout(
+            args.out,
+            args.dir,
+            range(args.seed_start, args.seed_start + args.seeds),
+            args.tasks,
+            args.workers,
+        )
+    except DualArmError as e:
+        parser.error(str(e))
+    print(format_report(report))
+    print(f"wrote {Path(args.out) / 'table.md'} and report.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""The held-out comparison (``python -m dualarm_gym.heldout``) on a small, real set of rows."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("cma")
+
+from dualarm_gym import baselines, heldout  # noqa: E402
+from dualarm_gym.agents import training  # noqa: E402
+from dualarm_gym.errors import DualArmError  # noqa: E402
+
+ENV = {**heldout.HELDOUT_ENV, "episode_seconds": 1.5}
+SEEDS = [1000, 1001]
+
+
+@pytest.fixture(scope="module")
+def rows(tmp_path_factory):
+    """A constant residual searched on the training conditions, the oracle on the held-out seeds
+    and a (tiny) VICES-style PPO policy, for the table with J_R."""
+    d = tmp_path_factory.mktemp("heldout")
+    (d / "baselines").mkdir()
+    train_kwargs = {**ENV, "jacobian": "JR", "split": "train"}
+    const = baselines.search("DualArmTable-v0", train_kwargs, [0], 1000, "force_rmse", progress=False)
+    (d / "baselines" / "constant_table_JR.json").write_text(json.dumps(const))
+    oracle = baselines.oracle(
+        "DualArmTable-v0", {**ENV, "jacobian": "JR"}, SEEDS, 1500, [const["constant_action"]], progress=False
+    )
+    (d / "baselines" / "oracle_table_JR.json").write_text(json.dumps(oracle))
+    table = yaml.safe_load(open(training.DEFAULT_HYPERPARAMS.parent / "heldout.yml"))
+    entry = table["DualArmTable-v0"]
+    entry["env_kwargs"] = {**entry["env_kwargs"], "episode_seconds": 1.5}
+    entry.update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1, checkpoint_every=256)
+    path = d / "tiny.yml"
+    path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))
+    config = training.make_config(
+        "DualArmTable-v0", hyperparams=path, timesteps=128, env_kwargs={"action_mode": "impedance"}
+    )
+    training.train(config, d / "table_JR_impedance", progress=False)
+    return d, const, oracle
+
+
+def test_every_row_runs_the_same_heldout_episodes(rows, tmp_path):
+    d, const, oracle = rows
+    report = heldout.heldout(tmp_path / "out", d, SEEDS, ["table"], workers=1, n_resamples=200, env=ENV)
+    case = report["cases"]["table JR"]
+    assert set(case["summaries"]) == {"paper", "tuned", "constant", "oracle", "impedance"}
+    assert any("residual PPO" in m for m in report["missing"])
+    assert any(m.startswith("table JR_prime") for m in report["missing"])
+    per_seed = {r: {e["seed"]: e["force_rmse"] for e in eps} for r, eps in case["per_seed"].items()}
+    for s in SEEDS:
+        # the oracle's episode, run again by the evaluation, is the one it was searched on
+        assert per_seed["oracle"][s] == pytest.approx(oracle["force_rmse_by_seed"][str(s)], rel=1e-12)
+        # and no fixed gain beats it on its own condition
+        assert per_seed["oracle"][s] <= min(per_seed["tuned"][s], per_seed["constant"][s]) + 1e-12
+    fixed = {r: np.mean(list(per_seed[r].values())) for r in ("paper", "tuned", "constant")}
+    best = min(fixed, key=fixed.get)
+    assert case["best_fixed"] == best
+    got = case["against_best_fixed"]["impedance"]["force_rmse_reduction"]["estimate"]
+    assert got == pytest.approx(1 - np.mean(list(per_seed["impedance"].values())) / fixed[best], rel=1e-12)
+    assert (
+        case["budgets"]["impedance"]["env_steps"] >= 128 and case["budgets"]["constant"]["env_steps"] >= 1000
+    )
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert "VICES-style PPO (impedance)" in table and "per-condition oracle" in table
+
+
+def test_a_row_made_for_other_episodes_is_refused(rows, tmp_path):
+    d, const, _ = rows
+    other = tmp_path / "other"
+    (other / "baselines").mkdir(parents=True)
+    wrong = {**const, "env_kwargs": {**const["env_kwargs"], "robot": "ideal"}}
+    (other / "baselines" / "constant_table_JR.json").write_text(json.dumps(wrong))
+    with pytest.raises(DualArmError, match="would not be comparable"):
+        heldout.heldout(tmp_path / "out2", other, SEEDS, ["table"], workers=1, env=ENV)
+
+
+def test_the_oracle_refuses_a_seed_it_was_not_searched_on(rows):
+    agent, _, _ = baselines.load_constant(rows[0] / "baselines" / "oracle_table_JR.json")
+    assert np.array_equal(agent.for_seed(1000).action, np.float32(rows[2]["actions_by_seed"]["1000"]))
+    with pytest.raises(DualArmError, match="not on seed 5"):
+        agent.for_seed(5)
