@@ -117,7 +117,7 @@ def search(
     seed: int = 0,
     state_file: str | Path | None = None,
     progress: bool = True,
-    x0: Sequence[float] | None = None,
+    x0: Sequence[float] | np.ndarray | None = None,
 ) -> dict[str, Any]:
     """CMA-ES for the best constant residual on ``seeds`` within ``budget_steps`` env steps.
 
@@ -192,7 +192,7 @@ def oracle(
     env_kwargs: dict[str, Any],
     seeds: Sequence[int],
     budget_steps: int,
-    start_actions: Sequence[Sequence[float]] = (),
+    start_actions: Sequence[Sequence[float] | np.ndarray] = (),
     out_file: str | Path | None = None,
     sigma0: float = 0.3,
     progress: bool = True,

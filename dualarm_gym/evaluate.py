@@ -91,8 +91,11 @@ METRICS = {
     "err_y": ("|e_y|", "mm", 1000.0),
     "err_z": ("|e_z|", "mm", 1000.0),
     "episode_return": ("return", "-", 1.0),
+    "sensor_offset": ("F/T reading offset", "N", 1.0),
 }
-SWEEP_METRICS = tuple(m for m in METRICS if m != "episode_return")  # the J_R/J'_R tables' columns
+SWEEP_METRICS = tuple(
+    m for m in METRICS if m not in ("episode_return", "sensor_offset")
+)  # the J_R/J'_R tables' columns
 AGENT_METRICS = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z", "episode_return")
 SETTLE_RULES = {"sweep": False, "agents": True}  # strict: keep time > settle_seconds, else >=
 JACOBIANS = ("JR", "JR_prime")
@@ -195,7 +198,10 @@ def episode_metrics(
     controller tracks (filtered, biased and noisy on a real robot): its mean and 5th / 95th
     percentiles [N] and the force RMSE ``sqrt(mean((contact_force - desired_force)²))`` [N]; beside
     them the F/T reading's RMSE against the desired force, ``reading_rmse`` [N]; the fraction of
-    samples out of contact [-]; mean ``|rel_pos_error|`` per axis [m]; and the episode return.
+    samples out of contact [-]; mean ``|rel_pos_error|`` per axis [m]; the episode return; and
+    ``sensor_offset``, ``|mean(reading - contact_force)|`` [N], the F/T reading's mean error on
+    the contact force (bias, tool-mass error, filter lag): about the force RMSE of a controller
+    that tracked the reading perfectly.
     A diverged episode, or one with no sample after ``settle_seconds``, has nan metrics;
     ``diverged`` is 1.0 for a diverged episode (0.0 otherwise).
     """
@@ -215,6 +221,7 @@ def episode_metrics(
         "err_y": float(np.abs(err[:, 1]).mean()),
         "err_z": float(np.abs(err[:, 2]).mean()),
         "episode_return": float(episode_return),
+        "sensor_offset": float(abs(np.mean(reading - force))),
         "diverged": 0.0,
     }
 

@@ -117,11 +117,16 @@ def contenders(
                         missing.append(f"{task} {jac} {label}: {path} not found")
                         continue
                     found_id, found = _settings(path)
-                    found = {**found, "split": "heldout"}
+                    if row == "oracle" and found.get("split") != env["split"]:
+                        missing.append(
+                            f"{task} {jac} {label}: {path} was searched on split {found.get('split')}"
+                        )
+                        continue
+                    found = {**found, "split": env["split"]}  # trained on "train", scored on env's
                     mode = found.pop("action_mode", "gains")
                     if found_id != env_id or found != kwargs:
                         raise DualArmError(
-                            f"{path} was made for {found_id} {found}, not for the held-out episodes "
+                            f"{path} was made for {found_id} {found}, not for the episodes "
                             f"{env_id} {kwargs}; the rows would not be comparable"
                         )
                     if mode != "gains":
@@ -145,10 +150,20 @@ def _gap_closed(prime, jr, new_prime):
     return (np.mean(prime) - np.mean(new_prime)) / (np.mean(prime) - np.mean(jr))
 
 
+SUMMARY_METRICS = ("force_rmse", "reading_rmse", "sensor_offset", "out_of_contact", "err_x", "err_z")
+
+
+def _summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name in SUMMARY_METRICS:
+        mean, lo, hi = stats.mean_ci(_series(episodes, name))
+        out[name] = {"mean": mean, "ci95": [lo, hi]}
+    out["diverged"] = int(sum(e["diverged"] for e in episodes))
+    return out
+
+
 def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resamples: int) -> dict[str, Any]:
     """The comparisons of one task x Jacobian: rows by key -> per-seed metrics (the same seeds)."""
-    from dualarm_gym.evaluate import _summary
-
     fixed = [r for r in ("paper", "tuned", "constant") if r in rows]
     means = {r: float(np.nanmean(_series(rows[r], "force_rmse"))) for r in fixed}
     best = min(fixed, key=lambda r: means[r])
@@ -167,13 +182,14 @@ def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resample
         entry: dict[str, Any] = {"force_rmse_reduction": {"estimate": red[0], "ci95": [red[1], red[2]]}}
         worse = []
         for metric in ("out_of_contact", "err_x", "err_z"):
-            mean, lo, hi = stats.mean_ci(np.subtract(_series(eps, metric), _series(base, metric)))
+            mean, lo, hi = stats.mean_ci(np.subtract(_series(eps, metric), _series(base, metric)).tolist())
             entry[f"{metric}_change"] = {"mean": mean, "ci95": [lo, hi]}
             if mean > (1e-4 if metric == "out_of_contact" else 0.0):
                 worse.append(metric)
         entry["worse_on"] = worse
         if ROWS[r][1] == "learned":
-            entry["target_met"] = bool(red[0] >= TARGET_REDUCTION and not worse)
+            diverged = sum(e["diverged"] for e in eps)
+            entry["target_met"] = bool(red[0] >= TARGET_REDUCTION and not worse and not diverged)
         out["against_best_fixed"][r] = entry
     if tuned_jr is not None and "tuned" in rows:  # J'_R: the share of the tuned J'_R-J_R gap closed
         prime, jr = _series(rows["tuned"], "force_rmse"), _series(tuned_jr, "force_rmse")
@@ -215,9 +231,12 @@ def heldout(
     n_resamples: int = 10_000,
     progress: bool = True,
     env: dict[str, Any] | None = None,
+    split: str = "heldout",
 ) -> dict[str, Any]:
     """Run (or resume) every row on ``seeds``; write ``report.json`` and ``table.md``; return the
-    report. ``env``: the episodes' env kwargs (default :data:`HELDOUT_ENV`)."""
+    report. ``env``: the episodes' env kwargs (default :data:`HELDOUT_ENV`); ``split``: which
+    conditions they draw (``"train"``: the training conditions, to tell a policy's extrapolation
+    from what it learned; the oracle is then left out)."""
     from dualarm_gym.evaluate import SETTLE_RULES, SETTLE_SECONDS, load_metrics, run_all
 
     out_dir = Path(out_dir)
@@ -228,7 +247,7 @@ def heldout(
     seeds = [int(s) for s in seeds]
     if len(seeds) < 2:
         raise DualArmError(f"give at least two seeds for intervals, got {seeds}")
-    env = HELDOUT_ENV if env is None else env
+    env = {**(HELDOUT_ENV if env is None else env), "split": split}
     rows, missing = contenders(directory, tasks, env)
     keys = run_all(out_dir, rows, seeds, workers, progress)
     strict = SETTLE_RULES["agents"]
@@ -288,6 +307,11 @@ def _budget_text(b: dict[str, Any]) -> str:
     return text
 
 
+def _diverged(summary: dict[str, Any]) -> str:
+    n = summary["diverged"]
+    return f" ({n} diverged, left out of its means)" if n else ""
+
+
 def _jname(jac: str) -> str:
     return "J'_R" if jac == "JR_prime" else "J_R"
 
@@ -296,21 +320,21 @@ def format_report(report: dict[str, Any]) -> str:
     """The report as Markdown: one table of every row, then one of the comparisons."""
     n = len(report["seeds"])
     lines = [
-        f"Held-out conditions (randomised FRI robot, split heldout), {n} seeds "
+        f"Randomised FRI robot, conditions of split {report['env']['split']}, {n} seeds "
         f"{report['seeds'][0]}-{report['seeds'][-1]}, {report['env']['episode_seconds']:g} s episodes; "
         "mean [95 % CI] over seeds; forces on MuJoCo's contact force.",
         "",
-        "| task | Jacobian | controller | force RMSE (N) | F/T reading RMSE (N) | out of contact | "
-        "\\|e_x\\| (mm) | \\|e_z\\| (mm) | env steps to make it |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| task | Jacobian | controller | force RMSE (N) | F/T reading RMSE (N) | F/T reading offset (N) | "
+        "out of contact | \\|e_x\\| (mm) | \\|e_z\\| (mm) | env steps to make it |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, case in report["cases"].items():
         task, jac = key.split()
         for r, s in case["summaries"].items():
             budget = _budget_text(case["budgets"].get(r, {}))
             lines.append(
-                f"| {task} | {_jname(jac)} | {ROWS[r][0]} | {_ci(s['force_rmse'])} | "
-                f"{_ci(s['reading_rmse'])} | {s['out_of_contact']['mean']:.1%} | "
+                f"| {task} | {_jname(jac)} | {ROWS[r][0]}{_diverged(s)} | {_ci(s['force_rmse'])} | "
+                f"{_ci(s['reading_rmse'])} | {_ci(s['sensor_offset'])} | {s['out_of_contact']['mean']:.1%} | "
                 f"{_ci(s['err_x'], 1e3, 1)} | {_ci(s['err_z'], 1e3, 1)} | {budget} |"
             )
     lines += [
@@ -346,6 +370,16 @@ def build_parser(prog: str = "python -m dualarm_gym.heldout") -> argparse.Argume
     p.add_argument("--seed-start", type=int, default=SEEDS[0], help="first seed (default 1000)")
     p.add_argument("--tasks", nargs="+", default=list(TASK_IDS), help="table cabinet")
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    p.add_argument(
+        "--split",
+        default="heldout",
+        choices=["heldout", "train"],
+        help="the conditions the episodes draw (train: in distribution, without the oracle)",
+    )
+    p.add_argument("--video", action="store_true", help="also an MP4 of each policy's first seed")
+    p.add_argument(
+        "--cards", action="store_true", help="(re)write the model cards beside the policies from this report"
+    )
     return p
 
 
@@ -359,7 +393,14 @@ def main(argv: list[str] | None = None) -> int:
             range(args.seed_start, args.seed_start + args.seeds),
             args.tasks,
             args.workers,
+            split=args.split,
         )
+        if args.cards:
+            for card in write_model_cards(report):
+                print(f"wrote {card}")
+        if args.video:
+            for video in record_videos(report, Path(args.out) / "videos"):
+                print(f"wrote {video}")
     except DualArmError as e:
         parser.error(str(e))
     print(format_report(report))
@@ -369,3 +410,145 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+# -- model cards of the learned rows -------------------------------------------------------------
+
+CARD_FILE = "README.md"
+METRICS_FILE = "heldout_metrics.json"  # the card's numbers, per seed (tests reproduce them)
+
+
+def _card(
+    case_key: str, row: str, case: dict[str, Any], report: dict[str, Any], folder: Path, video: str
+) -> str:
+    task, jac = case_key.split()
+    meta = json.loads((folder / "agent.json").read_text())
+    config = json.loads((folder / "config.json").read_text()) if (folder / "config.json").is_file() else {}
+    command = (
+        (folder / "command.txt").read_text().strip().splitlines()[-1]
+        if (folder / "command.txt").is_file()
+        else ""
+    )
+    s = case["summaries"][row]
+    best = case["best_fixed"]
+    cmp = case["against_best_fixed"].get(row, {})
+    red = cmp.get("force_rmse_reduction")
+    gap = case.get("gap_closed", {}).get(row)
+    budget = case["budgets"].get(row, {})
+    env_id = meta["env_id"]
+    mode = meta["env_kwargs"].get("action_mode", "gains")
+    n = len(report["seeds"])
+    lines = [
+        "---",
+        "library_name: stable-baselines3",
+        f"tags: [{env_id}, deep-reinforcement-learning, reinforcement-learning, stable-baselines3, "
+        "residual-rl]",
+        "model-index:",
+        "- name: PPO",
+        "  results:",
+        "  - task: {type: reinforcement-learning, name: reinforcement-learning}",
+        f"    dataset: {{name: {env_id} held-out conditions, type: {env_id}}}",
+        "    metrics:",
+        f"    - {{type: force_rmse_N, value: '{_ci(s['force_rmse'])}', "
+        f"name: force RMSE on {n} held-out seeds}}",
+        "---",
+        "",
+        f"# {ROWS[row][0]} on {env_id}, {_jname(jac)}",
+        "",
+        f"A PPO policy (stable-baselines3 {meta.get('stable_baselines3', '?')}) acting on top of the "
+        f"analytic `tuned` controller of dualarm_gym through the `{mode}` action "
+        "space, trained on the randomised FRI robot's training conditions and scored on held-out conditions "
+        "(the outer parts of every condition's range; docs/conditions.md).",
+        "",
+        "## Usage",
+        "",
+        "```python",
+        "import gymnasium as gym",
+        "from dualarm_gym import agents",
+        "",
+        f'agent = agents.load(agents.PRETRAINED_DIR / "heldout" / "{folder.name}")',
+        'env = gym.make(agent.env_id, **{**agent.env_kwargs, "split": "heldout"})',
+        "obs, info = env.reset(seed=1000)",
+        "action, _ = agent.predict(obs, deterministic=True)",
+        "```",
+        "",
+        "## Training",
+        "",
+        f"- env: `{env_id}`, kwargs `{json.dumps(meta['env_kwargs'], sort_keys=True)}`",
+        f"- command: `{command}`" if command else "- command: see config.json",
+        f"- budget: {meta['num_timesteps']} env steps"
+        + (f", {budget['wall_seconds']:.0f} s wall time on 2 CPU cores" if "wall_seconds" in budget else "")
+        + f", seed {meta.get('seed', 0)}",
+        f"- hyperparameters: `{Path(config.get('hyperparams_file', 'train/hyperparams/heldout.yml')).name}` "
+        "(in `dualarm_gym/train/hyperparams/`)",
+        "",
+        f"## Held-out evaluation ({n} seeds {report['seeds'][0]}-{report['seeds'][-1]}, mean [95 % CI])",
+        "",
+        "| controller | force RMSE (N) | F/T reading RMSE (N) | out of contact | \\|e_x\\| (mm) | "
+        "\\|e_z\\| (mm) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in dict.fromkeys([row, best, "tuned", "oracle"]):
+        if r in case["summaries"]:
+            t = case["summaries"][r]
+            lines.append(
+                f"| {ROWS[r][0]}{' (this policy)' if r == row else ''} | {_ci(t['force_rmse'])} | "
+                f"{_ci(t['reading_rmse'])} | {t['out_of_contact']['mean']:.1%} | {_ci(t['err_x'], 1e3, 1)} | "
+                f"{_ci(t['err_z'], 1e3, 1)} |"
+            )
+    lines.append("")
+    if red is not None:
+        verdict = "met" if cmp.get("target_met") else "not met"
+        lines.append(
+            f"Force RMSE against the best fixed controller ({ROWS[best][0]}): "
+            f"{_pct({'estimate': -red['estimate'], 'ci95': [-red['ci95'][1], -red['ci95'][0]]})}; "
+            f"target (≥ 25 % lower, no more contact loss, no larger x/z error): {verdict}."
+        )
+    if gap is not None:
+        lines.append(f"Share of the tuned J'_R-to-J_R force-RMSE gap closed: {_pct(gap)}.")
+    lines += [
+        "",
+        "Reproduce: `dualarm-eval --heldout` (results/heldout/table.md); the per-seed values are in "
+        f"`{METRICS_FILE}` beside this card.",
+        "",
+        f"Replay video (seed {report['seeds'][0]}): `{video}`, written by "
+        f"`python -m dualarm_gym.heldout --video` (not shipped).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_model_cards(report: dict[str, Any], video_dir: str = "results/heldout/videos") -> list[Path]:
+    """A Hugging Face SB3-style ``README.md`` and the per-seed metrics beside each learned row's policy."""
+    written = []
+    for key, case in report["cases"].items():
+        for row, path in case["sources"].items():
+            if path is None or ROWS[row][1] != "learned":
+                continue
+            folder = Path(path)
+            video = f"{video_dir}/{folder.name}.mp4"
+            atomic_write_text(folder / CARD_FILE, _card(key, row, case, report, folder, video))
+            names = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
+            per_seed = {str(e["seed"]): {m: e[m] for m in names} for e in case["per_seed"][row]}
+            atomic_write_json(folder / METRICS_FILE, {"env": report["env"], "per_seed": per_seed})
+            written.append(folder / CARD_FILE)
+    return written
+
+
+def record_videos(report: dict[str, Any], video_dir: str | Path = "results/heldout/videos") -> list[Path]:
+    """An MP4 of each learned row's first held-out seed (headless rendering)."""
+    from dualarm_gym.evaluate import Contender, _run
+
+    out = []
+    for case in report["cases"].values():
+        for row, path in case["sources"].items():
+            if path is None or ROWS[row][1] != "learned":
+                continue
+            meta = json.loads((Path(path) / "agent.json").read_text())
+            kwargs = {**meta["env_kwargs"], "split": "heldout"}
+            c = Contender(f"video_{Path(path).name}", row, row, meta["env_id"], kwargs, path)
+            target = Path(video_dir) / f"{Path(path).name}.mp4"
+            target.parent.mkdir(parents=True, exist_ok=True)
+            _run(c, report["seeds"][0], video=target)
+            out.append(target)
+    return out

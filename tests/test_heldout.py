@@ -66,6 +66,13 @@ def test_every_row_runs_the_same_heldout_episodes(rows, tmp_path):
     )
     table = (tmp_path / "out" / "table.md").read_text()
     assert "VICES-style PPO (impedance)" in table and "per-condition oracle" in table
+    # the model card of the learned row: its numbers from this very report
+    (card,) = heldout.write_model_cards(report, str(tmp_path / "videos"))
+    text = card.read_text()
+    assert card.parent.name == "table_JR_impedance" and text.startswith("---\nlibrary_name: stable-baselines3")
+    assert heldout._ci(case["summaries"]["impedance"]["force_rmse"]) in text
+    saved = json.loads((card.parent / heldout.METRICS_FILE).read_text())["per_seed"]
+    assert {int(k): v["force_rmse"] for k, v in saved.items()} == per_seed["impedance"]
 
 
 def test_a_row_made_for_other_episodes_is_refused(rows, tmp_path):

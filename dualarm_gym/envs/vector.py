@@ -113,7 +113,7 @@ class DualArmVectorEnv(VectorEnv):
             self._out = np.zeros((num_envs, layout.N_OUT))
         self.n_threads = n_threads if self._batch is not None else 1
         self.threading = threading
-        self._actions = np.zeros((num_envs, *first.action_space.shape))
+        self._actions = np.zeros((num_envs, *(first.action_space.shape or ())))
         self._rewards = np.zeros(num_envs)
         self._truncations = np.zeros(num_envs, dtype=bool)
         self._terminations = np.zeros(num_envs, dtype=bool)  # the envs never terminate
@@ -243,7 +243,7 @@ class DualArmVectorEnv(VectorEnv):
         """
         self._check_open()
         actions = np.asarray(actions, dtype=np.float64)
-        shape = (self.num_envs, *self.single_action_space.shape)
+        shape = (self.num_envs, *(self.single_action_space.shape or ()))
         if actions.shape != shape:
             raise InvalidAction(f"actions must have shape {shape}, got {actions.shape}")
         stepped: np.ndarray = self._all if mask is None else mask
