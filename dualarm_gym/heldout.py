@@ -424,11 +424,6 @@ def _card(
     task, jac = case_key.split()
     meta = json.loads((folder / "agent.json").read_text())
     config = json.loads((folder / "config.json").read_text()) if (folder / "config.json").is_file() else {}
-    command = (
-        (folder / "command.txt").read_text().strip().splitlines()[-1]
-        if (folder / "command.txt").is_file()
-        else ""
-    )
     s = case["summaries"][row]
     best = case["best_fixed"]
     cmp = case["against_best_fixed"].get(row, {})
@@ -438,6 +433,11 @@ def _card(
     env_id = meta["env_id"]
     mode = meta["env_kwargs"].get("action_mode", "gains")
     n = len(report["seeds"])
+    command = (
+        f"dualarm-train {env_id} --hyperparams train/hyperparams/heldout.yml --jacobian {jac}"
+        + (f' --env-kwargs \'{{"action_mode": "{mode}"}}\'' if mode != "gains" else "")
+        + f" --seed {meta.get('seed', 0)} --run-dir runs/{folder.name}"
+    )
     lines = [
         "---",
         "library_name: stable-baselines3",
@@ -475,9 +475,13 @@ def _card(
         "## Training",
         "",
         f"- env: `{env_id}`, kwargs `{json.dumps(meta['env_kwargs'], sort_keys=True)}`",
-        f"- command: `{command}`" if command else "- command: see config.json",
+        f"- command: `{command}`",
         f"- budget: {meta['num_timesteps']} env steps"
-        + (f", {budget['wall_seconds']:.0f} s wall time on 2 CPU cores" if "wall_seconds" in budget else "")
+        + (
+            f", {budget['wall_seconds']:.0f} s wall time on 2 CPU cores shared with other jobs"
+            if "wall_seconds" in budget
+            else ""
+        )
         + f", seed {meta.get('seed', 0)}",
         f"- hyperparameters: `{Path(config.get('hyperparams_file', 'train/hyperparams/heldout.yml')).name}` "
         "(in `dualarm_gym/train/hyperparams/`)",

@@ -69,7 +69,9 @@ def test_every_row_runs_the_same_heldout_episodes(rows, tmp_path):
     # the model card of the learned row: its numbers from this very report
     (card,) = heldout.write_model_cards(report, str(tmp_path / "videos"))
     text = card.read_text()
-    assert card.parent.name == "table_JR_impedance" and text.startswith("---\nlibrary_name: stable-baselines3")
+    assert card.parent.name == "table_JR_impedance" and text.startswith(
+        "---\nlibrary_name: stable-baselines3"
+    )
     assert heldout._ci(case["summaries"]["impedance"]["force_rmse"]) in text
     saved = json.loads((card.parent / heldout.METRICS_FILE).read_text())["per_seed"]
     assert {int(k): v["force_rmse"] for k, v in saved.items()} == per_seed["impedance"]
@@ -90,3 +92,28 @@ def test_the_oracle_refuses_a_seed_it_was_not_searched_on(rows):
     assert np.array_equal(agent.for_seed(1000).action, np.float32(rows[2]["actions_by_seed"]["1000"]))
     with pytest.raises(DualArmError, match="not on seed 5"):
         agent.for_seed(5)
+
+
+SHIPPED = ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_policies_reproduce_their_model_cards(name):
+    """Each of the four shipped policies loads with ``agents.load`` and gives, on two held-out
+    seeds through the evaluation's own runner, the numbers its card's metrics file records."""
+    from dualarm_gym import agents
+    from dualarm_gym.evaluate import SETTLE_RULES, Contender, _run, episode_metrics
+
+    folder = agents.PRETRAINED_DIR / "heldout" / name
+    agent = agents.load(folder)
+    assert agent.env_kwargs["robot"] == "fri" and agent.env_kwargs["split"] == "train"
+    card = (folder / heldout.CARD_FILE).read_text()
+    saved = json.loads((folder / heldout.METRICS_FILE).read_text())
+    assert len(saved["per_seed"]) >= 30  # the card's table is over at least 30 held-out seeds
+    c = Contender(name, name, "learned", agent.env_id, {**agent.env_kwargs, "split": "heldout"}, str(folder))
+    for seed in SEEDS:
+        ep = _run(c, seed)
+        m = episode_metrics(ep.log, ep.diverged, ep.episode_return, strict=SETTLE_RULES["agents"])
+        for key in ("force_rmse", "err_x", "err_z"):
+            assert m[key] == pytest.approx(saved["per_seed"][str(seed)][key], rel=1e-9), (name, seed, key)
+    assert f"{agent.env_id}" in card and "Held-out evaluation" in card
