@@ -117,3 +117,13 @@ def test_shipped_policies_reproduce_their_model_cards(name):
         for key in ("force_rmse", "err_x", "err_z"):
             assert m[key] == pytest.approx(saved["per_seed"][str(seed)][key], rel=1e-9), (name, seed, key)
     assert f"{agent.env_id}" in card and "Held-out evaluation" in card
+
+
+def test_dualarm_eval_heldout_refuses_agents_and_ablation(capsys):
+    from dualarm_gym import evaluate
+
+    for extra in (["--agent", "agents/pretrained/table_JR"], ["--ablation"]):
+        with pytest.raises(SystemExit) as exc:
+            evaluate.main(["--heldout", *extra])
+        assert exc.value.code == 2
+        assert "--heldout scores its own rows" in capsys.readouterr().err

@@ -111,6 +111,10 @@ def test_wheel_ships_the_data_under_dualarm_gym_only(tmp_path):
     for name in ("table_JR", "table_JR_prime"):
         for f in ("model.zip", "vecnormalize.pkl", "agent.json"):
             assert f"dualarm_gym/agents/pretrained/{name}/{f}" in names
+    for name in ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime"):  # the held-out four
+        for f in ("model.zip", "vecnormalize.pkl", "agent.json", "README.md", "heldout_metrics.json"):
+            assert f"dualarm_gym/agents/pretrained/heldout/{name}/{f}" in names
+    assert "dualarm_gym/agents/pretrained/heldout/baselines/oracle_cabinet_JR.json" in names
     # no generic import names (agents, train, envs_assets) at the top of site-packages
     top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
     assert top == {"dualarm_gym"}

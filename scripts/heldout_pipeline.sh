@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Everything behind the held-out comparison (docs/heldout.md), from nothing: the twelve PPO runs,
+# the four best constant residuals, the four per-condition oracles, then the evaluation and the
+# model cards. Each step skips what is done, so a rerun resumes. About 2 h on 2 cores.
+#   bash scripts/heldout_pipeline.sh [RUNS_DIR]     (default runs/heldout)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+runs=${1:-runs/heldout}
+dest=agents/pretrained/heldout
+mkdir -p "$runs" "$dest/baselines"
+py=.venv/bin/python
+env_kwargs() {  # JACOBIAN SPLIT: the env kwargs of train/hyperparams/heldout.yml
+  echo "{\"jacobian\": \"$1\", \"gains\": \"tuned\", \"control_hz\": 125, \"episode_seconds\": 10, \"robot\": \"fri\", \"conditions\": \"all\", \"split\": \"$2\", \"reward_weights\": {\"force\": 4.0, \"motion\": 1.0, \"action\": 0.01}}"
+}
+for task in table cabinet; do
+  env_id=$([ $task = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0)
+  for jac in JR JR_prime; do
+    for mode in gains impedance delta_pose; do
+      name=${task}_${jac}$([ $mode = gains ] && echo "" || echo "_$mode")
+      if [ ! -f "$runs/$name/model.zip" ]; then
+        rm -rf "${runs:?}/$name"
+        .venv/bin/dualarm-train $env_id --hyperparams train/hyperparams/heldout.yml --jacobian $jac \
+          --env-kwargs "{\"action_mode\": \"$mode\"}" --seed 0 --run-dir "$runs/$name" --no-progress
+      fi
+      mkdir -p "$dest/$name"
+      cp "$runs/$name"/{model.zip,vecnormalize.pkl,agent.json,config.json} "$dest/$name/"
+    done
+    const=$dest/baselines/constant_${task}_${jac}.json
+    [ -f "$const" ] || $py -m dualarm_gym.baselines $env_id --env-kwargs "$(env_kwargs $jac train)" \
+      --seeds 0-5 --budget 400000 --objective force_rmse --out "$const"
+    oracle=$dest/baselines/oracle_${task}_${jac}.json
+    $py -m dualarm_gym.baselines $env_id --env-kwargs "$(env_kwargs $jac heldout)" --oracle \
+      --seeds 1000-1029 --budget 30000 --start "$const" --out "$oracle"
+  done
+done
+rm -f "$dest"/baselines/*.state
+$py -m dualarm_gym.heldout --cards --video     # results/heldout/table.md, the model cards, the videos
