@@ -265,20 +265,16 @@ def heldout(
     }
     for task in tasks:
         for jac in JACOBIANS:
-            here = {c.kind: metrics[c.name] for c in rows if c.name.startswith(f"heldout_{task}_{jac}_")}
+            mine = [c for c in rows if c.env_id == TASK_IDS[task] and c.jacobian == jac]
+            here = {c.kind: metrics[c.name] for c in mine}
             if not any(r in here for r in ("paper", "tuned", "constant")):
                 continue
             tuned_jr = None
             if jac == "JR_prime":
-                jr_name = f"heldout_{task}_JR_tuned"
-                tuned_jr = metrics.get(jr_name)
+                tuned_jr = metrics.get(f"heldout_{task}_JR_tuned")
             case = compare(here, tuned_jr, n_resamples)
-            case["budgets"] = {
-                c.kind: _budget(c.agent_path) for c in rows if c.name.startswith(f"heldout_{task}_{jac}_")
-            }
-            case["sources"] = {
-                c.kind: c.agent_path for c in rows if c.name.startswith(f"heldout_{task}_{jac}_")
-            }
+            case["budgets"] = {c.kind: _budget(c.agent_path) for c in mine}
+            case["sources"] = {c.kind: c.agent_path for c in mine}
             case["per_seed"] = here
             report["cases"][f"{task} {jac}"] = case
     atomic_write_json(out_dir / "report.json", report)

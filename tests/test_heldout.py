@@ -26,6 +26,9 @@ def rows(tmp_path_factory):
     train_kwargs = {**ENV, "jacobian": "JR", "split": "train"}
     const = baselines.search("DualArmTable-v0", train_kwargs, [0], 1000, "force_rmse", progress=False)
     (d / "baselines" / "constant_table_JR.json").write_text(json.dumps(const))
+    # the same action as a J'_R row (a J'_R case of two fixed rows, to tell the cases apart)
+    prime = {**const, "env_kwargs": {**const["env_kwargs"], "jacobian": "JR_prime"}}
+    (d / "baselines" / "constant_table_JR_prime.json").write_text(json.dumps(prime))
     oracle = baselines.oracle(
         "DualArmTable-v0", {**ENV, "jacobian": "JR"}, SEEDS, 1500, [const["constant_action"]], progress=False
     )
@@ -50,6 +53,12 @@ def test_every_row_runs_the_same_heldout_episodes(rows, tmp_path):
     assert set(case["summaries"]) == {"paper", "tuned", "constant", "oracle", "impedance"}
     assert any("residual PPO" in m for m in report["missing"])
     assert any(m.startswith("table JR_prime") for m in report["missing"])
+    # each case holds its own Jacobian's episodes: J'_R differs, and its gap share is computed
+    prime = report["cases"]["table JR_prime"]
+    assert set(prime["summaries"]) == {"paper", "tuned", "constant"} and "constant" in prime["gap_closed"]
+    jr_tuned = [e["force_rmse"] for e in case["per_seed"]["tuned"]]
+    assert jr_tuned != [e["force_rmse"] for e in prime["per_seed"]["tuned"]]
+    assert all(p is None or "JR_prime" not in p for p in case["sources"].values())
     per_seed = {r: {e["seed"]: e["force_rmse"] for e in eps} for r, eps in case["per_seed"].items()}
     for s in SEEDS:
         # the oracle's episode, run again by the evaluation, is the one it was searched on
