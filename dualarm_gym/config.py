@@ -26,6 +26,17 @@ def _scalar(value: Any) -> Any:
     return value
 
 
+def _pair(
+    name: str, value: Any, meaning: str, high: tuple[float | None, float | None] = (None, None)
+) -> tuple[float, float]:
+    """``value`` as two non-negative finite floats ``meaning``, each at most its ``high``."""
+    try:
+        a, b = value
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be {meaning}, got {value!r}") from None
+    return (_number(f"{name}[0]", a, 0.0, high[0]), _number(f"{name}[1]", b, 0.0, high[1]))
+
+
 def _number(name: str, value: Any, low: float | None = None, high: float | None = None) -> float:
     """``value`` as a float: a real number (numpy scalars too), finite, within ``[low, high]``."""
     if low is not None and high is not None:
@@ -141,19 +152,10 @@ class RobotConfig:
     def __post_init__(self):
         set_ = object.__setattr__
         set_(self, "cartesian_damping", _number("robot.cartesian_damping", self.cartesian_damping, 0.0, 2.0))
-        try:
-            k_lin, k_rot = self.cartesian_stiffness
-        except (TypeError, ValueError):
-            raise ConfigError(
-                f"robot.cartesian_stiffness must be (N/m, Nm/rad), got {self.cartesian_stiffness!r}"
-            ) from None
         set_(
             self,
             "cartesian_stiffness",
-            (
-                _number("robot.cartesian_stiffness[0]", k_lin, 0.0),
-                _number("robot.cartesian_stiffness[1]", k_rot, 0.0),
-            ),
+            _pair("robot.cartesian_stiffness", self.cartesian_stiffness, "(N/m, Nm/rad)"),
         )
         set_(self, "delay_cycles", _integer("robot.delay_cycles", self.delay_cycles, 0))
         if self.delay_cycles > MAX_DELAY_CYCLES:
@@ -280,17 +282,8 @@ class EnvConfig:
         set_(self, "action_mode", _name(self.action_mode))
         if self.action_mode not in ACTION_MODES:
             raise choice_error("action_mode", self.action_mode, ACTION_MODES)
-        try:
-            pos, rot = self.target_scale
-        except (TypeError, ValueError):
-            raise ConfigError(
-                f"target_scale must be (position [m], rotation [rad]), got {self.target_scale!r}"
-            ) from None
-        set_(
-            self,
-            "target_scale",
-            (_number("target_scale[0]", pos, 0.0, 0.5), _number("target_scale[1]", rot, 0.0, 1.0)),
-        )
+        scale = _pair("target_scale", self.target_scale, "(position [m], rotation [rad])", (0.5, 1.0))
+        set_(self, "target_scale", scale)
         set_(self, "force_target_scale", _number("force_target_scale", self.force_target_scale, 0.0, 2.0))
 
     def action_map(self, task_force: float) -> np.ndarray:

@@ -45,7 +45,8 @@ from dualarm_gym.files import atomic_write_json, atomic_write_text
 
 TASK_IDS = {"table": "DualArmTable-v0", "cabinet": "DualArmCabinet-v0"}
 JACOBIANS = ("JR", "JR_prime")
-# the episodes every row runs (the learned rows' own env kwargs must agree, split aside)
+# the episodes every row runs (the learned rows' own env kwargs must agree, split aside; the
+# reward's weights, which shape training but not an episode, may differ)
 HELDOUT_ENV: dict[str, Any] = {
     "gains": "tuned",
     "control_hz": 125,
@@ -53,8 +54,8 @@ HELDOUT_ENV: dict[str, Any] = {
     "robot": "fri",
     "conditions": "all",
     "split": "heldout",
-    "reward_weights": {"force": 4.0, "motion": 1.0, "action": 0.01},
 }
+NOT_EPISODE = ("reward_weights",)  # env kwargs that change the reward only, not what happens
 # row -> (label, kind); the learned rows' folders are <task>_<jacobian><suffix>
 ROWS: dict[str, tuple[str, str]] = {
     "paper": ("analytic paper", "fixed"),
@@ -124,6 +125,8 @@ def contenders(
                         continue
                     found = {**found, "split": env["split"]}  # trained on "train", scored on env's
                     mode = found.pop("action_mode", "gains")
+                    for key in NOT_EPISODE:
+                        found.pop(key, None)
                     if found_id != env_id or found != kwargs:
                         raise DualArmError(
                             f"{path} was made for {found_id} {found}, not for the episodes "

@@ -9,8 +9,8 @@ runs=${1:-runs/heldout}
 dest=agents/pretrained/heldout
 mkdir -p "$runs" "$dest/baselines"
 py=.venv/bin/python
-env_kwargs() {  # JACOBIAN SPLIT: the env kwargs of train/hyperparams/heldout.yml
-  echo "{\"jacobian\": \"$1\", \"gains\": \"tuned\", \"control_hz\": 125, \"episode_seconds\": 10, \"robot\": \"fri\", \"conditions\": \"all\", \"split\": \"$2\", \"reward_weights\": {\"force\": 4.0, \"motion\": 1.0, \"action\": 0.01}}"
+env_kwargs() {  # JACOBIAN SPLIT: the episodes of train/hyperparams/heldout.yml (the reward aside)
+  echo "{\"jacobian\": \"$1\", \"gains\": \"tuned\", \"control_hz\": 125, \"episode_seconds\": 10, \"robot\": \"fri\", \"conditions\": \"all\", \"split\": \"$2\"}"
 }
 for task in table cabinet; do
   env_id=$([ $task = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0)

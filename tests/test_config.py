@@ -47,6 +47,11 @@ REJECTED = [
     ({"friction_range": (0.1, 0.2, 0.3)}, r"friction_range must be \(lo, hi\), got \(0\.1, 0\.2, 0\.3\)"),
     ({"control_hz": NAN}, r"control_hz must be a positive number, got nan"),
     ({"control_hz": -125}, r"control_hz must be a positive number, got -125"),
+    ({"action_mode": "vices"}, r"unknown action_mode 'vices'.*\['delta_pose', 'gains', 'impedance'\]"),
+    ({"target_scale": 0.02}, r"target_scale must be \(position \[m\], rotation \[rad\]\), got 0\.02"),
+    ({"target_scale": (0.02, NAN)}, r"target_scale\[1\] .*finite.*got nan"),
+    ({"target_scale": (0.9, 0.05)}, r"target_scale\[0\] .*\[0\.0, 0\.5\].*got 0\.9"),
+    ({"force_target_scale": -0.1}, r"force_target_scale .*\[0\.0, 2\.0\].*got -0\.1"),
 ]
 
 

@@ -14,7 +14,10 @@ DualArmTable-v0:
     robot: fri
     conditions: all
     split: train
-    reward_weights: {force: 4.0, motion: 1.0, action: 0.01}
+    # force x50, motion x1: with the tuned preset the force errors are 1-3 N, and at (4, 1) (the
+    # weights of ppo_fast.yml, made for the paper gains' 5-12 N) the motion term outweighed them
+    # ~10x: those policies cut |e_z| by half and lost on force (measured, docs/heldout.md)
+    reward_weights: {force: 50.0, motion: 1.0, action: 0.01}
   n_timesteps: 400000
   n_envs: 32
   n_steps: 64
