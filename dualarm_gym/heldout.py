@@ -398,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
             for card in write_model_cards(report):
                 print(f"wrote {card}")
         if args.video:
-            for video in record_videos(report, Path(args.out) / "videos"):
+            for video in record_videos(report):
                 print(f"wrote {video}")
     except DualArmError as e:
         parser.error(str(e))
@@ -407,13 +407,10 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
-
 # -- model cards of the learned rows -------------------------------------------------------------
 
 CARD_FILE = "README.md"
+VIDEO_FILE = "replay.mp4"  # the first held-out seed, beside the card
 METRICS_FILE = "heldout_metrics.json"  # the card's numbers, per seed (tests reproduce them)
 
 
@@ -514,14 +511,14 @@ def _card(
         "Reproduce: `dualarm-eval --heldout` (results/heldout/table.md); the per-seed values are in "
         f"`{METRICS_FILE}` beside this card.",
         "",
-        f"Replay video (seed {report['seeds'][0]}): `{video}`, written by "
-        f"`python -m dualarm_gym.heldout --video` (not shipped).",
+        f"Replay video (held-out seed {report['seeds'][0]}): `{video}` beside this card, made by "
+        "`python -m dualarm_gym.heldout --video`.",
         "",
     ]
     return "\n".join(lines)
 
 
-def write_model_cards(report: dict[str, Any], video_dir: str = "results/heldout/videos") -> list[Path]:
+def write_model_cards(report: dict[str, Any]) -> list[Path]:
     """A Hugging Face SB3-style ``README.md`` and the per-seed metrics beside each learned row's policy."""
     written = []
     for key, case in report["cases"].items():
@@ -529,8 +526,7 @@ def write_model_cards(report: dict[str, Any], video_dir: str = "results/heldout/
             if path is None or ROWS[row][1] != "learned":
                 continue
             folder = Path(path)
-            video = f"{video_dir}/{folder.name}.mp4"
-            atomic_write_text(folder / CARD_FILE, _card(key, row, case, report, folder, video))
+            atomic_write_text(folder / CARD_FILE, _card(key, row, case, report, folder, VIDEO_FILE))
             names = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
             per_seed = {str(e["seed"]): {m: e[m] for m in names} for e in case["per_seed"][row]}
             atomic_write_json(folder / METRICS_FILE, {"env": report["env"], "per_seed": per_seed})
@@ -538,8 +534,8 @@ def write_model_cards(report: dict[str, Any], video_dir: str = "results/heldout/
     return written
 
 
-def record_videos(report: dict[str, Any], video_dir: str | Path = "results/heldout/videos") -> list[Path]:
-    """An MP4 of each learned row's first held-out seed (headless rendering)."""
+def record_videos(report: dict[str, Any]) -> list[Path]:
+    """``replay.mp4`` beside each learned row's policy: its first held-out seed (headless)."""
     from dualarm_gym.evaluate import Contender, _run
 
     out = []
@@ -550,8 +546,11 @@ def record_videos(report: dict[str, Any], video_dir: str | Path = "results/heldo
             meta = json.loads((Path(path) / "agent.json").read_text())
             kwargs = {**meta["env_kwargs"], "split": "heldout"}
             c = Contender(f"video_{Path(path).name}", row, row, meta["env_id"], kwargs, path)
-            target = Path(video_dir) / f"{Path(path).name}.mp4"
-            target.parent.mkdir(parents=True, exist_ok=True)
+            target = Path(path) / VIDEO_FILE
             _run(c, report["seeds"][0], video=target)
             out.append(target)
     return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -76,7 +76,7 @@ def test_every_row_runs_the_same_heldout_episodes(rows, tmp_path):
     table = (tmp_path / "out" / "table.md").read_text()
     assert "VICES-style PPO (impedance)" in table and "per-condition oracle" in table
     # the model card of the learned row: its numbers from this very report
-    (card,) = heldout.write_model_cards(report, str(tmp_path / "videos"))
+    (card,) = heldout.write_model_cards(report)
     text = card.read_text()
     assert card.parent.name == "table_JR_impedance" and text.startswith(
         "---\nlibrary_name: stable-baselines3"
