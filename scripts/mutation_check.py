@@ -47,9 +47,8 @@ MUTATIONS: dict[str, list[tuple[str, str, str]]] = {
         (C, "for (int i = 0; i < 6; i++) wcmd[i] -= lam_y[i];", "(void)lam_y;"),
     ],
     "force error sign": [
-        (PY, "f_err = target.force - wrench[fa]", "f_err = wrench[fa] - target.force"),
-        (C, "double f_err = c->t_force[0] - c->wrench[fa];\n  double kf",
-         "double f_err = c->wrench[fa] - c->t_force[0];\n  double kf"),
+        (PY, "f_err = force - wrench[fa]", "f_err = wrench[fa] - force"),
+        (C, "double f_err = t_force - c->wrench[fa];", "double f_err = c->wrench[fa] - t_force;"),
     ],
     "psi sign": [
         (PY, "full[:3, rc] -= s @ full[3:, rc]", "full[:3, rc] += s @ full[3:, rc]"),
@@ -68,8 +67,8 @@ MUTATIONS: dict[str, list[tuple[str, str, str]]] = {
         (C, "  c->integral[0] = 0.0;\n", ""),
     ],
     "damping does not keep the damping ratio": [
-        (PY, "kd = g.kd_array * np.sqrt(scale)", "kd = g.kd_array * scale"),
-        (C, "c->kd[i] * sqrt(sm) * derr", "c->kd[i] * sm * derr"),
+        (PY, "kd = g.kd_array * np.sqrt(res.kp) * res.kd", "kd = g.kd_array * res.kp * res.kd"),
+        (C, "c->kd[i] * sqrt(sm) * exp2", "c->kd[i] * sm * exp2"),
     ],
     "lever term dropped": [
         (PY, "moment = moment + np.cross(p_sensor - data.site_xpos[tool.ee_site], force)", "moment = moment"),
@@ -148,6 +147,20 @@ MUTATIONS: dict[str, list[tuple[str, str, str]]] = {
         (PY, "            self.ft_state = self.ft_state + self.ft_alpha * (raw - self.ft_state)", "            self.ft_state = raw"),
         (C, "    c->ft_state[i] = c->ft_state[i] + a * (sd[c->force_adr[0] + i] - c->ft_state[i]);", "    c->ft_state[i] = sd[c->force_adr[0] + i];"),
         (C, "    c->ft_state[3 + i] = c->ft_state[3 + i] + a * (sd[c->torque_adr[0] + i] - c->ft_state[3 + i]);", "    c->ft_state[3 + i] = sd[c->torque_adr[0] + i];"),
+    ],
+    # the other action spaces (action_mode): each effect dropped in both backends
+    "target shift ignored": [
+        (PY, "err = err + res.pose_offset", "err = err"),
+        (C, "err[i] = c->t_p_rel[i] + offset[i] - c->p_rel[i];", "err[i] = c->t_p_rel[i] - c->p_rel[i];"),
+        (C, "for (int i = 3; i < 6; i++) err[i] += offset[i];", ""),
+    ],
+    "set-point shift ignored": [
+        (PY, "force = target.force + res.force_offset", "force = target.force"),
+        (C, "double t_force = c->t_force[0] + eff[EFF_FORCE_OFFSET];", "double t_force = c->t_force[0];"),
+    ],
+    "damping factor ignored": [
+        (PY, "kd = g.kd_array * np.sqrt(res.kp) * res.kd", "kd = g.kd_array * np.sqrt(res.kp)"),
+        (C, " * exp2(eff[EFF_LOG2_KD + i])", ""),
     ],
 }  # fmt: skip
 
