@@ -872,9 +872,10 @@ def agent_contenders(
     return list(groups.values())
 
 
-def _summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+def _summary(episodes: list[dict[str, Any]], metrics: Sequence[str] = AGENT_METRICS) -> dict[str, Any]:
+    """Per metric its mean, 95 % t-interval and number of finite values; and the diverged count."""
     out: dict[str, Any] = {}
-    for name in AGENT_METRICS:
+    for name in metrics:
         values = [e[name] for e in episodes]
         mean, lo, hi = stats.mean_ci(values)
         out[name] = {"mean": mean, "ci95": [lo, hi], "n": int(np.isfinite(values).sum())}

@@ -41,6 +41,18 @@ import numpy as np
 
 from dualarm_gym import stats
 from dualarm_gym.errors import DualArmError
+from dualarm_gym.evaluate import (
+    SETTLE_RULES,
+    SETTLE_SECONDS,
+    Contender,
+    _agent_settings,
+    _gap_closed,
+    _reduction,
+    _run,
+    _summary,
+    load_metrics,
+    run_all,
+)
 from dualarm_gym.files import atomic_write_json, atomic_write_text
 
 TASK_IDS = {"table": "DualArmTable-v0", "cabinet": "DualArmCabinet-v0"}
@@ -86,12 +98,6 @@ def source(directory: Path, task: str, jacobian: str, row: str) -> Path | None:
     return directory / f"{task}_{jacobian}{FOLDER_SUFFIX[row]}"
 
 
-def _settings(path: Path) -> tuple[str, dict[str, Any]]:
-    from dualarm_gym.evaluate import _agent_settings
-
-    return _agent_settings(path)
-
-
 def contenders(
     directory: Path, tasks: Sequence[str] = tuple(TASK_IDS), env: dict[str, Any] | None = None
 ) -> tuple[list, list[str]]:
@@ -102,8 +108,6 @@ def contenders(
     would not be on identical episodes and this is an error.
     """
     env = HELDOUT_ENV if env is None else env
-    from dualarm_gym.evaluate import Contender
-
     out, missing = [], []
     for task in tasks:
         env_id = TASK_IDS[task]
@@ -117,7 +121,7 @@ def contenders(
                     if not path.exists():
                         missing.append(f"{task} {jac} {label}: {path} not found")
                         continue
-                    found_id, found = _settings(path)
+                    found_id, found = _agent_settings(path)
                     if row == "oracle" and found.get("split") != env["split"]:
                         missing.append(
                             f"{task} {jac} {label}: {path} was searched on split {found.get('split')}"
@@ -145,24 +149,7 @@ def _series(episodes: list[dict], name: str) -> list[float]:
     return [float(e[name]) for e in episodes]
 
 
-def _reduction(base, new):
-    return 1.0 - np.mean(new) / np.mean(base)
-
-
-def _gap_closed(prime, jr, new_prime):
-    return (np.mean(prime) - np.mean(new_prime)) / (np.mean(prime) - np.mean(jr))
-
-
 SUMMARY_METRICS = ("force_rmse", "reading_rmse", "sensor_offset", "out_of_contact", "err_x", "err_z")
-
-
-def _summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for name in SUMMARY_METRICS:
-        mean, lo, hi = stats.mean_ci(_series(episodes, name))
-        out[name] = {"mean": mean, "ci95": [lo, hi]}
-    out["diverged"] = int(sum(e["diverged"] for e in episodes))
-    return out
 
 
 def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resamples: int) -> dict[str, Any]:
@@ -172,7 +159,7 @@ def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resample
     best = min(fixed, key=lambda r: means[r])
     base = rows[best]
     out: dict[str, Any] = {
-        "summaries": {r: _summary(eps) for r, eps in rows.items()},
+        "summaries": {r: _summary(eps, SUMMARY_METRICS) for r, eps in rows.items()},
         "best_fixed": best,
         "against_best_fixed": {},
     }
@@ -240,8 +227,6 @@ def heldout(
     report. ``env``: the episodes' env kwargs (default :data:`HELDOUT_ENV`); ``split``: which
     conditions they draw (``"train"``: the training conditions, to tell a policy's extrapolation
     from what it learned; the oracle is then left out)."""
-    from dualarm_gym.evaluate import SETTLE_RULES, SETTLE_SECONDS, load_metrics, run_all
-
     out_dir = Path(out_dir)
     directory = Path(directory) if directory is not None else _heldout_dir()
     for t in tasks:
@@ -536,8 +521,6 @@ def write_model_cards(report: dict[str, Any]) -> list[Path]:
 
 def record_videos(report: dict[str, Any]) -> list[Path]:
     """``replay.mp4`` beside each learned row's policy: its first held-out seed (headless)."""
-    from dualarm_gym.evaluate import Contender, _run
-
     out = []
     for case in report["cases"].values():
         for row, path in case["sources"].items():

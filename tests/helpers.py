@@ -110,3 +110,15 @@ def torques_at_one_moving_state(envs, qvel, seed):
         _, tau, before = measured_step(env)
         taus.append(tau)
     return taus, before
+
+
+# The smallest J_R/J'_R sweep that still has both Jacobians and two seeds (evaluate.evaluate kwargs).
+TINY_SWEEP = dict(
+    tasks=("table",),
+    jacobians=("JR", "JR_prime"),
+    rates=(250,),
+    gains=("paper",),
+    seeds=(0, 1),
+    duration=1.5,
+    progress=False,
+)

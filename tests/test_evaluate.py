@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import TINY_SWEEP
 
 from dualarm_gym import DualArmError, stats
 from dualarm_gym import evaluate as ev
@@ -101,15 +102,7 @@ def test_mean_ci_skips_diverged_episodes():
 
 
 def test_evaluation_runs_resumes_and_parallel_equals_serial(tmp_path, capsys):
-    kwargs = dict(
-        tasks=("table",),
-        jacobians=("JR", "JR_prime"),
-        rates=(250,),
-        gains=("paper",),
-        seeds=(0, 1),
-        duration=1.5,
-        progress=False,
-    )
+    kwargs = TINY_SWEEP
     serial = ev.evaluate(tmp_path / "serial", workers=1, **kwargs)
     parallel = ev.evaluate(tmp_path / "parallel", workers=2, **kwargs)
     for name, row in serial["cases"].items():

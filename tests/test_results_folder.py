@@ -15,21 +15,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import TINY_SWEEP
 
 from dualarm_gym import evaluate as ev
 from dualarm_gym.errors import DualArmError
 
 ROOT = Path(__file__).resolve().parent.parent
-TINY = dict(
-    tasks=("table",),
-    jacobians=("JR", "JR_prime"),
-    rates=(250,),
-    gains=("paper",),
-    seeds=(0, 1),
-    duration=1.5,
-    workers=1,
-    progress=False,
-)
+TINY = {**TINY_SWEEP, "workers": 1}
 VICTIM = "table_paper_JR_250hz_s1.npz"
 
 
