@@ -81,6 +81,17 @@ ROWS: dict[str, tuple[str, str]] = {
 FOLDER_SUFFIX = {"residual": "", "impedance": "_impedance", "delta_pose": "_delta_pose"}
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
+# Diagnostics: the held-out episodes with some conditions held at (about) zero, each range shrunk
+# to +-1e-9 of its unit rather than switched off, so that every condition draws exactly the random
+# numbers it draws in the held-out table: all other conditions, seed for seed, are those episodes'.
+# The policies and the best constant residuals are scored as they are (zero lies inside their
+# training ranges); the oracle is searched again on the diagnostic's own episodes.
+_TINY = (-1e-9, 1e-9)
+DIAGNOSTICS: dict[str, dict[str, tuple[float, float]]] = {
+    # no F/T offset: no F/T bias and no tool-mass error in the F/T compensation (the bias's random
+    # walk, robot.ft_drift, and the filter stay): is the offset the floor of the force error?
+    "no_ft_offset": {"ft_bias": _TINY, "tool_mass": _TINY},
+}
 
 
 def _heldout_dir() -> Path:
@@ -89,31 +100,58 @@ def _heldout_dir() -> Path:
     return PRETRAINED_DIR / "heldout"
 
 
-def source(directory: Path, task: str, jacobian: str, row: str) -> Path | None:
-    """Where row ``row`` of ``task`` x ``jacobian`` comes from (``None``: an analytic row)."""
+def source(directory: Path, task: str, jacobian: str, row: str, diagnostic: str | None = None) -> Path | None:
+    """Where row ``row`` of ``task`` x ``jacobian`` comes from (``None``: an analytic row); a
+    diagnostic's oracle is its own file (``oracle_<task>_<jacobian>_<diagnostic>.json``)."""
     if row in ("paper", "tuned"):
         return None
+    if row == "oracle" and diagnostic is not None:
+        return directory / "baselines" / f"oracle_{task}_{jacobian}_{diagnostic}.json"
     if row in ("constant", "oracle"):
         return directory / "baselines" / f"{row}_{task}_{jacobian}.json"
     return directory / f"{task}_{jacobian}{FOLDER_SUFFIX[row]}"
 
 
+def diagnostic_conditions(name: str) -> dict[str, tuple[float, float]]:
+    """The ``conditions`` mapping of diagnostic ``name`` (:data:`DIAGNOSTICS`): the ``"all"``
+    preset's ranges with the diagnostic's replaced."""
+    from dualarm_gym.conditions import CONDITION_PRESETS, CONDITIONS
+
+    if name not in DIAGNOSTICS:
+        raise DualArmError(f"unknown diagnostic {name!r}; valid choices: {sorted(DIAGNOSTICS)}")
+    preset = CONDITION_PRESETS["all"]
+    ranges = {c.name: getattr(preset, c.name) for c in CONDITIONS if getattr(preset, c.name) is not None}
+    return {**ranges, **DIAGNOSTICS[name]}
+
+
+def _same_conditions(a: Any, b: Any) -> bool:
+    from dualarm_gym.conditions import Conditions
+
+    return Conditions.parse(a) == Conditions.parse(b)
+
+
 def contenders(
-    directory: Path, tasks: Sequence[str] = tuple(TASK_IDS), env: dict[str, Any] | None = None
+    directory: Path,
+    tasks: Sequence[str] = tuple(TASK_IDS),
+    env: dict[str, Any] | None = None,
+    diagnostic: str | None = None,
 ) -> tuple[list, list[str]]:
     """The rows that exist in ``directory`` as evaluation contenders, and notes on those missing.
 
     A learned or constant row runs on its own env kwargs with ``split="heldout"``; those must be
     ``env``'s (default :data:`HELDOUT_ENV`; action mode and Jacobian aside), else the comparison
-    would not be on identical episodes and this is an error.
+    would not be on identical episodes and this is an error. With a ``diagnostic``
+    (:data:`DIAGNOSTICS`) every row runs on the diagnostic's conditions instead, and the oracle
+    row is the one searched on them.
     """
     env = HELDOUT_ENV if env is None else env
+    override = None if diagnostic is None else diagnostic_conditions(diagnostic)
     out, missing = [], []
     for task in tasks:
         env_id = TASK_IDS[task]
         for jac in JACOBIANS:
             for row, (label, _) in ROWS.items():
-                path = source(directory, task, jac, row)
+                path = source(directory, task, jac, row, diagnostic)
                 kwargs = {**env, "jacobian": jac}
                 if row == "paper":
                     kwargs["gains"] = "paper"
@@ -127,6 +165,14 @@ def contenders(
                             f"{task} {jac} {label}: {path} was searched on split {found.get('split')}"
                         )
                         continue
+                    if row == "oracle" and override is not None:
+                        if not _same_conditions(found.get("conditions"), override):
+                            missing.append(
+                                f"{task} {jac} {label}: {path} was not searched on the conditions of "
+                                f"diagnostic {diagnostic}"
+                            )
+                            continue
+                        found["conditions"] = env["conditions"]  # checked; the rest as any row's
                     found = {**found, "split": env["split"]}  # trained on "train", scored on env's
                     mode = found.pop("action_mode", "gains")
                     for key in NOT_EPISODE:
@@ -138,6 +184,8 @@ def contenders(
                         )
                     if mode != "gains":
                         kwargs["action_mode"] = mode
+                if override is not None:
+                    kwargs["conditions"] = override
                 name = f"heldout_{task}_{jac}_{row}"
                 out.append(
                     Contender(name, label, row, env_id, kwargs, None if path is None else str(path.resolve()))
@@ -222,11 +270,13 @@ def heldout(
     progress: bool = True,
     env: dict[str, Any] | None = None,
     split: str = "heldout",
+    diagnostic: str | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) every row on ``seeds``; write ``report.json`` and ``table.md``; return the
     report. ``env``: the episodes' env kwargs (default :data:`HELDOUT_ENV`); ``split``: which
     conditions they draw (``"train"``: the training conditions, to tell a policy's extrapolation
-    from what it learned; the oracle is then left out)."""
+    from what it learned; the oracle is then left out); ``diagnostic``: a name of
+    :data:`DIAGNOSTICS`, the same episodes with some conditions held at zero."""
     out_dir = Path(out_dir)
     directory = Path(directory) if directory is not None else _heldout_dir()
     for t in tasks:
@@ -236,7 +286,7 @@ def heldout(
     if len(seeds) < 2:
         raise DualArmError(f"give at least two seeds for intervals, got {seeds}")
     env = {**(HELDOUT_ENV if env is None else env), "split": split}
-    rows, missing = contenders(directory, tasks, env)
+    rows, missing = contenders(directory, tasks, env, diagnostic)
     keys = run_all(out_dir, rows, seeds, workers, progress)
     strict = SETTLE_RULES["agents"]
     metrics = {
@@ -246,6 +296,8 @@ def heldout(
     report: dict[str, Any] = {
         "seeds": seeds,
         "env": env,
+        "diagnostic": diagnostic,
+        "diagnostic_conditions": None if diagnostic is None else DIAGNOSTICS[diagnostic],
         "target": f"force RMSE >= {TARGET_REDUCTION:.0%} below the best fixed controller (paper, tuned, best "
         "constant residual), with no more contact loss and no larger mean |e_x| or |e_z|",
         "missing": missing,
@@ -300,13 +352,22 @@ def _jname(jac: str) -> str:
     return "J'_R" if jac == "JR_prime" else "J_R"
 
 
+def _diagnostic_text(report: dict[str, Any]) -> str:
+    held = ", ".join(sorted(report["diagnostic_conditions"]))
+    return (
+        f" Diagnostic {report['diagnostic']}: {held} held at zero (every other condition as in "
+        "the held-out table, seed for seed)."
+    )
+
+
 def format_report(report: dict[str, Any]) -> str:
     """The report as Markdown: one table of every row, then one of the comparisons."""
     n = len(report["seeds"])
     lines = [
         f"Randomised FRI robot, conditions of split {report['env']['split']}, {n} seeds "
         f"{report['seeds'][0]}-{report['seeds'][-1]}, {report['env']['episode_seconds']:g} s episodes; "
-        "mean [95 % CI] over seeds; forces on MuJoCo's contact force.",
+        "mean [95 % CI] over seeds; forces on MuJoCo's contact force."
+        + (_diagnostic_text(report) if report.get("diagnostic") else ""),
         "",
         "| task | Jacobian | controller | force RMSE (N) | F/T reading RMSE (N) | F/T reading offset (N) | "
         "out of contact | \\|e_x\\| (mm) | \\|e_z\\| (mm) | env steps to make it |",
@@ -348,7 +409,9 @@ def format_report(report: dict[str, Any]) -> str:
 
 def build_parser(prog: str = "python -m dualarm_gym.heldout") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="results/heldout", help="results folder, resumable")
+    p.add_argument(
+        "--out", help="results folder, resumable (default results/heldout, or results/heldout_<diagnostic>)"
+    )
     p.add_argument("--dir", help="where the policies and baselines are (default agents/pretrained/heldout)")
     p.add_argument("--seeds", type=int, default=len(SEEDS), help="number of held-out seeds (default 30)")
     p.add_argument("--seed-start", type=int, default=SEEDS[0], help="first seed (default 1000)")
@@ -360,6 +423,12 @@ def build_parser(prog: str = "python -m dualarm_gym.heldout") -> argparse.Argume
         choices=["heldout", "train"],
         help="the conditions the episodes draw (train: in distribution, without the oracle)",
     )
+    p.add_argument(
+        "--diagnostic",
+        choices=sorted(DIAGNOSTICS),
+        help="the same episodes with some conditions held at zero (no_ft_offset: no F/T bias, no "
+        "tool-mass error); its oracle is baselines/oracle_<task>_<jacobian>_<diagnostic>.json",
+    )
     p.add_argument("--video", action="store_true", help="also an MP4 of each policy's first seed")
     p.add_argument(
         "--cards", action="store_true", help="(re)write the model cards beside the policies from this report"
@@ -370,14 +439,20 @@ def build_parser(prog: str = "python -m dualarm_gym.heldout") -> argparse.Argume
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    out = args.out or ("results/heldout" + (f"_{args.diagnostic}" if args.diagnostic else ""))
     try:
+        if args.cards and (args.diagnostic or args.split != "heldout"):
+            raise DualArmError(
+                "--cards writes the held-out table's numbers: give no --diagnostic or --split train"
+            )
         report = heldout(
-            args.out,
+            out,
             args.dir,
             range(args.seed_start, args.seed_start + args.seeds),
             args.tasks,
             args.workers,
             split=args.split,
+            diagnostic=args.diagnostic,
         )
         if args.cards:
             for card in write_model_cards(report):
@@ -388,7 +463,7 @@ def main(argv: list[str] | None = None) -> int:
     except DualArmError as e:
         parser.error(str(e))
     print(format_report(report))
-    print(f"wrote {Path(args.out) / 'table.md'} and report.json")
+    print(f"wrote {Path(out) / 'table.md'} and report.json")
     return 0
 
 
@@ -505,6 +580,10 @@ def _card(
 
 def write_model_cards(report: dict[str, Any]) -> list[Path]:
     """A Hugging Face SB3-style ``README.md`` and the per-seed metrics beside each learned row's policy."""
+    if report.get("diagnostic") or report["env"]["split"] != "heldout":
+        raise DualArmError(
+            "model cards hold the held-out table's numbers, not a diagnostic's or the training split's"
+        )
     written = []
     for key, case in report["cases"].items():
         for row, path in case["sources"].items():

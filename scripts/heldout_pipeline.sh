@@ -35,3 +35,19 @@ for task in table cabinet; do
 done
 rm -f "$dest"/baselines/*.state
 $py -m dualarm_gym.heldout --cards --video     # results/heldout/table.md, the model cards, the videos
+# The diagnostic no_ft_offset (docs/heldout.md): the same episodes with no F/T bias and no
+# tool-mass error; the policies and constants as they are, the oracle searched again on them.
+diag=no_ft_offset
+diag_kwargs() {  # JACOBIAN: the held-out episodes with the diagnostic's conditions
+  $py -c "import json, sys; from dualarm_gym.heldout import HELDOUT_ENV, diagnostic_conditions as d
+print(json.dumps({**HELDOUT_ENV, 'jacobian': sys.argv[1], 'conditions': d(sys.argv[2])}))" "$1" $diag
+}
+for task in table cabinet; do
+  env_id=$([ $task = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0)
+  for jac in JR JR_prime; do
+    $py -m dualarm_gym.baselines $env_id --env-kwargs "$(diag_kwargs $jac)" --oracle --seeds 1000-1029 \
+      --budget 30000 --start "$dest/baselines/constant_${task}_${jac}.json" \
+      --out "$dest/baselines/oracle_${task}_${jac}_$diag.json"
+  done
+done
+$py -m dualarm_gym.heldout --diagnostic $diag   # results/heldout_no_ft_offset/table.md

@@ -136,3 +136,54 @@ def test_dualarm_eval_heldout_refuses_agents_and_ablation(capsys):
             evaluate.main(["--heldout", *extra])
         assert exc.value.code == 2
         assert "--heldout scores its own rows" in capsys.readouterr().err
+
+
+def test_the_no_ft_offset_diagnostic_holds_the_offset_at_zero_and_keeps_every_other_condition(rows, tmp_path):
+    """``--diagnostic no_ft_offset``: every row (the policy and the constant as they are) runs the
+    held-out episodes with no F/T bias and no tool-mass error, every other condition drawn as in
+    the held-out table; the oracle is the one searched on those episodes, and the F/T reading's
+    offset on the contact force falls."""
+    import gymnasium as gym
+
+    d, const, _ = rows
+    diag, _ = heldout.contenders(d, ["table"], {**ENV, "split": "heldout"}, "no_ft_offset")
+    plain, _ = heldout.contenders(d, ["table"], {**ENV, "split": "heldout"})
+    assert [c.kind for c in diag] == [c.kind for c in plain if c.kind != "oracle"]  # no oracle of its own yet
+    for c in diag[:: len(diag) - 1]:  # the first (paper) and the last (the VICES-style policy)
+        reference = next(p for p in plain if p.name == c.name)
+        got = gym.make(c.env_id, **c.env_kwargs).reset(seed=SEEDS[0])[1]["conditions"]
+        want = gym.make(reference.env_id, **reference.env_kwargs).reset(seed=SEEDS[0])[1]["conditions"]
+        assert np.abs(got.pop("ft_bias")).max() < 1e-9 and abs(got.pop("tool_mass")) < 1e-9
+        assert np.abs(want.pop("ft_bias")).max() > 1.0 and abs(want.pop("tool_mass")) > 0.2
+        assert got.keys() == want.keys()
+        for k in got:
+            assert np.array_equal(got[k], want[k]), k
+    # its oracle: searched on the diagnostic's episodes (the held-out table's one does not count)
+    wrong = d / "baselines" / "oracle_table_JR_no_ft_offset.json"
+    wrong.write_text((d / "baselines" / "oracle_table_JR.json").read_text())
+    rows_found, missing = heldout.contenders(d, ["table"], {**ENV, "split": "heldout"}, "no_ft_offset")
+    assert "oracle" not in {c.kind for c in rows_found}
+    assert any("not searched on the conditions of diagnostic no_ft_offset" in m for m in missing)
+    kwargs = {**ENV, "jacobian": "JR", "conditions": heldout.diagnostic_conditions("no_ft_offset")}
+    oracle = baselines.oracle(
+        "DualArmTable-v0", kwargs, SEEDS, 1500, [const["constant_action"]], progress=False
+    )
+    (d / "baselines" / "oracle_table_JR_no_ft_offset.json").write_text(json.dumps(oracle))
+    report = heldout.heldout(
+        tmp_path / "diag", d, SEEDS, ["table"], workers=1, n_resamples=200, env=ENV, diagnostic="no_ft_offset"
+    )
+    main = heldout.heldout(tmp_path / "out", d, SEEDS, ["table"], workers=1, n_resamples=200, env=ENV)
+    case = report["cases"]["table JR"]
+    assert set(case["summaries"]) == {"paper", "tuned", "constant", "oracle", "impedance"}
+    for s, e in zip(SEEDS, case["per_seed"]["oracle"], strict=True):
+        assert e["force_rmse"] == pytest.approx(oracle["force_rmse_by_seed"][str(s)], rel=1e-12)
+    offset = case["summaries"]["tuned"]["sensor_offset"]["mean"]
+    assert offset < 0.5 * main["cases"]["table JR"]["summaries"]["tuned"]["sensor_offset"]["mean"]
+    assert (
+        "Diagnostic no_ft_offset: ft_bias, tool_mass held at zero"
+        in (tmp_path / "diag" / "table.md").read_text()
+    )
+    with pytest.raises(DualArmError, match="not a diagnostic's"):
+        heldout.write_model_cards(report)
+    with pytest.raises(DualArmError, match="unknown diagnostic 'nope'; valid choices"):
+        heldout.diagnostic_conditions("nope")
