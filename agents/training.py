@@ -7,7 +7,7 @@ A run folder holds::
     command.txt        the command line of each session, one a line
     tb/                TensorBoard logs
     checkpoints/step_<n>/   model.zip + vecnormalize.pkl + agent.json, every ``checkpoint_every``
-                       steps, on Ctrl-C / SIGTERM and at the end (the newest ``keep_checkpoints``)
+                       steps, on Ctrl-C / SIGTERM / SIGHUP and at the end (the newest ``keep_checkpoints``)
     best/              the same three files for the best evaluation so far
     model.zip, vecnormalize.pkl, agent.json   the final model
     .dualarm-train.lock   locked while a session trains the run (a second session is refused)
@@ -578,17 +578,20 @@ class _StopRequest:
     signum: int | None = None
 
 
-_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# SIGHUP: the terminal or ssh session the run was started from closed (not on Windows)
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
 
 
 @contextmanager
 def _stop_on_signals() -> Iterator[_StopRequest]:
-    """SIGINT / SIGTERM ask training to stop after the current env step; a second one aborts."""
+    """SIGINT / SIGTERM / SIGHUP ask training to stop after the current env step; a second one
+    aborts. A signal the process was started to ignore (``nohup``: SIGHUP) stays ignored."""
     request = _StopRequest()
     if threading.current_thread() is not threading.main_thread():
         yield request
         return
     previous = {s: signal.getsignal(s) for s in _STOP_SIGNALS}
+    previous = {s: h for s, h in previous.items() if h is not signal.SIG_IGN}
 
     def handler(signum, frame):
         if request.signum is not None:

@@ -190,7 +190,9 @@ def test_short_run_loads_and_resumes_to_total(tmp_path, fast_hyperparams):
 
 
 @pytest.mark.slow
-def test_sigint_saves_checkpoint_and_resume_reaches_total(tmp_path, fast_hyperparams):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGHUP], ids=["SIGINT", "SIGHUP"])
+def test_a_stop_signal_saves_checkpoint_and_resume_reaches_total(tmp_path, fast_hyperparams, signum):
+    """Ctrl-C, and the hang-up of a closed terminal, save a checkpoint that resumes."""
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "dualarm_gym.train.train", "DualArmTable-v0", "--timesteps", "1000000",
            "--no-progress", "--hyperparams", str(fast_hyperparams), "--run-dir", str(run)]  # fmt: skip
@@ -201,18 +203,20 @@ def test_sigint_saves_checkpoint_and_resume_reaches_total(tmp_path, fast_hyperpa
             assert proc.poll() is None, proc.communicate()[1]
             assert time.monotonic() < deadline, "no checkpoint appeared"
             time.sleep(0.2)
-        os.kill(proc.pid, signal.SIGINT)
+        os.kill(proc.pid, signum)
         out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 128 + signal.SIGINT, err
+    assert proc.returncode == 128 + signum, err
     assert "Traceback" not in err and "--resume" in out
     assert not (run / "model.zip").exists(), "an interrupted run must not look finished"
     latest = training.latest_checkpoint(run)
     stopped_at = agents.load(latest).num_timesteps
     assert stopped_at >= 512 and latest.name == f"step_{stopped_at:09d}"
-    assert json.loads((run / "config.json").read_text())["sessions"][-1]["status"] == "interrupted (SIGINT)"
+    assert json.loads((run / "config.json").read_text())["sessions"][-1]["status"] == (
+        f"interrupted ({signal.Signals(signum).name})"
+    )
 
     target = stopped_at + 300
     more = _train("--resume", str(run), "--timesteps", str(target))
@@ -232,3 +236,14 @@ def test_resume_past_a_damaged_best_agent_json_names_it_and_goes_on(tmp_path, fa
         result = training.resume(run, 1024, progress=False)
     assert result.num_timesteps >= 1024
     assert "eval_mean_reward" in json.loads(meta.read_text())  # the next best replaced it
+
+
+def test_a_run_started_under_nohup_keeps_ignoring_sighup():
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with training._stop_on_signals():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL  # the others are caught
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, previous)

@@ -7,7 +7,7 @@
 (``python -m dualarm_gym.train.train``, or ``python -m train.train`` from the checkout's root, is the
 same command.)
 
-Ctrl-C or SIGTERM saves a checkpoint and exits with status 128 + signal number.
+Ctrl-C, SIGTERM or SIGHUP saves a checkpoint and exits with status 128 + signal number.
 """
 
 from __future__ import annotations
