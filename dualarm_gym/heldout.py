@@ -87,6 +87,7 @@ SEEDS = tuple(range(1000, 1030))
 # The policies and the best constant residuals are scored as they are (zero lies inside their
 # training ranges); the oracle is searched again on the diagnostic's own episodes.
 _TINY = (-1e-9, 1e-9)
+MADE_ON_DIAGNOSTIC = " (made on the diagnostic's conditions)"
 DIAGNOSTICS: dict[str, dict[str, tuple[float, float]]] = {
     # no F/T offset: no F/T bias and no tool-mass error in the F/T compensation (the bias's random
     # walk, robot.ft_drift, and the filter stay): is the offset the floor of the force error?
@@ -142,7 +143,9 @@ def contenders(
     ``env``'s (default :data:`HELDOUT_ENV`; action mode and Jacobian aside), else the comparison
     would not be on identical episodes and this is an error. With a ``diagnostic``
     (:data:`DIAGNOSTICS`) every row runs on the diagnostic's conditions instead, and the oracle
-    row is the one searched on them.
+    row is the one searched on them; a learned or constant row may be made on the held-out
+    table's conditions (``"all"``) or on the diagnostic's own (its label then ends in
+    :data:`MADE_ON_DIAGNOSTIC`).
     """
     env = HELDOUT_ENV if env is None else env
     override = None if diagnostic is None else diagnostic_conditions(diagnostic)
@@ -173,6 +176,9 @@ def contenders(
                             )
                             continue
                         found["conditions"] = env["conditions"]  # checked; the rest as any row's
+                    elif override is not None and _same_conditions(found.get("conditions"), override):
+                        found["conditions"] = env["conditions"]  # made on the diagnostic's conditions
+                        label = f"{label}{MADE_ON_DIAGNOSTIC}"
                     found = {**found, "split": env["split"]}  # trained on "train", scored on env's
                     mode = found.pop("action_mode", "gains")
                     for key in NOT_EPISODE:
@@ -316,6 +322,7 @@ def heldout(
             case["budgets"] = {c.kind: _budget(c.agent_path) for c in mine}
             case["sources"] = {c.kind: c.agent_path for c in mine}
             case["per_seed"] = here
+            case["made_on_diagnostic"] = sorted(c.kind for c in mine if c.label.endswith(MADE_ON_DIAGNOSTIC))
             report["cases"][f"{task} {jac}"] = case
     atomic_write_json(out_dir / "report.json", report)
     atomic_write_text(out_dir / "table.md", format_report(report))
@@ -354,9 +361,17 @@ def _jname(jac: str) -> str:
 
 def _diagnostic_text(report: dict[str, Any]) -> str:
     held = ", ".join(sorted(report["diagnostic_conditions"]))
+    made = sorted(
+        {ROWS[r][0] for case in report["cases"].values() for r in case.get("made_on_diagnostic", [])}
+    )
     return (
         f" Diagnostic {report['diagnostic']}: {held} held at zero (every other condition as in "
-        "the held-out table, seed for seed)."
+        "the held-out table, seed for seed). "
+        + (
+            f"Made on the diagnostic's own training conditions: {', '.join(made)}."
+            if made
+            else "Every policy and constant residual as made for the held-out table."
+        )
     )
 
 

@@ -51,3 +51,35 @@ for task in table cabinet; do
   done
 done
 $py -m dualarm_gym.heldout --diagnostic $diag   # results/heldout_no_ft_offset/table.md
+# ... and everything made again on the diagnostic's own training conditions (the same PPO,
+# searches and budgets; the oracle is the one above): does learning find the room there?
+made=$dest/$diag
+mkdir -p "$made/baselines"
+diag_train() {  # JACOBIAN: the training split of the diagnostic's conditions, as a policy's env kwargs
+  $py -c "import json, sys; from dualarm_gym.heldout import diagnostic_conditions as d
+print(json.dumps({'jacobian': sys.argv[1], 'conditions': d(sys.argv[2])}))" "$1" $diag
+}
+for task in table cabinet; do
+  env_id=$([ $task = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0)
+  for jac in JR JR_prime; do
+    for mode in gains impedance delta_pose; do
+      name=${task}_${jac}$([ $mode = gains ] && echo "" || echo "_$mode")
+      if [ ! -f "$runs/$diag/$name/model.zip" ]; then
+        rm -rf "${runs:?}/$diag/$name"
+        kw=$($py -c "import json, sys; print(json.dumps({**json.loads(sys.argv[1]), 'action_mode': sys.argv[2]}))" \
+          "$(diag_train $jac)" $mode)
+        .venv/bin/dualarm-train $env_id --hyperparams train/hyperparams/heldout.yml --jacobian $jac \
+          --env-kwargs "$kw" --seed 0 --run-dir "$runs/$diag/$name" --no-progress
+      fi
+      mkdir -p "$made/$name"
+      cp "$runs/$diag/$name"/{model.zip,vecnormalize.pkl,agent.json,config.json} "$made/$name/"
+    done
+    const=$made/baselines/constant_${task}_${jac}.json
+    [ -f "$const" ] || $py -m dualarm_gym.baselines $env_id \
+      --env-kwargs "$(diag_kwargs $jac | $py -c "import json, sys; print(json.dumps({**json.load(sys.stdin), 'split': 'train'}))")" \
+      --seeds 0-5 --budget 400000 --objective force_rmse --out "$const"
+    cp "$dest/baselines/oracle_${task}_${jac}_$diag.json" "$made/baselines/"
+  done
+done
+rm -f "$made"/baselines/*.state
+$py -m dualarm_gym.heldout --diagnostic $diag --dir "$made" --out results/heldout_${diag}_made

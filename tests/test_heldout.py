@@ -183,7 +183,22 @@ def test_the_no_ft_offset_diagnostic_holds_the_offset_at_zero_and_keeps_every_ot
         "Diagnostic no_ft_offset: ft_bias, tool_mass held at zero"
         in (tmp_path / "diag" / "table.md").read_text()
     )
+    assert (
+        case["made_on_diagnostic"] == []
+        and "as made for the held-out table" in (tmp_path / "diag" / "table.md").read_text()
+    )
     with pytest.raises(DualArmError, match="not a diagnostic's"):
         heldout.write_model_cards(report)
+    # a constant made on the diagnostic's own training conditions is a row of it, and says so
+    made = tmp_path / "made"
+    (made / "baselines").mkdir(parents=True)
+    conditions = heldout.diagnostic_conditions("no_ft_offset")
+    own = {**const, "env_kwargs": {**const["env_kwargs"], "conditions": conditions}}
+    (made / "baselines" / "constant_table_JR.json").write_text(json.dumps(own))
+    found, _ = heldout.contenders(made, ["table"], {**ENV, "split": "heldout"}, "no_ft_offset")
+    (row,) = [c for c in found if c.kind == "constant"]
+    assert row.label.endswith(heldout.MADE_ON_DIAGNOSTIC) and row.env_kwargs["conditions"] == conditions
+    with pytest.raises(DualArmError, match="would not be comparable"):  # but not for the plain table
+        heldout.contenders(made, ["table"], {**ENV, "split": "heldout"})
     with pytest.raises(DualArmError, match="unknown diagnostic 'nope'; valid choices"):
         heldout.diagnostic_conditions("nope")
