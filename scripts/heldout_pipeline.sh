@@ -1,85 +1,68 @@
 #!/usr/bin/env bash
 # Everything behind the held-out comparison (docs/heldout.md), from nothing: the twelve PPO runs,
 # the four best constant residuals, the four per-condition oracles, then the evaluation and the
-# model cards. Each step skips what is done, so a rerun resumes. About 2 h on 2 cores.
+# model cards; then the diagnostic no_ft_offset (the same episodes with no F/T bias and no
+# tool-mass error): its oracles, the shipped rows scored on it, and everything made again on its
+# own training conditions. Each step skips what is done, so a rerun resumes. About 3 h on 2 cores.
 #   bash scripts/heldout_pipeline.sh [RUNS_DIR]     (default runs/heldout)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs=${1:-runs/heldout}
 dest=agents/pretrained/heldout
-mkdir -p "$runs" "$dest/baselines"
-py=.venv/bin/python
-env_kwargs() {  # JACOBIAN SPLIT: the episodes of train/hyperparams/heldout.yml (the reward aside)
-  echo "{\"jacobian\": \"$1\", \"gains\": \"tuned\", \"control_hz\": 125, \"episode_seconds\": 10, \"robot\": \"fri\", \"conditions\": \"all\", \"split\": \"$2\"}"
-}
-for task in table cabinet; do
-  env_id=$([ $task = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0)
-  for jac in JR JR_prime; do
-    for mode in gains impedance delta_pose; do
-      name=${task}_${jac}$([ $mode = gains ] && echo "" || echo "_$mode")
-      if [ ! -f "$runs/$name/model.zip" ]; then
-        rm -rf "${runs:?}/$name"
-        .venv/bin/dualarm-train $env_id --hyperparams train/hyperparams/heldout.yml --jacobian $jac \
-          --env-kwargs "{\"action_mode\": \"$mode\"}" --seed 0 --run-dir "$runs/$name" --no-progress
-      fi
-      mkdir -p "$dest/$name"
-      cp "$runs/$name"/{model.zip,vecnormalize.pkl,agent.json,config.json} "$dest/$name/"
-    done
-    const=$dest/baselines/constant_${task}_${jac}.json
-    [ -f "$const" ] || $py -m dualarm_gym.baselines $env_id --env-kwargs "$(env_kwargs $jac train)" \
-      --seeds 0-5 --budget 400000 --objective force_rmse --out "$const"
-    oracle=$dest/baselines/oracle_${task}_${jac}.json
-    $py -m dualarm_gym.baselines $env_id --env-kwargs "$(env_kwargs $jac heldout)" --oracle \
-      --seeds 1000-1029 --budget 30000 --start "$const" --out "$oracle"
-  done
-done
-rm -f "$dest"/baselines/*.state
-$py -m dualarm_gym.heldout --cards --video     # results/heldout/table.md, the model cards, the videos
-# The diagnostic no_ft_offset (docs/heldout.md): the same episodes with no F/T bias and no
-# tool-mass error; the policies and constants as they are, the oracle searched again on them.
 diag=no_ft_offset
-diag_kwargs() {  # JACOBIAN: the held-out episodes with the diagnostic's conditions
-  $py -c "import json, sys; from dualarm_gym.heldout import HELDOUT_ENV, diagnostic_conditions as d
-print(json.dumps({**HELDOUT_ENV, 'jacobian': sys.argv[1], 'conditions': d(sys.argv[2])}))" "$1" $diag
-}
-for task in table cabinet; do
-  env_id=$([ $task = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0)
-  for jac in JR JR_prime; do
-    $py -m dualarm_gym.baselines $env_id --env-kwargs "$(diag_kwargs $jac)" --oracle --seeds 1000-1029 \
-      --budget 30000 --start "$dest/baselines/constant_${task}_${jac}.json" \
-      --out "$dest/baselines/oracle_${task}_${jac}_$diag.json"
-  done
-done
-$py -m dualarm_gym.heldout --diagnostic $diag   # results/heldout_no_ft_offset/table.md
-# ... and everything made again on the diagnostic's own training conditions (the same PPO,
-# searches and budgets; the oracle is the one above): does learning find the room there?
-made=$dest/$diag
-mkdir -p "$made/baselines"
-diag_train() {  # JACOBIAN: the training split of the diagnostic's conditions, as a policy's env kwargs
+py=.venv/bin/python
+conditions() {  # [DIAGNOSTIC]: the "conditions" env kwarg, as JSON
   $py -c "import json, sys; from dualarm_gym.heldout import diagnostic_conditions as d
-print(json.dumps({'jacobian': sys.argv[1], 'conditions': d(sys.argv[2])}))" "$1" $diag
+print(json.dumps(d(sys.argv[1]) if len(sys.argv) > 1 else 'all'))" "$@"
 }
-for task in table cabinet; do
-  env_id=$([ $task = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0)
-  for jac in JR JR_prime; do
-    for mode in gains impedance delta_pose; do
-      name=${task}_${jac}$([ $mode = gains ] && echo "" || echo "_$mode")
-      if [ ! -f "$runs/$diag/$name/model.zip" ]; then
-        rm -rf "${runs:?}/$diag/$name"
-        kw=$($py -c "import json, sys; print(json.dumps({**json.loads(sys.argv[1]), 'action_mode': sys.argv[2]}))" \
-          "$(diag_train $jac)" $mode)
-        .venv/bin/dualarm-train $env_id --hyperparams train/hyperparams/heldout.yml --jacobian $jac \
-          --env-kwargs "$kw" --seed 0 --run-dir "$runs/$diag/$name" --no-progress
-      fi
-      mkdir -p "$made/$name"
-      cp "$runs/$diag/$name"/{model.zip,vecnormalize.pkl,agent.json,config.json} "$made/$name/"
+episodes() {  # JACOBIAN SPLIT CONDITIONS: the episodes' env kwargs (those of train/hyperparams/heldout.yml, the reward aside)
+  $py -c "import json, sys; from dualarm_gym.heldout import HELDOUT_ENV as e
+print(json.dumps({**e, 'jacobian': sys.argv[1], 'split': sys.argv[2], 'conditions': json.loads(sys.argv[3])}))" "$@"
+}
+env_id() { [ "$1" = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0; }
+
+make_rows() {  # RUNS DEST CONDITIONS: the twelve PPO runs and the four best constant residuals
+  local runs=$1 dest=$2 cond=$3
+  mkdir -p "$runs" "$dest/baselines"
+  for task in table cabinet; do
+    for jac in JR JR_prime; do
+      for mode in gains impedance delta_pose; do
+        name=${task}_${jac}$([ $mode = gains ] && echo "" || echo "_$mode")
+        if [ ! -f "$runs/$name/model.zip" ]; then
+          rm -rf "${runs:?}/$name"
+          .venv/bin/dualarm-train "$(env_id $task)" --hyperparams train/hyperparams/heldout.yml --jacobian $jac \
+            --env-kwargs "{\"action_mode\": \"$mode\", \"conditions\": $cond}" --seed 0 --run-dir "$runs/$name" \
+            --no-progress
+        fi
+        mkdir -p "$dest/$name"
+        cp "$runs/$name"/{model.zip,vecnormalize.pkl,agent.json,config.json} "$dest/$name/"
+      done
+      const=$dest/baselines/constant_${task}_${jac}.json
+      [ -f "$const" ] || $py -m dualarm_gym.baselines "$(env_id $task)" --env-kwargs "$(episodes $jac train "$cond")" \
+        --seeds 0-5 --budget 400000 --objective force_rmse --out "$const"
     done
-    const=$made/baselines/constant_${task}_${jac}.json
-    [ -f "$const" ] || $py -m dualarm_gym.baselines $env_id \
-      --env-kwargs "$(diag_kwargs $jac | $py -c "import json, sys; print(json.dumps({**json.load(sys.stdin), 'split': 'train'}))")" \
-      --seeds 0-5 --budget 400000 --objective force_rmse --out "$const"
-    cp "$dest/baselines/oracle_${task}_${jac}_$diag.json" "$made/baselines/"
   done
-done
-rm -f "$made"/baselines/*.state
-$py -m dualarm_gym.heldout --diagnostic $diag --dir "$made" --out results/heldout_${diag}_made
+  rm -f "$dest"/baselines/*.state
+}
+
+oracles() {  # CONDITIONS SUFFIX: the per-condition oracles on the held-out episodes of CONDITIONS
+  for task in table cabinet; do
+    for jac in JR JR_prime; do
+      $py -m dualarm_gym.baselines "$(env_id $task)" --env-kwargs "$(episodes $jac heldout "$1")" --oracle \
+        --seeds 1000-1029 --budget 30000 --start "$dest/baselines/constant_${task}_${jac}.json" \
+        --out "$dest/baselines/oracle_${task}_${jac}$2.json"
+    done
+  done
+}
+
+make_rows "$runs" "$dest" "$(conditions)"
+oracles "$(conditions)" ""
+$py -m dualarm_gym.heldout --cards --video     # results/heldout/table.md, the model cards, the videos
+# the diagnostic: its oracles, then the shipped rows on its episodes
+oracles "$(conditions $diag)" "_$diag"
+$py -m dualarm_gym.heldout --diagnostic $diag  # results/heldout_no_ft_offset/table.md
+# ... and everything made again on its training conditions (the same PPO, searches and budgets;
+# the oracle is the one above): does learning find the room there?
+make_rows "$runs/$diag" "$dest/$diag" "$(conditions $diag)"
+cp "$dest"/baselines/oracle_*_$diag.json "$dest/$diag/baselines/"
+$py -m dualarm_gym.heldout --diagnostic $diag --dir "$dest/$diag" --out results/heldout_${diag}_made
