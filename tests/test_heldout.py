@@ -202,3 +202,19 @@ def test_the_no_ft_offset_diagnostic_holds_the_offset_at_zero_and_keeps_every_ot
         heldout.contenders(made, ["table"], {**ENV, "split": "heldout"})
     with pytest.raises(DualArmError, match="unknown diagnostic 'nope'; valid choices"):
         heldout.diagnostic_conditions("nope")
+
+
+def test_the_diagnostics_own_rows_load_and_were_made_on_its_training_conditions():
+    """The twelve policies and four constants of agents/pretrained/heldout/no_ft_offset were made on
+    the diagnostic's conditions (split train), so ``--diagnostic no_ft_offset --dir`` takes them all."""
+    from dualarm_gym import agents
+
+    folder = agents.PRETRAINED_DIR / "heldout" / "no_ft_offset"
+    found, missing = heldout.contenders(folder, diagnostic="no_ft_offset")
+    assert missing == [] and len(found) == 2 * 2 * len(heldout.ROWS)
+    made = [c for c in found if c.kind not in ("paper", "tuned", "oracle")]
+    assert len(made) == 16 and all(c.label.endswith(heldout.MADE_ON_DIAGNOSTIC) for c in made)
+    for c in made:
+        if c.kind != "constant":
+            agent = agents.load(c.agent_path)
+            assert agent.env_kwargs["split"] == "train" and agent.env_kwargs["robot"] == "fri"

@@ -115,6 +115,13 @@ def test_wheel_ships_the_data_under_dualarm_gym_only(tmp_path):
         for f in ("model.zip", "vecnormalize.pkl", "agent.json", "README.md", "heldout_metrics.json"):
             assert f"dualarm_gym/agents/pretrained/heldout/{name}/{f}" in names
     assert "dualarm_gym/agents/pretrained/heldout/baselines/oracle_cabinet_JR.json" in names
+    made = "dualarm_gym/agents/pretrained/heldout/no_ft_offset"  # the diagnostic's own rows
+    for f in (
+        "cabinet_JR_prime_impedance/model.zip",
+        "table_JR/vecnormalize.pkl",
+        "baselines/oracle_table_JR_no_ft_offset.json",
+    ):
+        assert f"{made}/{f}" in names
     # no generic import names (agents, train, envs_assets) at the top of site-packages
     top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
     assert top == {"dualarm_gym"}
