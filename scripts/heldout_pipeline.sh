@@ -3,7 +3,8 @@
 # the four best constant residuals, the four per-condition oracles, then the evaluation and the
 # model cards; then the diagnostic no_ft_offset (the same episodes with no F/T bias and no
 # tool-mass error): its oracles, the shipped rows scored on it, and everything made again on its
-# own training conditions. Each step skips what is done, so a rerun resumes. About 3 h on 2 cores.
+# own training conditions, then four of them with a force-only reward. Each step skips what is
+# done, so a rerun resumes. About 3½ h on 2 cores.
 #   bash scripts/heldout_pipeline.sh [RUNS_DIR]     (default runs/heldout)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,21 +22,26 @@ print(json.dumps({**e, 'jacobian': sys.argv[1], 'split': sys.argv[2], 'condition
 }
 env_id() { [ "$1" = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0; }
 
+policy() {  # RUNS DEST CONDITIONS TASK JACOBIAN MODE [REWARD_WEIGHTS]: one PPO run, copied to DEST
+  local runs=$1 dest=$2 cond=$3 task=$4 jac=$5 mode=$6 reward=${7:+, \"reward_weights\": $7}
+  local name=${task}_${jac}$([ "$mode" = gains ] && echo "" || echo "_$mode")
+  if [ ! -f "$runs/$name/model.zip" ]; then
+    rm -rf "${runs:?}/$name"
+    .venv/bin/dualarm-train "$(env_id $task)" --hyperparams train/hyperparams/heldout.yml --jacobian $jac \
+      --env-kwargs "{\"action_mode\": \"$mode\", \"conditions\": $cond$reward}" --seed 0 --run-dir "$runs/$name" \
+      --no-progress
+  fi
+  mkdir -p "$dest/$name"
+  cp "$runs/$name"/{model.zip,vecnormalize.pkl,agent.json,config.json} "$dest/$name/"
+}
+
 make_rows() {  # RUNS DEST CONDITIONS: the twelve PPO runs and the four best constant residuals
   local runs=$1 dest=$2 cond=$3
   mkdir -p "$runs" "$dest/baselines"
   for task in table cabinet; do
     for jac in JR JR_prime; do
       for mode in gains impedance delta_pose; do
-        name=${task}_${jac}$([ $mode = gains ] && echo "" || echo "_$mode")
-        if [ ! -f "$runs/$name/model.zip" ]; then
-          rm -rf "${runs:?}/$name"
-          .venv/bin/dualarm-train "$(env_id $task)" --hyperparams train/hyperparams/heldout.yml --jacobian $jac \
-            --env-kwargs "{\"action_mode\": \"$mode\", \"conditions\": $cond}" --seed 0 --run-dir "$runs/$name" \
-            --no-progress
-        fi
-        mkdir -p "$dest/$name"
-        cp "$runs/$name"/{model.zip,vecnormalize.pkl,agent.json,config.json} "$dest/$name/"
+        policy "$runs" "$dest" "$cond" $task $jac $mode
       done
       const=$dest/baselines/constant_${task}_${jac}.json
       [ -f "$const" ] || $py -m dualarm_gym.baselines "$(env_id $task)" --env-kwargs "$(episodes $jac train "$cond")" \
@@ -66,3 +72,16 @@ $py -m dualarm_gym.heldout --diagnostic $diag  # results/heldout_no_ft_offset/ta
 make_rows "$runs/$diag" "$dest/$diag" "$(conditions $diag)"
 cp "$dest"/baselines/oracle_*_$diag.json "$dest/$diag/baselines/"
 $py -m dualarm_gym.heldout --diagnostic $diag --dir "$dest/$diag" --out results/heldout_${diag}_made
+$py -m dualarm_gym.heldout --diagnostic $diag --dir "$dest/$diag" --split train --out results/heldout_${diag}_made_train
+# ... and with the reward on force alone (motion weight 0), J_R, gains and delta pose: is it the
+# reward's trade of force for motion?
+fo=$dest/${diag}_force_only
+for task in table cabinet; do
+  for mode in gains delta_pose; do
+    policy "$runs/${diag}_force_only" "$fo" "$(conditions $diag)" $task JR $mode '{"force": 50.0, "motion": 0.0, "action": 0.01}'
+  done
+  mkdir -p "$fo/baselines"
+  cp "$dest/$diag/baselines/constant_${task}_JR.json" "$dest/baselines/oracle_${task}_JR_$diag.json" "$fo/baselines/"
+done
+$py -m dualarm_gym.heldout --diagnostic $diag --dir "$fo" --out results/heldout_${diag}_force_only
+$py -m dualarm_gym.heldout --diagnostic $diag --dir "$fo" --split train --out results/heldout_${diag}_force_only_train
