@@ -4,7 +4,8 @@
 # model cards; then the diagnostic no_ft_offset (the same episodes with no F/T bias and no
 # tool-mass error): its oracles, the shipped rows scored on it, and everything made again on its
 # own training conditions, then four of them with a force-only reward. Each step skips what is
-# done, so a rerun resumes. About 3½ h on 2 cores.
+# done, so a rerun resumes. On 2 cores: about 2 h for the held-out table; the diagnostic took
+# about 1 h more with two of its jobs at a time (this script runs them one after another).
 #   bash scripts/heldout_pipeline.sh [RUNS_DIR]     (default runs/heldout)
 set -euo pipefail
 cd "$(dirname "$0")/.."
