@@ -196,7 +196,16 @@ def test_a_stop_signal_saves_checkpoint_and_resume_reaches_total(tmp_path, fast_
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "dualarm_gym.train.train", "DualArmTable-v0", "--timesteps", "1000000",
            "--no-progress", "--hyperparams", str(fast_hyperparams), "--run-dir", str(run)]  # fmt: skip
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the run's own disposition of the signal starts at the default, even where this test runs
+    # under nohup (whose ignored SIGHUP the run would inherit and, by design, keep)
+    proc = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signum, signal.SIG_DFL),
+    )
     try:
         deadline = time.monotonic() + 90
         while not training.checkpoint_dirs(run):
