@@ -71,3 +71,16 @@ def test_benchmarks_script_path_entry_point():
     )
     assert proc.returncode == 0, proc.stderr
     assert "--quick" in proc.stdout and "--out" in proc.stdout
+
+
+def test_backends_benchmark_prints_both_rates():
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.backends", "--steps", "20", "--repeats", "1"],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    lines = [ln for ln in proc.stdout.splitlines() if "numpy reference" in ln and "compiled step" in ln]
+    assert [ln.split()[0] for ln in lines] == ["125", "1000"] and all(ln.endswith("x") for ln in lines)
