@@ -23,12 +23,13 @@ print(json.dumps({**e, 'jacobian': sys.argv[1], 'split': sys.argv[2], 'condition
 }
 env_id() { [ "$1" = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0; }
 
-policy() {  # RUNS DEST CONDITIONS TASK JACOBIAN MODE [REWARD_WEIGHTS]: one PPO run, copied to DEST
+policy() {  # RUNS DEST CONDITIONS TASK JACOBIAN MODE [REWARD_WEIGHTS [HYPERPARAMS]]: one PPO run, copied to DEST
   local runs=$1 dest=$2 cond=$3 task=$4 jac=$5 mode=$6 reward=${7:+, \"reward_weights\": $7}
+  local hyper=${8:-train/hyperparams/heldout.yml}
   local name=${task}_${jac}$([ "$mode" = gains ] && echo "" || echo "_$mode")
   if [ ! -f "$runs/$name/model.zip" ]; then
     rm -rf "${runs:?}/$name"
-    .venv/bin/dualarm-train "$(env_id $task)" --hyperparams train/hyperparams/heldout.yml --jacobian $jac \
+    .venv/bin/dualarm-train "$(env_id $task)" --hyperparams "$hyper" --jacobian $jac \
       --env-kwargs "{\"action_mode\": \"$mode\", \"conditions\": $cond$reward}" --seed 0 --run-dir "$runs/$name" \
       --no-progress
   fi
@@ -86,3 +87,13 @@ for task in table cabinet; do
 done
 $py -m dualarm_gym.heldout --diagnostic $diag --dir "$fo" --out results/heldout_${diag}_force_only
 $py -m dualarm_gym.heldout --diagnostic $diag --dir "$fo" --split train --out results/heldout_${diag}_force_only_train
+# ... and the table's two of them with a tenth of the exploration noise (heldout_low_noise.yml)
+lo=$dest/${diag}_low_noise
+for mode in gains delta_pose; do
+  policy "$runs/${diag}_low_noise" "$lo" "$(conditions $diag)" table JR $mode '{"force": 50.0, "motion": 0.0, "action": 0.01}' \
+    train/hyperparams/heldout_low_noise.yml
+done
+mkdir -p "$lo/baselines"
+cp "$dest/$diag/baselines/constant_table_JR.json" "$dest/baselines/oracle_table_JR_$diag.json" "$lo/baselines/"
+$py -m dualarm_gym.heldout --diagnostic $diag --dir "$lo" --tasks table --out results/heldout_${diag}_low_noise
+$py -m dualarm_gym.heldout --diagnostic $diag --dir "$lo" --tasks table --split train --out results/heldout_${diag}_low_noise_train

@@ -122,6 +122,9 @@ def test_wheel_ships_the_data_under_dualarm_gym_only(tmp_path):
         "baselines/oracle_table_JR_no_ft_offset.json",
     ):
         assert f"{made}/{f}" in names
+    for folder in ("no_ft_offset_force_only", "no_ft_offset_low_noise"):
+        assert f"dualarm_gym/agents/pretrained/heldout/{folder}/table_JR_delta_pose/model.zip" in names
+    assert "dualarm_gym/train/hyperparams/heldout_low_noise.yml" in names
     # no generic import names (agents, train, envs_assets) at the top of site-packages
     top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
     assert top == {"dualarm_gym"}

@@ -1,0 +1,74 @@
+# heldout.yml with a tenth of its exploration noise: log_std_init -3 (a standard deviation of 0.05 on
+# each action entry instead of 0.37). Used by the no_ft_offset diagnostic (docs/heldout.md) to test
+# whether PPO's own exploration noise is what keeps it from resolving small gain changes.
+# Residual PPO on the randomised FRI robot (issue "residual RL that earns its place"): the
+# strongest analytic preset (`tuned`) as the base layer, the KUKA LWR's FRI robot side, every
+# randomised condition drawn from its training part (split: train); the held-out part is what
+# `python -m dualarm_gym.heldout` scores on. Same PPO as ppo_fast.yml (batched envs, staggered
+# starts); `--env-kwargs '{"action_mode": "impedance"}'` (or "delta_pose") trains the other
+# action spaces with everything else equal.
+
+DualArmTable-v0:
+  env_kwargs: &heldout_env
+    jacobian: JR
+    gains: tuned
+    control_hz: 125
+    episode_seconds: 10
+    robot: fri
+    conditions: all
+    split: train
+    # force x50, motion x1: with the tuned preset the force errors are 1-3 N, and at (4, 1) (the
+    # weights of ppo_fast.yml, made for the paper gains' 5-12 N) the motion term outweighed them
+    # ~10x: those policies cut |e_z| by half and lost on force (measured, docs/heldout.md)
+    reward_weights: {force: 50.0, motion: 1.0, action: 0.01}
+  n_timesteps: 400000
+  n_envs: 32
+  n_steps: 64
+  batch_size: 1024
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  net_arch: [64, 64]
+  activation: tanh
+  log_std_init: -3.0
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  checkpoint_every: 100000
+  keep_checkpoints: 2
+  eval_every: 10000000
+  n_eval_episodes: 1
+  stagger_starts: true
+  torch_threads: 1
+
+DualArmCabinet-v0:
+  env_kwargs: *heldout_env
+  n_timesteps: 400000
+  n_envs: 32
+  n_steps: 64
+  batch_size: 1024
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  net_arch: [64, 64]
+  activation: tanh
+  log_std_init: -3.0
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  checkpoint_every: 100000
+  keep_checkpoints: 2
+  eval_every: 10000000
+  n_eval_episodes: 1
+  stagger_starts: true
+  torch_threads: 1
