@@ -20,6 +20,8 @@ os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 ray = pytest.importorskip("ray")
 pytest.importorskip("ray.tune")
 
+from helpers import TINY_SWEEP  # noqa: E402
+
 from dualarm_gym import evaluate as ev  # noqa: E402
 from dualarm_gym.agents import sweep, training  # noqa: E402
 
@@ -47,15 +49,7 @@ def tiny_hyperparams(tmp_path) -> Path:
 
 
 def test_ray_evaluation_equals_the_local_one(tmp_path, local_ray):
-    kwargs = dict(
-        tasks=("table", "cabinet"),
-        jacobians=("JR", "JR_prime"),
-        rates=(250,),
-        gains=("paper",),
-        seeds=(0, 1),
-        duration=1.2,
-        progress=False,
-    )
+    kwargs = {**TINY_SWEEP, "tasks": ("table", "cabinet"), "duration": 1.2}
     local = ev.evaluate(tmp_path / "local", workers=2, **kwargs)
     on_ray = ev.evaluate(tmp_path / "ray", ray_address="", **kwargs)
     assert on_ray["cases"] == local["cases"] and on_ray["comparison"] == local["comparison"]
