@@ -168,17 +168,19 @@ def contenders(
                             f"{task} {jac} {label}: {path} was searched on split {found.get('split')}"
                         )
                         continue
-                    if row == "oracle" and override is not None:
-                        if not _same_conditions(found.get("conditions"), override):
-                            missing.append(
-                                f"{task} {jac} {label}: {path} was not searched on the conditions of "
-                                f"diagnostic {diagnostic}"
-                            )
-                            continue
-                        found["conditions"] = env["conditions"]  # checked; the rest as any row's
-                    elif override is not None and _same_conditions(found.get("conditions"), override):
-                        found["conditions"] = env["conditions"]  # made on the diagnostic's conditions
-                        label = f"{label}{MADE_ON_DIAGNOSTIC}"
+                    made_on_diagnostic = override is not None and _same_conditions(
+                        found.get("conditions"), override
+                    )
+                    if row == "oracle" and override is not None and not made_on_diagnostic:
+                        missing.append(
+                            f"{task} {jac} {label}: {path} was not searched on the conditions of "
+                            f"diagnostic {diagnostic}"
+                        )
+                        continue
+                    if made_on_diagnostic:  # checked; the rest as any row's
+                        found["conditions"] = env["conditions"]
+                        if row != "oracle":
+                            label = f"{label}{MADE_ON_DIAGNOSTIC}"
                     found = {**found, "split": env["split"]}  # trained on "train", scored on env's
                     mode = found.pop("action_mode", "gains")
                     for key in NOT_EPISODE:
