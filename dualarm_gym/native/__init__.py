@@ -9,7 +9,7 @@ check it against the reference, update by update and over whole episodes.
 The library is compiled on first use with the system's C compiler (``$CC``, else ``cc``) against
 the headers and the shared library that ship inside the ``mujoco`` wheel, and cached under
 ``$DUALARM_GYM_CACHE_DIR`` (default ``~/.cache/dualarm_gym``), keyed by the source, the MuJoCo
-version and the compiler command. Nothing unchecked enters the cache: a build is loaded in a child
+version and the compiler command (``$DUALARM_GYM_CFLAGS`` adds flags). Nothing unchecked enters the cache: a build is loaded in a child
 process first (a bad file can crash the loader), and its SHA-256 is kept beside it
 (``<library>.sha256``) and compared before every load, so a truncated or overwritten library is
 rebuilt, never loaded. The compiler gets ``$DUALARM_GYM_CC_TIMEOUT`` seconds (default 120). A cache
@@ -26,6 +26,7 @@ import ctypes
 import functools
 import hashlib
 import os
+import shlex
 import shutil
 import signal
 import subprocess
@@ -45,6 +46,9 @@ SOURCE = Path(__file__).with_name("dualarm_step.c")
 HEADER_NAME = "dualarm_layout.h"  # written from dualarm_gym.layout at build time
 ABI = 3
 CC_TIMEOUT_ENV = "DUALARM_GYM_CC_TIMEOUT"
+# extra compiler flags, after the defaults (so ``-O0`` overrides ``-O2``): the cross-CPU drift check
+# builds the step at another optimisation level with it (docs/testing.md)
+CFLAGS_ENV = "DUALARM_GYM_CFLAGS"
 DEFAULT_CC_TIMEOUT = 120.0  # [s]; a cold build takes about 1 s
 # loads a freshly built library in a child process and reports what it is
 _PROBE = "import ctypes, sys; lib = ctypes.CDLL(sys.argv[1]); print(lib.dag_abi(), lib.dag_mj_version())"
@@ -121,6 +125,7 @@ def _compile_command(output: Path, include_dir: Path) -> list[str]:
         f"-Wl,-rpath,{lib.parent}",
         "-lm",
         "-pthread",  # the batched step's threads (dag_step_batch, dag_pool_*)
+        *shlex.split(os.environ.get(CFLAGS_ENV, "")),
         "-o",
         str(output),
     ]
