@@ -244,7 +244,9 @@ class EnvConfig:
         set_(self, "control_hz", float(hz))
         if not (math.isfinite(self.control_hz) and self.control_hz > 0):
             raise ConfigError(f"control_hz must be a positive number, got {self.control_hz!r}")
-        make_gains(self.gains)  # a preset name or a Gains
+        gains = make_gains(self.gains)  # a preset name, a Gains or a mapping of its fields
+        if not isinstance(self.gains, str):  # a preset keeps its name; a mapping becomes a Gains
+            set_(self, "gains", gains)
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:
             raise choice_error("render_mode", self.render_mode, RENDER_MODES)
         episode = _number("episode_seconds", self.episode_seconds)

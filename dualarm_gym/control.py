@@ -23,11 +23,14 @@ import copy
 import dataclasses
 import enum
 import math
+import numbers
+from collections.abc import Mapping
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from dualarm_gym.errors import DualArmError, choice_error
+from dualarm_gym.errors import ConfigError, DualArmError, choice_error
 from dualarm_gym.model import arm_index, other_arm
 
 
@@ -107,15 +110,39 @@ class Gains:
     base_kd: tuple[float, ...] = (400.0, 400.0, 60.0)
 
     def __post_init__(self):
+        # each field is checked, then stored in its declared type (a list becomes a tuple, so a
+        # Gains stays hashable)
+        set_ = object.__setattr__
         for name in ("kp", "kd", "null_kp", "null_kd", "null_ki", "base_kp", "base_kd"):
-            value = np.asarray(getattr(self, name), dtype=float)
+            given = getattr(self, name)
             size = 3 if name.startswith("base") else 6
-            if value.shape != (size,) or not np.all(np.isfinite(value)) or np.any(value < 0):
-                raise DualArmError(f"Gains.{name} must be {size} finite non-negative numbers, got {value}")
+            try:
+                value = np.asarray(given, dtype=float)
+            except (TypeError, ValueError):
+                value = np.full(0, np.nan)
+            if (
+                isinstance(given, (str, bytes))
+                or value.shape != (size,)
+                or not np.all(np.isfinite(value))
+                or np.any(value < 0)
+            ):
+                raise ConfigError(f"Gains.{name} must be {size} finite non-negative numbers, got {given!r}")
+            set_(self, name, tuple(value.tolist()))
         for name in ("kf", "kf_i", "kd_force", "integral_limit"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0:
-                raise DualArmError(f"Gains.{name} must be a finite non-negative number, got {value!r}")
+            given = getattr(self, name)
+            if (
+                isinstance(given, (bool, np.bool_))
+                or not isinstance(given, numbers.Real)
+                or not math.isfinite(given)
+                or given < 0
+            ):
+                raise ConfigError(f"Gains.{name} must be a finite non-negative number, got {given!r}")
+            set_(self, name, float(given))
+        for name in ("force_feedforward", "inertia_shaping"):
+            given = getattr(self, name)
+            if not isinstance(given, (bool, np.bool_)):
+                raise ConfigError(f"Gains.{name} must be True or False, got {given!r}")
+            set_(self, name, bool(given))
 
     # numpy forms of the tuples
     kp_array = property(lambda self: np.asarray(self.kp, dtype=float))
@@ -147,13 +174,30 @@ GAIN_PRESETS: dict[str, Gains] = {
 }
 
 
-def make_gains(name: str | Gains) -> Gains:
-    """A gain preset by name (``"paper"`` or ``"tuned"``), or a :class:`Gains` passed through."""
-    if isinstance(name, Gains):
-        return name
-    if name not in GAIN_PRESETS:
-        raise choice_error("gains preset", name, GAIN_PRESETS)
-    return GAIN_PRESETS[name]
+def make_gains(value: str | Gains | Mapping[str, Any]) -> Gains:
+    """A gain preset by name (:data:`GAIN_PRESETS`: ``"paper"`` or ``"tuned"``), a :class:`Gains`
+    passed through, or a mapping of some of its fields, the others the ``"paper"`` preset's
+    (``{"kf": 0.3}``).
+
+    Raises:
+        ConfigError: an unknown preset or field name, a field value that :class:`Gains` does not
+            allow, or a value of another type.
+    """
+    if isinstance(value, Gains):
+        return value
+    if isinstance(value, str):  # np.str_ too
+        if str(value) not in GAIN_PRESETS:
+            raise choice_error("gains preset", value, GAIN_PRESETS)
+        return GAIN_PRESETS[str(value)]
+    if isinstance(value, Mapping):
+        names = [f.name for f in dataclasses.fields(Gains)]
+        unknown = [key for key in value if key not in names]
+        if unknown:
+            raise ConfigError(f"unknown gains {unknown}; valid names: {names}")
+        return dataclasses.replace(GAIN_PRESETS["paper"], **value)
+    raise ConfigError(
+        f"gains must be one of {sorted(GAIN_PRESETS)}, a Gains or a mapping of its fields, got {value!r}"
+    )
 
 
 @dataclasses.dataclass

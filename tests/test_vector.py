@@ -8,7 +8,7 @@ from gymnasium.vector import AutoresetMode
 
 import dualarm_gym  # noqa: F401  (registers the envs)
 from dualarm_gym.control import Gains
-from dualarm_gym.envs import ENV_IDS, DualArmVectorEnv
+from dualarm_gym.envs import ENV_IDS, DualArmVectorEnv, vector
 from dualarm_gym.errors import DualArmError, InvalidAction, StateError
 
 ABSURD = Gains(kp=(1e7,) * 6, kd=(0.0,) * 6, kf=50.0)  # diverges once the torque limits are lifted
@@ -141,12 +141,15 @@ def test_outputs_equal_sync_vector_env(mode):
     sync.close()
 
 
-def test_thread_counts_and_pool_or_spawn_give_identical_numbers():
+def test_thread_counts_and_pool_or_spawn_give_identical_numbers(monkeypatch):
+    # four threads on any machine (more threads than usable CPUs are capped otherwise)
+    monkeypatch.setattr(vector, "usable_cpus", lambda: 4)
     kwargs = {"episode_seconds": 0.1, "task": "mobile_table"}
     actions = _actions(np.random.default_rng(2), 5, 15)
     runs = []
     for n_threads, threading in ((1, "pool"), (2, "pool"), (2, "spawn"), (4, "pool")):
         vec = DualArmVectorEnv(5, n_threads=n_threads, threading=threading, **kwargs)
+        assert vec.n_threads == n_threads
         vec.reset(seed=0)
         runs.append([vec.step(a) for a in actions])
         vec.close()

@@ -32,6 +32,7 @@ import os
 import sys
 import warnings
 from collections import OrderedDict
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -105,7 +106,9 @@ class DualArmEnv(gym.Env):
             (experiment I on mobile bases, through ``J_RT``).
         jacobian: ``"JR"`` (with the wrench transformation matrix) or ``"JR_prime"`` (without).
         control_hz: user-controller and policy rate [Hz]; must divide the 1 kHz physics rate.
-        gains: gain preset, ``"paper"`` or ``"tuned"``, or a :class:`~dualarm_gym.control.Gains`.
+        gains: gain preset, ``"paper"`` or ``"tuned"``, a :class:`~dualarm_gym.control.Gains`,
+            or a mapping of some of its fields, the others the ``"paper"`` preset's
+            (:func:`~dualarm_gym.control.make_gains`).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
         episode_seconds: episode length [s].
         residual_scale: k in the ``2 ** (k · a)`` gain factors (k = 2: factors in [1/4, 4]).
@@ -153,7 +156,7 @@ class DualArmEnv(gym.Env):
         task: str = "table",
         jacobian: str = "JR",
         control_hz: float = 125,
-        gains: str | Gains = "paper",
+        gains: str | Gains | Mapping[str, Any] = "paper",
         render_mode: str | None = None,
         episode_seconds: float = 10.0,
         residual_scale: float = 2.0,
@@ -697,10 +700,25 @@ def _make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Ren
     vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
     try:
         return mujoco.Renderer(model, height, width)
-    except (mujoco.FatalError, RuntimeError) as exc:
+    except _gl_errors() as exc:
         gl = os.environ.get("MUJOCO_GL") or "unset: MuJoCo's default, GLFW, which needs a display"
         raise RenderError(
-            f"cannot create an OpenGL context for offscreen rendering (MUJOCO_GL={gl}): {exc}. "
-            "Set MUJOCO_GL=egl (a GPU with EGL drivers) or MUJOCO_GL=osmesa (software, needs "
-            "libOSMesa) before importing mujoco, or run where a display is available."
+            f"cannot create an OpenGL context for offscreen rendering (MUJOCO_GL={gl}): "
+            f"{type(exc).__name__}: {str(exc).rstrip('.')}. Set MUJOCO_GL=egl (a GPU with EGL drivers), "
+            "MUJOCO_GL=osmesa (software, needs libOSMesa) or MUJOCO_GL=glfw (needs a display) "
+            f"before importing mujoco; valid choices: {list(GL_BACKENDS)}."
         ) from exc
+
+
+GL_BACKENDS = ("egl", "glfw", "osmesa")  # MuJoCo's choices for MUJOCO_GL
+
+
+def _gl_errors() -> tuple[type[BaseException], ...]:
+    """What creating MuJoCo's OpenGL context raises where the backend cannot work: MuJoCo's and
+    Python's errors, and PyOpenGL's (EGL and OSMesa are reached through PyOpenGL, which raises
+    its own ``NullFunctionError`` where their library is missing)."""
+    errors: tuple[type[BaseException], ...] = (mujoco.FatalError, RuntimeError, ImportError, OSError)
+    gl_error = getattr(sys.modules.get("OpenGL.error"), "Error", None)
+    if isinstance(gl_error, type) and issubclass(gl_error, BaseException):
+        errors += (gl_error,)
+    return errors

@@ -23,7 +23,9 @@ Without a C compiler (the numpy backend) the same class steps the envs one after
 
 from __future__ import annotations
 
+import numbers
 import os
+import warnings
 from typing import Any
 
 import numpy as np
@@ -47,13 +49,45 @@ _ALL_KEYS = tuple((key, f"_{key}") for key in _INFO_KEYS + tuple(key for key, _ 
 _PLAIN_COLUMNS = [_NORMAL, _DESIRED, _CONTACT, *(j for _, j in _REWARD_TERMS)]
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def default_threads(num_envs: int) -> int:
     """The cores this process may run on, at most ``num_envs``."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(cores, num_envs))
+    return max(1, min(usable_cpus(), num_envs))
+
+
+def resolve_threads(n_threads: int | None, num_envs: int) -> int:
+    """The native threads that step ``num_envs`` envs: ``n_threads`` (``None``:
+    :func:`default_threads`), capped at ``num_envs`` and at :func:`usable_cpus`.
+
+    A thread beyond the envs has nothing to step, and one beyond the CPUs only waits for a core
+    (the pool's workers spin between steps), so a larger request is capped with a ``UserWarning``
+    that names the requested and the used counts.
+
+    Raises:
+        ConfigError: ``n_threads`` is not ``None`` or an int >= 1 (a bool is not).
+    """
+    if n_threads is None:
+        return default_threads(num_envs)
+    if isinstance(n_threads, bool) or not isinstance(n_threads, numbers.Integral) or n_threads < 1:
+        raise ConfigError(f"n_threads must be an int >= 1, got {n_threads!r} ({type(n_threads).__name__})")
+    cpus = usable_cpus()
+    used = min(int(n_threads), num_envs, cpus)
+    if used < n_threads:
+        limits = [f"num_envs={num_envs}"] if num_envs < n_threads else []
+        limits += [f"the usable CPUs ({cpus})"] if cpus < n_threads else []
+        warnings.warn(
+            f"n_threads={n_threads} exceeds {' and '.join(limits)}; using n_threads={used}",
+            UserWarning,
+            stacklevel=3,
+        )
+    return used
 
 
 class DualArmVectorEnv(VectorEnv):
@@ -62,7 +96,8 @@ class DualArmVectorEnv(VectorEnv):
     Args:
         num_envs: number of envs, >= 1.
         n_threads: threads that step them (the calling thread included); default: the usable
-            cores, at most ``num_envs``.
+            cores, at most ``num_envs``. More than the envs or the usable CPUs is capped there,
+            with a warning (:func:`resolve_threads`); :attr:`n_threads` is the count used.
         threading: ``"pool"`` (persistent native workers, the default) or ``"spawn"`` (threads
             made in every step); see :class:`dualarm_gym.native.BatchStep`.
         autoreset_mode: a :class:`gymnasium.vector.AutoresetMode` or its value (``"NextStep"``,
@@ -91,8 +126,7 @@ class DualArmVectorEnv(VectorEnv):
             raise choice_error("autoreset_mode", autoreset_mode, [m.value for m in AutoresetMode]) from None
         if env_kwargs.get("render_mode") == "human":
             raise ConfigError("render_mode 'human' is for one env; a vector env renders 'rgb_array' or None")
-        if n_threads is None:
-            n_threads = default_threads(num_envs)
+        n_threads = resolve_threads(n_threads, num_envs)
         self.envs = [DualArmEnv(**env_kwargs) for _ in range(num_envs)]
         first = self.envs[0]
         self.num_envs = num_envs
@@ -370,4 +404,4 @@ class DualArmVectorEnv(VectorEnv):
             self.close()
 
 
-__all__ = ["DIVERGED_REWARD", "DualArmVectorEnv", "default_threads"]
+__all__ = ["DIVERGED_REWARD", "DualArmVectorEnv", "default_threads", "resolve_threads", "usable_cpus"]

@@ -6,15 +6,20 @@ and MuJoCo calls from Python (≈ 1 µs each) per control update, several times 
 step. ``dualarm_step.c`` runs the same equations, physics substeps included, in one call; the tests
 check it against the reference, update by update and over whole episodes.
 
-The library is compiled on first use with the system's C compiler (``$CC``, else ``cc``) against
-the headers and the shared library that ship inside the ``mujoco`` wheel, and cached under
-``$DUALARM_GYM_CACHE_DIR`` (default ``~/.cache/dualarm_gym``), keyed by the source, the MuJoCo
-version and the compiler command (``$DUALARM_GYM_CFLAGS`` adds flags). Nothing unchecked enters the cache: a build is loaded in a child
-process first (a bad file can crash the loader), and its SHA-256 is kept beside it
+The library is compiled on first use with the system's C compiler (``$CC``, split into words as a
+shell does, so ``CC="ccache gcc"`` works; else ``cc``) against the headers and the shared library
+that ship inside the ``mujoco`` wheel, and cached under ``$DUALARM_GYM_CACHE_DIR`` (default
+``~/.cache/dualarm_gym``), keyed by the source, the MuJoCo version and the compiler command
+(``$DUALARM_GYM_CFLAGS`` adds flags). Nothing unchecked enters the cache: a build is loaded in a
+child process first (a bad file can crash the loader), and its SHA-256 is kept beside it
 (``<library>.sha256``) and compared before every load, so a truncated or overwritten library is
-rebuilt, never loaded. The compiler gets ``$DUALARM_GYM_CC_TIMEOUT`` seconds (default 120). A cache
-folder that cannot be written is read where it holds a good library, else the build goes to a
-private folder in the temporary directory. Building is atomic, so parallel workers can race safely.
+rebuilt, never loaded. The compiler gets ``$DUALARM_GYM_CC_TIMEOUT`` seconds (default 120).
+
+A cache folder that can be written always gets the library: built there, or copied there with its
+checksum from the private fallback folder in the temporary directory. A cache folder that cannot be
+written is read where it holds a good library, else the build goes to that fallback folder.
+Building is atomic, so parallel workers can race safely; a later build removes the temporary files
+of a killed one once they are older than twice the compiler timeout (:func:`_stale_age`).
 Every failure (no compiler, a compiler that fails, hangs or writes no library) makes :func:`load`
 raise :class:`NativeUnavailable`, once per process, and the environments fall back to the numpy
 path (``backend="auto"``).
@@ -32,6 +37,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -102,16 +108,32 @@ def _mujoco_library() -> Path:
     return found[0]
 
 
+def _compiler() -> list[str]:
+    """``$CC`` split into words as make and a shell split it (``"ccache gcc"``), else ``["cc"]``."""
+    value = os.environ.get("CC", "")
+    try:
+        words = shlex.split(value)
+    except ValueError as exc:
+        raise NativeUnavailable(f"$CC={value!r} is not a valid command line: {exc}") from None
+    return words or ["cc"]
+
+
+def _compiler_name() -> str:
+    """The compiler command as messages name it."""
+    return os.environ.get("CC", "").strip() or "cc"
+
+
 def _compile_command(output: Path, include_dir: Path) -> list[str]:
-    compiler = os.environ.get("CC", "cc")
-    if shutil.which(compiler) is None:
-        raise NativeUnavailable(f"no C compiler: {compiler!r} is not on PATH (set $CC to one)")
+    compiler = _compiler()
+    if shutil.which(compiler[0]) is None:
+        given = f"$CC is {os.environ['CC']!r}; " if os.environ.get("CC", "").strip() else ""
+        raise NativeUnavailable(f"no C compiler: {compiler[0]!r} is not on PATH ({given}set $CC to one)")
     lib = _mujoco_library()
     include = Path(mujoco.__file__).parent / "include"
     if not (include / "mujoco" / "mujoco.h").is_file():
         raise NativeUnavailable(f"the mujoco package has no C headers at {include}")
     return [
-        compiler,
+        *compiler,
         "-O2",
         "-std=c11",  # ISO C: no contraction of a*b+c into FMA, so results do not depend on the CPU
         "-fPIC",
@@ -197,13 +219,11 @@ def _check(library: Path, timeout: float) -> None:
     """Raise :class:`NativeUnavailable` unless ``library`` loads, in a child process, as this
     package's step for the loaded MuJoCo."""
     if library.stat().st_size == 0:
-        raise NativeUnavailable(
-            f"the compiler ({os.environ.get('CC', 'cc')}) exited with success but wrote no library"
-        )
+        raise NativeUnavailable(f"the compiler ({_compiler_name()}) exited with success but wrote no library")
     result = _run([sys.executable, "-c", _PROBE, str(library)], timeout, "loading the built library")
     if result.returncode != 0:
         raise NativeUnavailable(
-            f"the library the compiler ({os.environ.get('CC', 'cc')}) wrote does not load "
+            f"the library the compiler ({_compiler_name()}) wrote does not load "
             f"(exit {result.returncode}):\n{result.stderr.strip()[-2000:]}"
         )
     if result.stdout.split() != [str(ABI), str(mujoco.mj_version())]:
@@ -217,27 +237,32 @@ def build(force: bool = False) -> Path:
     """Compile ``dualarm_step.c`` into the cache unless a checked build is there; returns its path.
 
     A cached library is used only if its bytes match the checksum kept beside it; otherwise it is
-    rebuilt. Where the cache folder cannot be written, the build goes to a private folder in the
-    temporary directory.
+    rebuilt. A cache folder that can be written always gets the library: a checked build in the
+    private temporary folder is copied there (with its checksum), else it is built there. Where the
+    cache folder cannot be written, the build goes to a private folder in the temporary directory.
 
     Raises:
         NativeUnavailable: no compiler, no MuJoCo headers, the compiler failed, timed out or
             wrote no loadable library, or no folder to build in can be written.
     """
     path = library_path()
-    folders = [path.parent]
-    fallback = _temporary_cache_dir()
-    if fallback != path.parent:
-        folders.append(fallback)
-    if not force:
-        for folder in folders:
-            if _verified(folder / path.name) and (folder == path.parent or _private(folder)):
-                return folder / path.name
+    fallback = _temporary_cache_dir() / path.name
+    folders = [path.parent] + ([fallback.parent] if fallback != path else [])
+    stale_age = _stale_age()
+    for folder in folders:
+        if folder == path.parent or (folder.is_dir() and _private(folder)):
+            _remove_stale_temporaries(folder, path.name, stale_age)
+    if not force and _verified(path):
+        return path
     unwritable = []
     for folder in folders:
-        if folder != path.parent and not _private(folder):
-            unwritable.append(f"{folder}: not a folder only this user can write")
-            continue
+        target = folder / path.name
+        if target != path:  # the cache folder cannot be written
+            if not _private(folder):
+                unwritable.append(f"{folder}: not a folder only this user can write")
+                continue
+            if not force and _verified(target):
+                return target
         try:
             folder.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=folder)
@@ -245,8 +270,59 @@ def build(force: bool = False) -> Path:
             unwritable.append(f"{folder}: {exc.strerror or exc}")
             continue
         os.close(fd)
-        return _build_into(folder / path.name, Path(tmp))
+        from_fallback = target == path and fallback != path and not force
+        if from_fallback and _verified(fallback) and _private(fallback.parent):
+            if _copy_verified(fallback, path, Path(tmp)):
+                return path
+        return _build_into(target, Path(tmp))
     raise NativeUnavailable("no folder to build the compiled step in: " + "; ".join(unwritable))
+
+
+def _stale_age() -> float:
+    """Seconds after its last write that a build's temporary file is a killed build's leftover:
+    twice the compiler timeout (the compile, then the load check, get one timeout each), and
+    never less than twice the default, for workers racing with different timeouts."""
+    try:
+        timeout = compiler_timeout()
+    except NativeUnavailable:  # named by the build that reads it
+        timeout = DEFAULT_CC_TIMEOUT
+    return 2 * max(timeout, DEFAULT_CC_TIMEOUT)
+
+
+def _remove_stale_temporaries(folder: Path, name: str, age: float) -> None:
+    """Delete the temporary files of builds of library ``name`` in ``folder`` that were last
+    written more than ``age`` [s] ago (:func:`_stale_age`): a killed build's leftovers, never a
+    file that a live build is still writing."""
+    now = time.time()
+    for pattern in (f"{name}.*.tmp", f"{name}.*.tmp.sha256"):
+        for leftover in folder.glob(pattern):
+            try:
+                if now - leftover.lstat().st_mtime > age:
+                    leftover.unlink()
+            except OSError:  # gone already (another worker), or not ours to remove
+                pass
+
+
+def _copy_verified(source: Path, path: Path, tmp: Path) -> bool:
+    """Copy the checked library ``source`` and its checksum to ``path`` through ``tmp``, atomically
+    as :func:`_build_into` installs a build; ``False`` where the copy does not match the checksum
+    recorded beside ``source`` (nothing installed; ``tmp`` is left for the build)."""
+    sidecar_tmp = tmp.with_name(tmp.name + ".sha256")
+    try:
+        expected = _sidecar(source).read_text().strip()
+        shutil.copyfile(source, tmp)
+        if _digest(tmp) != expected:
+            return False
+        os.chmod(tmp, source.stat().st_mode & 0o777)
+        sidecar_tmp.write_text(expected + "\n")
+        os.replace(sidecar_tmp, _sidecar(path))
+        os.replace(tmp, path)
+        return True
+    except OSError:
+        return False
+    finally:
+        if sidecar_tmp.exists():
+            sidecar_tmp.unlink()
 
 
 def _build_into(path: Path, tmp: Path) -> Path:
@@ -623,10 +699,13 @@ class BatchStep:
         self, steps: list[NativeStep], n_threads: int, threading: str = "pool", spin_us: float = SPIN_US
     ):
         self._pool = None  # nothing to free until it is made
+        self._ptrs = np.zeros(1, dtype=np.uintp)  # nothing to step until the envs are in
         if threading not in THREADING:
             raise DualArmError(f"unknown threading {threading!r}; valid choices: {sorted(THREADING)}")
-        if not (isinstance(n_threads, int) and n_threads >= 1):
-            raise DualArmError(f"n_threads must be an int >= 1, got {n_threads!r}")
+        if isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1:
+            raise DualArmError(
+                f"n_threads must be an int >= 1, got {n_threads!r} ({type(n_threads).__name__})"
+            )
         sizes = {s.obs.size for s in steps}
         if len(sizes) != 1:
             raise DualArmError(f"the batched envs must share one observation size, got {sorted(sizes)}")
@@ -682,4 +761,5 @@ class BatchStep:
         self._ptrs[:] = 0
 
     def __del__(self):
-        self.close()
+        if hasattr(self, "_ptrs"):  # __init__ got past its first lines
+            self.close()
