@@ -29,28 +29,33 @@ PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 ENV_OBS_SIZES = tuple(ObservationLayout(n).size for n in range(1, MAX_COLUMNS + 1))
 
 
-def check_obs(obs, obs_dims: Sequence[int]) -> np.ndarray:
+def check_obs(obs, obs_dims: Sequence[int], owner: str | None = None) -> np.ndarray:
     """``obs`` as a float array of shape ``(obs_dim,)`` or ``(n, obs_dim)``, ``obs_dim`` one of
     ``obs_dims``, with finite entries; else :class:`~dualarm_gym.errors.InvalidObservation`.
 
     A wrong shape must not pass: a ``(1,)`` observation broadcasts against the normaliser's
     ``(obs_dim,)`` statistics, and the policy would act on numbers that no env gave.
+
+    Args:
+        owner: the agent that was given ``obs``, named at the start of the error's message.
     """
+    prefix = "" if owner is None else f"{owner}: "
     try:
         array = np.asarray(obs, dtype=float)
     except (TypeError, ValueError) as e:
-        raise InvalidObservation(f"obs must be numbers, got {type(obs).__name__} ({e})") from None
+        raise InvalidObservation(f"{prefix}obs must be numbers, got {type(obs).__name__} ({e})") from None
     if array.ndim not in (1, 2) or array.shape[-1] not in obs_dims:
         dims = obs_dims[0] if len(obs_dims) == 1 else f"one of {list(obs_dims)}"
         raise InvalidObservation(
-            f"obs must have shape (obs_dim,) or (n, obs_dim) with obs_dim {dims}, got shape {array.shape}"
+            f"{prefix}obs must have shape (obs_dim,) or (n, obs_dim) with obs_dim {dims}, "
+            f"got shape {array.shape}"
         )
     bad = ~np.isfinite(array)
     if bad.any():
         first = tuple(int(i) for i in np.argwhere(bad)[0])
         where = first[0] if len(first) == 1 else first
         raise InvalidObservation(
-            f"obs has {int(bad.sum())} non-finite entries (NaN or inf), the first at index {where}"
+            f"{prefix}obs has {int(bad.sum())} non-finite entries (NaN or inf), the first at index {where}"
         )
     return array
 
@@ -94,14 +99,25 @@ class ResidualPPOAgent:
         env_id: the env id the policy was trained on.
         env_kwargs: the env kwargs it was trained with.
         meta: the rest of the saved metadata (``agent.json``).
+        path: where it was loaded from, named in the errors of :meth:`predict` (``None``: not
+            loaded from files).
     """
 
-    def __init__(self, model, vec_normalize, env_id: str, env_kwargs: dict[str, Any], meta=None):
+    def __init__(
+        self,
+        model,
+        vec_normalize,
+        env_id: str,
+        env_kwargs: dict[str, Any],
+        meta=None,
+        path: str | None = None,
+    ):
         self.model = model
         self.vec_normalize = vec_normalize
         self.env_id = env_id
         self.env_kwargs = dict(env_kwargs)
         self.meta = dict(meta or {})
+        self.path = path
 
     def normalize_obs(self, obs) -> np.ndarray:
         """Observations as the policy saw them in training (clipped z-scores) [-]."""
@@ -110,7 +126,10 @@ class ResidualPPOAgent:
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """The policy's residual actions in ``[-1, 1]``: ``(6,)`` for one observation, ``(n, 6)``
         for a batch."""
-        obs = check_obs(obs, self.model.observation_space.shape).astype(np.float32)
+        shape = self.model.observation_space.shape
+        source = "" if self.path is None else f" {self.path!r}"
+        owner = f"agent{source} (trained on {self.env_id}, observation shape {shape})"
+        obs = check_obs(obs, shape, owner).astype(np.float32)
         return self.model.predict(self.normalize_obs(obs), state, episode_start, deterministic)
 
     @property
@@ -158,7 +177,9 @@ def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
         The agent, with the ``env_id`` and ``env_kwargs`` it was trained on.
 
     Raises:
-        DualArmError: the path is missing, holds no model, or a file cannot be read.
+        DualArmError: the path is missing, holds no model, a file cannot be read, or the model's
+            spaces or the normaliser's observation shape differ from those of the env that
+            ``agent.json`` records.
     """
     from stable_baselines3 import PPO
 
@@ -168,6 +189,12 @@ def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
         env_id, env_kwargs = meta["env_id"], meta["env_kwargs"]
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise DualArmError(f"cannot read agent metadata {str(meta_path)!r}: {e!r}") from e
+    if not isinstance(env_id, str) or not isinstance(env_kwargs, dict):
+        raise DualArmError(
+            f"agent metadata {str(meta_path)!r} must hold an env_id string and an env_kwargs object, "
+            f"got env_id {env_id!r} and env_kwargs {env_kwargs!r}"
+        )
+    obs_shape, action_shape = _env_shapes(env_id, env_kwargs, meta_path)
     try:
         with open(vecnorm_path, "rb") as f:
             vec_normalize = pickle.load(f)
@@ -183,4 +210,41 @@ def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
         raise DualArmError(
             f"cannot read model {str(model_path)!r} (corrupt or not an SB3 PPO .zip): {e!r}"
         ) from e
-    return ResidualPPOAgent(model, vec_normalize, env_id, env_kwargs, meta)
+    env = f"{env_id} with the env_kwargs of {str(meta_path)!r}"
+    for space, found, expected in (
+        ("observation", model.observation_space.shape, obs_shape),
+        ("action", model.action_space.shape, action_shape),
+    ):
+        if found != expected:
+            raise DualArmError(
+                f"model {str(model_path)!r} has {space} shape {found}, but {env} has {space} shape {expected}"
+            )
+    normalised = [getattr(getattr(vec_normalize, "observation_space", None), "shape", None)]
+    if getattr(vec_normalize, "obs_rms", None) is not None:  # the statistics normalize_obs applies
+        normalised.append(np.shape(vec_normalize.obs_rms.mean))
+    for found in normalised:
+        if found != obs_shape:
+            raise DualArmError(
+                f"VecNormalize statistics {str(vecnorm_path)!r} normalise observations of shape {found}, "
+                f"but {env} has observation shape {obs_shape}"
+            )
+    return ResidualPPOAgent(model, vec_normalize, env_id, env_kwargs, meta, path=str(path))
+
+
+def _env_shapes(
+    env_id: str, env_kwargs: dict[str, Any], meta_path: Path
+) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """``(observation shape, action shape)`` of the env that ``agent.json`` records."""
+    import gymnasium as gym
+
+    try:
+        env = gym.make(env_id, **env_kwargs)
+    except (gym.error.Error, TypeError, ValueError) as e:  # unknown id, unknown or bad kwarg
+        raise DualArmError(
+            f"agent metadata {str(meta_path)!r} records env {env_id!r} with env_kwargs {env_kwargs!r}, "
+            f"which cannot be made: {e}"
+        ) from e
+    obs_shape, action_shape = env.observation_space.shape, env.action_space.shape
+    env.close()
+    assert obs_shape is not None and action_shape is not None  # Box spaces
+    return obs_shape, action_shape

@@ -13,7 +13,9 @@ A run folder holds::
     .dualarm-train.lock   locked while a session trains the run (a second session is refused)
 
 Every file is written atomically (temporary file, then ``os.replace``), and a checkpoint folder is
-renamed into place only once complete, so a killed run never leaves half a checkpoint.
+renamed into place only once complete, so a killed run never leaves half a checkpoint; the
+temporary files and folders a killed session leaves (``.<name>.<random>.tmp``) are removed by the
+next session of the run.
 """
 
 from __future__ import annotations
@@ -27,7 +29,10 @@ import math
 import multiprocessing
 import numbers
 import pickle
+import re
+import shutil
 import signal
+import sys
 import threading
 import time
 import warnings
@@ -52,6 +57,7 @@ from dualarm_gym.agents._files import (
     write_agent_folder,
 )
 from dualarm_gym.envs import ENV_IDS
+from dualarm_gym.envs.vector import default_threads
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.files import folder_lock, say
 
@@ -237,7 +243,9 @@ class RunConfig:
             env, all envs in one call on native threads), ``"subproc"`` (SB3's
             ``SubprocVecEnv``, one process per env) or ``"dummy"`` (SB3's ``DummyVecEnv``, one
             after another in this process).
-        n_threads: the batched env's native threads (``None``: the usable cores).
+        n_threads: the batched env's native threads (``None``: the usable cores). :func:`make_config`,
+            :func:`train` and :func:`resume` cap it at the usable cores and ``n_envs``
+            (:func:`usable_threads`), so that ``config.json`` records the threads a run used.
     """
 
     env_id: str
@@ -257,7 +265,9 @@ class RunConfig:
             raise DualArmError(
                 f"stagger_starts needs vec_env 'batch' (it steps envs one by one), got {self.vec_env!r}"
             )
-        if self.n_threads is not None and not (isinstance(self.n_threads, int) and self.n_threads >= 1):
+        if self.n_threads is not None and (
+            isinstance(self.n_threads, bool) or not isinstance(self.n_threads, int) or self.n_threads < 1
+        ):
             raise DualArmError(f"n_threads must be an int >= 1, got {self.n_threads!r}")
 
     def to_dict(self) -> dict[str, Any]:
@@ -305,10 +315,15 @@ def load_hyperparams(
 ) -> tuple[PPOSettings, dict[str, Any]]:
     """``(ppo settings, default env kwargs)`` of ``env_id`` from a YAML file keyed by env id."""
     path = Path(path)
+    expected = "expected a YAML file keyed by env id"
     try:
-        table = yaml.safe_load(path.read_text())
+        table = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise DualArmError(
+            f"cannot read hyperparameters {str(path)!r}: not UTF-8 text ({e}); {expected}"
+        ) from None
     except (OSError, yaml.YAMLError) as e:
-        raise DualArmError(f"cannot read hyperparameters {str(path)!r}: {e}") from e
+        raise DualArmError(f"cannot read hyperparameters {str(path)!r}: {e}; {expected}") from e
     if not isinstance(table, dict) or env_id not in table:
         keys = sorted(table) if isinstance(table, dict) else []
         raise DualArmError(f"{str(path)!r} has no hyperparameters for {env_id!r}; it has: {keys}")
@@ -358,7 +373,8 @@ def make_config(
         n_envs: parallel envs, >= 1 (``None``: the YAML's ``n_envs``).
         hyperparams: the YAML file.
         vec_env: ``"batch"``, ``"subproc"`` or ``"dummy"`` (:attr:`RunConfig.vec_env`).
-        n_threads: the batched env's native threads (``None``: the usable cores).
+        n_threads: the batched env's native threads (``None``: the usable cores); more than the
+            usable cores or ``n_envs`` is capped with a warning (:func:`usable_threads`).
         env_kwargs: further env kwargs over the YAML's (e.g. ``{"action_mode": "impedance"}``),
             applied before the named overrides above.
     """
@@ -384,7 +400,27 @@ def make_config(
         n_threads=n_threads,
     )
     _check_batch(config)
-    return config
+    return usable_threads(config)
+
+
+def usable_threads(config: RunConfig) -> RunConfig:
+    """``config`` with ``n_threads`` at most the usable cores (``os.sched_getaffinity``, else
+    ``os.cpu_count()``) and ``n_envs``; a ``UserWarning`` names the requested and the used
+    number. A thread beyond the envs has nothing to step, one beyond the cores waits for one."""
+    if config.n_threads is None:
+        return config
+    cores = default_threads(sys.maxsize)  # the usable cores
+    used = min(config.n_threads, config.n_envs, cores)
+    if used == config.n_threads:
+        return config
+    limits = [f"n_envs={config.n_envs}"] if config.n_envs < config.n_threads else []
+    limits += [f"the usable CPUs ({cores})"] if cores < config.n_threads else []
+    warnings.warn(
+        f"n_threads={config.n_threads} exceeds {' and '.join(limits)}; using n_threads={used}",
+        UserWarning,
+        stacklevel=3,
+    )
+    return dataclasses.replace(config, n_threads=used)
 
 
 def _check_batch(config: RunConfig) -> None:
@@ -658,7 +694,9 @@ def train(
 
     Args:
         config: the run's settings (:func:`make_config`).
-        run_dir: the run folder (``None``: :func:`default_run_dir`); must not hold a run yet.
+        run_dir: the run folder (``None``: :func:`default_run_dir`): new, empty, or a run killed
+            before its ``config.json``. A folder that holds a run, or files that a run does not
+            write (an evaluation's results), is an error.
         progress: show a tqdm progress bar.
         command: the command line to record in ``command.txt``.
     """
@@ -669,20 +707,85 @@ def train(
     # same seed gave a policy that depended on the machine's cores and on what ran before it in
     # the process (tests/test_training_behaviour.py: test_same_seed_training_is_reproducible).
     torch.set_num_threads(1)
+    config = usable_threads(config)
     run_dir = Path(run_dir) if run_dir is not None else default_run_dir(config)
-    if (run_dir / CONFIG_FILE).exists():
-        _refuse_existing_run(run_dir)
+    _check_new_run_folder(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     with _holding_run(run_dir):
-        if (run_dir / CONFIG_FILE).exists():  # another session began it meanwhile
-            _refuse_existing_run(run_dir)
+        _check_new_run_folder(run_dir)  # another session began it meanwhile
+        _remove_stale_temp_files(run_dir)
         model, venv = _new_model(config, run_dir)
         return _learn(model, venv, config, run_dir, progress, command)
+
+
+def _check_new_run_folder(run_dir: Path) -> None:
+    """Nothing, where ``run_dir`` is new, empty or a run killed before its ``config.json``; else
+    an error: the folder holds a run (continue it with ``--resume``) or is no training run folder
+    (an evaluation's results, say)."""
+    config = run_dir / CONFIG_FILE
+    if config.exists():
+        try:
+            problem = _not_run_settings(json.loads(config.read_text(encoding="utf-8")))
+        except (OSError, ValueError):  # a damaged config.json of a run: read_config names it
+            problem = None
+        if problem is not None:
+            raise DualArmError(
+                f"{str(run_dir)!r} is not a training run folder: {problem}; give another --run-dir"
+            )
+        _refuse_existing_run(run_dir)
+    if run_dir.is_dir():
+        foreign = sorted(p.name for p in run_dir.iterdir() if p.name not in _RUN_ENTRIES and p.name[0] != ".")
+        if foreign:
+            raise DualArmError(
+                f"{str(run_dir)!r} is not a training run folder: it holds {foreign[:8]}, which a training "
+                f"run does not write (a run writes {sorted(_RUN_ENTRIES)}); give a new or empty --run-dir"
+            )
+
+
+# What a run folder holds (the module's docstring), besides temporary files
+_RUN_ENTRIES = frozenset({CONFIG_FILE, COMMAND_FILE, RUN_LOCK_FILE, MODEL_FILE, VECNORM_FILE, META_FILE,
+                          "tb", "checkpoints", "best"})  # fmt: skip
+
+
+def _not_run_settings(data: Any) -> str | None:
+    """Why the parsed ``config.json`` ``data`` is not a training run's (``None``: it is one)."""
+    if isinstance(data, dict) and {"env_id", "ppo"} <= set(data):
+        return None
+    has = (
+        f"it has the keys {sorted(data)[:12]}"
+        if isinstance(data, dict)
+        else f"it is a JSON {type(data).__name__}"
+    )
+    return f"its {CONFIG_FILE} holds no training settings (no 'env_id' and 'ppo'; {has})"
 
 
 def _refuse_existing_run(run_dir: Path) -> NoReturn:
     state = "" if checkpoint_dirs(run_dir) else " (stopped before its first checkpoint: it starts again)"
     raise DualArmError(f"{str(run_dir)!r} already holds a run; continue it with --resume {run_dir}{state}")
+
+
+def _remove_stale_temp_files(run_dir: Path) -> None:
+    """Remove what a killed session of the run left mid-write: the temporary files of
+    :func:`~dualarm_gym.files.atomic_write_bytes` and the folders of
+    :func:`~dualarm_gym.agents._files.write_agent_folder` (``.<name>.<random>.tmp``) for the names
+    a run writes. Called while the run is held, so none of them is being written."""
+    names = "|".join(re.escape(n) for n in sorted(_RUN_ENTRIES - {RUN_LOCK_FILE, "tb", "checkpoints"}))
+    patterns = {run_dir: re.compile(rf"\.({names})\..+\.tmp"),
+                run_dir / "checkpoints": re.compile(rf"\.{CHECKPOINT_PREFIX}\d+\..+\.tmp")}  # fmt: skip
+    removed = []
+    for folder, pattern in patterns.items():
+        if not folder.is_dir():
+            continue
+        for p in folder.iterdir():
+            if not pattern.fullmatch(p.name):
+                continue
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+            removed.append(p.relative_to(run_dir).as_posix())
+    if removed:
+        say(f"removed the temporary files of an interrupted session from {run_dir}: {sorted(removed)}")
 
 
 def _holding_run(run_dir: Path):
@@ -738,10 +841,17 @@ def read_config(run_dir: str | Path) -> RunConfig:
         raise DualArmError(f"run folder {str(run_dir)!r} does not exist")
     path = run_dir / CONFIG_FILE
     try:
-        return RunConfig.from_dict(json.loads(path.read_text()))
+        data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError as e:
-        raise DualArmError(f"{str(run_dir)!r} is not a run folder: it has no {CONFIG_FILE}") from e
-    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise DualArmError(f"{str(run_dir)!r} is not a training run folder: it has no {CONFIG_FILE}") from e
+    except (OSError, ValueError) as e:
+        raise DualArmError(f"cannot read {str(path)!r}: {e!r}") from e
+    problem = _not_run_settings(data)
+    if problem is not None:
+        raise DualArmError(f"{str(run_dir)!r} is not a training run folder: {problem}")
+    try:
+        return RunConfig.from_dict(data)
+    except (ValueError, KeyError, TypeError) as e:
         raise DualArmError(f"cannot read {str(path)!r}: {e!r}") from e
 
 
@@ -782,6 +892,8 @@ def _resume(
     if n_envs is not None:
         config = dataclasses.replace(config, n_envs=_int_value("n_envs", n_envs, 1))
     _check_batch(config)
+    config = usable_threads(config)
+    _remove_stale_temp_files(run_dir)
     if not checkpoint_dirs(run_dir):
         # Killed before its first checkpoint (SIGKILL, a crash, a power cut): nothing to continue
         # from, so the run starts again, as if it had never begun, rather than being stuck.
