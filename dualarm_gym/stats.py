@@ -65,7 +65,8 @@ def bootstrap_ci(
     Args:
         statistic: ``f(*arrays) -> float``, called on the full samples and on each resample.
         samples: equally long arrays, paired by index (one value per evaluation seed); a resample
-            draws the same indices from all of them.
+            draws the same indices from all of them: resample ``k`` takes the indices of row ``k``
+            of ``np.random.default_rng(seed).integers(0, n, size=(n_resamples, n))``.
         n_resamples: bootstrap resamples.
         seed: seed of the resampling generator, so the interval is reproducible.
     """
