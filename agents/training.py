@@ -68,6 +68,13 @@ CONFIG_FILE = "config.json"
 COMMAND_FILE = "command.txt"
 RUN_LOCK_FILE = ".dualarm-train.lock"  # in the run folder, held while a session trains it
 VEC_ENVS = ("batch", "subproc", "dummy")
+# Seeds: a run's first session resets env ``rank`` with ``seed + rank``, its evaluation env with
+# ``seed + EVAL_ENV_SEED_OFFSET``; a resumed session starting at step T with
+# ``seed + RESUME_SEED_OFFSET + T + rank``. The evaluation scores EVALUATION_SEEDS by default
+# (``dualarm-eval --agent``: 1000-1019, ``--heldout``: 1000-1029), which a run of seed 0-9 never uses.
+EVAL_ENV_SEED_OFFSET = 10_000
+RESUME_SEED_OFFSET = 1_000_000
+EVALUATION_SEEDS = range(1000, 1030)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -708,6 +715,15 @@ def train(
     # the process (tests/test_training_behaviour.py: test_same_seed_training_is_reproducible).
     torch.set_num_threads(1)
     config = usable_threads(config)
+    first = range(config.seed, config.seed + config.n_envs)
+    if set(first) & set(EVALUATION_SEEDS):
+        warnings.warn(
+            f"seed {config.seed} with {config.n_envs} envs trains on seeds {first.start}-{first.stop - 1}, "
+            f"which the evaluation scores by default ({EVALUATION_SEEDS.start}-{EVALUATION_SEEDS.stop - 1}); "
+            "score this run with --seed-start past them",
+            UserWarning,
+            stacklevel=2,
+        )
     run_dir = Path(run_dir) if run_dir is not None else default_run_dir(config)
     _check_new_run_folder(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -930,8 +946,9 @@ def _resume(
             f"checkpoint {str(checkpoint)!r} is corrupt: cannot load {MODEL_FILE} ({e!r}); "
             f"delete that folder to resume from an older checkpoint"
         ) from e
-    # Fresh episodes, on seeds that differ from the ones the run started with.
-    vec_normalize.seed(config.seed + int(model.num_timesteps))
+    # Fresh episodes, on seeds that differ from the ones the run started with and lie far above
+    # the evaluation's (``dualarm-eval --agent`` and ``--heldout`` score 1000-1029 by default)
+    vec_normalize.seed(config.seed + RESUME_SEED_OFFSET + int(model.num_timesteps))
     return _learn(model, vec_normalize, config, run_dir, progress, command)
 
 
@@ -955,7 +972,7 @@ def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, comman
         clip_obs=config.ppo.clip_obs,
         training=False,
     )
-    eval_env.seed(config.seed + 10_000)
+    eval_env.seed(config.seed + EVAL_ENV_SEED_OFFSET)
     start_steps = int(model.num_timesteps)
     started = datetime.datetime.now().isoformat(timespec="seconds")
     entry = {"started": started, "command": command, "from_timesteps": start_steps,

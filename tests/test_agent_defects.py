@@ -347,3 +347,14 @@ def test_load_agent_reloads_a_constant_whose_file_changed(tmp_path):
     path.write_text(json.dumps(_constant_doc(constant_action=[0.2] * 6)))
     os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))  # same size and mtime: content decides
     np.testing.assert_allclose(ev._load_agent(str(path)).action, [0.2] * 6)
+
+
+def test_a_run_whose_seeds_reach_the_evaluation_seeds_is_warned():
+    """Training seeds its envs with ``seed + rank``; a run of seed 999 with 2 envs would train on
+    seed 1000, the first one ``dualarm-eval --agent`` and ``--heldout`` score."""
+    from dualarm_gym.agents import training
+
+    config = training.make_config("DualArmTable-v0", seed=999, n_envs=2)
+    with pytest.warns(UserWarning, match=r"trains on seeds 999-1000, which the evaluation scores"):
+        with pytest.raises(Exception):  # stop right after the check: an unwritable run folder
+            training.train(config, "/proc/no_such_run_dir", progress=False)
