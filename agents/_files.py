@@ -47,6 +47,10 @@ def write_agent_folder(folder: Path, model, vec_normalize, meta: dict[str, Any])
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder.parent))
     try:
+        # mkdtemp makes a private folder (0o700); the agent folder is made as mkdir would make it
+        umask = os.umask(0)
+        os.umask(umask)
+        tmp.chmod(0o777 & ~umask)
         write_agent_files(tmp, model, vec_normalize, meta)
         if folder.exists():
             shutil.rmtree(folder)

@@ -2,12 +2,15 @@
 
 Each trial is one ordinary training run (:func:`dualarm_gym.agents.training.train`) in its own
 run folder ``<root>/<env>_s<seed>[_<name>=<value>...]``, the same folders ``dualarm-train``
-writes (config, command, checkpoints, best, final model). A trial is idempotent: a finished run
-is reported and left alone, a run with checkpoints is resumed from the newest one
-(:func:`~dualarm_gym.agents.training.resume`), anything else starts afresh. So a sweep that was
-killed (driver, workers, machine) resumes by running the same command again; Tune's own
-experiment state (``<root>/_tune``) is restored when it is there, and the run folders carry the
-rest. Needs the ``[ray]`` extra.
+writes (config, command, checkpoints, best, final model). A trial is idempotent: a run finished
+at its trial's budget (``total_timesteps``) or beyond is reported and left alone, a run with
+checkpoints, or one finished short of a larger budget, is resumed from the newest one
+(:func:`~dualarm_gym.agents.training.resume`) up to the budget, anything else starts afresh. So a
+sweep that was killed (driver, workers, machine) resumes by running the same command again, and
+the same command with a larger ``timesteps`` trains every trial on to it. Tune's own experiment
+state (``<root>/_tune``) is restored when it holds the same trials (the same configs); otherwise
+it is started anew, since a restored experiment never runs again a trial it has finished. The run
+folders carry the rest. Needs the ``[ray]`` extra.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from dualarm_gym.errors import DualArmError
 
 SWEEP_FILE = "sweep.json"
 TUNE_DIR = "_tune"
+TRIALS_FILE = "trials.json"  # in TUNE_DIR: the trials of the experiment stored there
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,9 +100,13 @@ def trials(
 
 
 def run_trial(config: training.RunConfig, run_dir: str | Path) -> dict[str, Any]:
-    """Train, resume or report one run folder (idempotent); returns the trial's result."""
+    """Train, resume or report one run folder (idempotent); returns the trial's result.
+
+    A run finished short of ``config.total_timesteps`` (a rerun with a larger budget) goes on
+    from its newest checkpoint to it; one finished at that budget or beyond is left alone.
+    """
     run_dir = Path(run_dir)
-    status = _status(run_dir)
+    status = _status(run_dir, config.total_timesteps)
     if status == "partial":  # killed before its first checkpoint: nothing to resume from
         shutil.rmtree(run_dir)
         status = "new"
@@ -106,31 +114,44 @@ def run_trial(config: training.RunConfig, run_dir: str | Path) -> dict[str, Any]
         training.train(config, run_dir, progress=False, command="dualarm-sweep (trial)")
     elif status == "checkpointed":
         training.resume(run_dir, config.total_timesteps, progress=False, command="dualarm-sweep (resume)")
-    return _result(run_dir)
+    return _result(run_dir, config.total_timesteps)
 
 
-def _status(run_dir: Path) -> str:
-    """``"new"``, ``"partial"`` (a config but no checkpoint), ``"checkpointed"`` or ``"done"``."""
+def _status(run_dir: Path, total_timesteps: int) -> str:
+    """``"new"``, ``"partial"`` (a config but no checkpoint), ``"checkpointed"`` (to be resumed:
+    stopped, or finished short of ``total_timesteps``) or ``"done"`` (finished at
+    ``total_timesteps`` or beyond)."""
     if not (run_dir / training.CONFIG_FILE).is_file():
         return "partial" if run_dir.exists() and any(run_dir.iterdir()) else "new"
     sessions = json.loads((run_dir / training.CONFIG_FILE).read_text()).get("sessions", [])
-    if sessions and sessions[-1].get("status") == "done" and (run_dir / MODEL_FILE).is_file():
+    finished = bool(sessions) and sessions[-1].get("status") == "done" and (run_dir / MODEL_FILE).is_file()
+    if finished and int(sessions[-1].get("to_timesteps", 0)) >= total_timesteps:
         return "done"
     return "checkpointed" if training.checkpoint_dirs(run_dir) else "partial"
 
 
-def _result(run_dir: Path) -> dict[str, Any]:
+def _result(run_dir: Path, total_timesteps: int) -> dict[str, Any]:
     data = json.loads((run_dir / training.CONFIG_FILE).read_text())
     sessions = data.get("sessions", [])
     best = run_dir / "best" / "agent.json"
     return {
         "run_dir": str(run_dir),
         "num_timesteps": int(sessions[-1].get("to_timesteps", 0)) if sessions else 0,
+        "total_timesteps": int(total_timesteps),
         "sessions": len(sessions),
         "train_seconds": float(sum(s.get("seconds", 0.0) for s in sessions)),
         "eval_mean_reward": json.loads(best.read_text()).get("eval_mean_reward") if best.is_file() else None,
-        "status": _status(run_dir),
+        "status": _status(run_dir, total_timesteps),
     }
+
+
+def _same_trials(path: Path, specs: list[dict[str, Any]]) -> bool:
+    """Whether ``path`` (:data:`TRIALS_FILE`) records ``specs``, the trials of this sweep."""
+    try:
+        stored = json.loads(path.read_text())["trials"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    return bool(stored == json.loads(json.dumps(specs)))
 
 
 def _trainable(params: dict[str, Any]) -> None:
@@ -184,6 +205,11 @@ def sweep(
         trainable = tune.with_resources(_trainable, {"cpu": cpus_per_trial})
         experiment = root / TUNE_DIR / "sweep"
         param_space = {"trial": tune.grid_search(specs)}
+        if not _same_trials(root / TUNE_DIR / TRIALS_FILE, specs):
+            # Other trials, or other budgets: a restored experiment would report its finished
+            # trials as they were, so it starts anew (the run folders keep what was trained)
+            shutil.rmtree(experiment, ignore_errors=True)
+            atomic_write_json(root / TUNE_DIR / TRIALS_FILE, {"trials": specs})
         if tune.Tuner.can_restore(str(experiment)):
             tuner = tune.Tuner.restore(
                 str(experiment),
@@ -204,7 +230,8 @@ def sweep(
         if started:
             ray.shutdown()
     # the run folders are the record: read every trial's result from its own folder
-    results = [{"trial": t.name, "seed": t.config.seed, "overrides": t.overrides, **_result(t.run_dir)}
+    results = [{"trial": t.name, "seed": t.config.seed, "overrides": t.overrides,
+                **_result(t.run_dir, t.config.total_timesteps)}
                if (t.run_dir / training.CONFIG_FILE).is_file() else
                {"trial": t.name, "seed": t.config.seed, "overrides": t.overrides, "status": "new"}
                for t in trial_list]  # fmt: skip

@@ -29,8 +29,15 @@ from typing import Any
 import numpy as np
 
 from dualarm_gym import stats
-from dualarm_gym.evaluate import SETTLE_RULES, SETTLE_SECONDS, Contender, load_metrics, run_all
-from dualarm_gym.files import atomic_write_json, atomic_write_text
+from dualarm_gym.evaluate import (
+    SETTLE_RULES,
+    SETTLE_SECONDS,
+    Contender,
+    load_metrics,
+    run_all,
+    write_results,
+)
+from dualarm_gym.files import json_text
 
 # (label, robot setting, control rate [Hz])
 ROWS: tuple[tuple[str, Any, int], ...] = (
@@ -150,10 +157,11 @@ def run(
     rows=None,
 ) -> dict[str, Any]:
     """Run (or resume) the ablation into ``out_dir`` and write ``ablation.md`` / ``ablation.json``
-    (``rows``: indices into :data:`ROWS`, default all)."""
+    (``rows``: indices into :data:`ROWS`, default all). ``out_dir`` is a results folder of kind
+    ``"ablation"`` (:func:`dualarm_gym.evaluate.results_folder`: a folder of other files is refused)."""
     out_dir = Path(out_dir)
     cases = contenders(duration, rows)
-    run_all(out_dir, [c for *_, c in cases], seeds, workers, progress)
+    run_all(out_dir, [c for *_, c in cases], seeds, workers, progress, kind="ablation")
     chosen = sorted({i for i, *_ in cases})
     rows = []
     for i in chosen:
@@ -185,9 +193,8 @@ def run(
         "paper": {**PAPER, "table_err_z": PAPER_ERR_Z},
         "rows": rows,
     }
-    atomic_write_json(out_dir / "ablation.json", report)
     text = format_table(report)
-    atomic_write_text(out_dir / "ablation.md", text)
+    write_results(out_dir, "ablation", {"ablation.json": json_text(report), "ablation.md": text})
     print(text)
     return report
 

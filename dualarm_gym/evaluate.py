@@ -14,12 +14,17 @@ Two tables, one episode runner (:func:`run_episode`), one set of metrics (:data:
 
 Both run their episodes in parallel worker processes and write, into the results folder,
 ``episodes/*.npz``: one file per episode (written atomically; a rerun skips finished ones, so an
-interrupted evaluation resumes where it stopped). Each file records a fingerprint of the code, the
-model files, the MuJoCo version, the backend, the env settings and, for a learned agent, its saved
-files; a rerun recomputes any episode whose fingerprint differs, so results of other code are never
-mixed in, and any file that does not hold a whole episode (it is named in a warning). One
-evaluation at a time writes a results folder (:data:`LOCK_FILE`; a second one is refused), and the
-summaries check every file's fingerprint again. Then the J_R/J'_R comparison writes
+interrupted evaluation resumes where it stopped). Each file records its seed and contender and a
+fingerprint of the code, the model files, the MuJoCo version, the backend, the env settings and,
+for a learned agent, its saved files; a rerun recomputes any episode whose fingerprint differs, so
+results of other code are never mixed in, and any file that does not hold a whole episode, or
+holds another seed's or contender's (it is named in a warning). One evaluation at a time writes a
+results folder (:data:`LOCK_FILE`; a second one is refused), and the summaries check every file
+again. An evaluation writes only into a new or empty folder, or into a results folder of its own
+kind (:data:`RESULT_KINDS`), which it resumes: its manifest (``.dualarm_results.json``) lists the
+files that evaluations wrote there, and a folder holding any other file (a training run, a user's
+own files, another kind of evaluation's results) is refused untouched, so that an evaluation never
+overwrites a file that it did not write. Then the J_R/J'_R comparison writes
 
 * ``summary.csv`` / ``summary.json`` / ``summary.md``: per case, mean and 5-95 % range of the
   normal force, force RMSE, fraction of time out of contact, mean absolute relative position error
@@ -51,19 +56,28 @@ import hashlib
 import io
 import itertools
 import json
+import math
 import os
 import signal
 import sys
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, TypeVar, cast
+from typing import Any
 
 import numpy as np
 
 from dualarm_gym import stats
-from dualarm_gym.errors import CorruptFile, DualArmError
-from dualarm_gym.files import atomic_write_bytes, atomic_write_json, atomic_write_text, folder_lock
+from dualarm_gym.errors import ConfigError, CorruptFile, DualArmError, choice_error
+from dualarm_gym.files import (
+    atomic_write_bytes,
+    check_results_folder,
+    claim_results_folder,
+    folder_lock,
+    json_text,
+    remove_stale_temporaries,
+)
 from dualarm_gym.pool import worker_pool
 
 SETTLE_SECONDS = 1.0  # the desired force ramps in over the first second (tasks.TaskSpec.force_ramp)
@@ -101,7 +115,10 @@ SETTLE_RULES = {"sweep": False, "agents": True}  # strict: keep time > settle_se
 JACOBIANS = ("JR", "JR_prime")
 TARGET_FORCE_REDUCTION = 0.30
 LOCK_FILE = ".dualarm-eval.lock"  # in the results folder, held while an evaluation writes it
-_F = TypeVar("_F", bound=Callable[..., Any])
+# what a results folder holds, as its manifest (dualarm_gym.files.RESULTS_MANIFEST) says: the
+# J_R/J'_R comparison (dualarm-eval), the agent table (--agent), the ablation (--ablation), the
+# held-out comparison (--heldout), or episodes alone (run_all called by itself)
+RESULT_KINDS = ("eval", "agent_eval", "ablation", "heldout", "episodes")
 
 
 # -- one episode -----------------------------------------------------------------------------
@@ -300,15 +317,25 @@ def _episode_path(out_dir: Path, c: Contender, seed: int) -> Path:
     return Path(out_dir) / "episodes" / f"{c.name}_s{seed}.npz"
 
 
-EPISODE_ARRAYS = ("log", "diverged", "friction", "episode_return", "steps", "fingerprint")
+EPISODE_ARRAYS = (
+    "log",
+    "diverged",
+    "friction",
+    "episode_return",
+    "steps",
+    "fingerprint",
+    "seed",
+    "contender",
+)
 
 
 class _Stale(Exception):
-    """An episode file made by other code or settings (another fingerprint)."""
+    """An episode file made by other code or settings (another fingerprint), or by code that did
+    not record its seed and contender; ``why`` completes "episode file <path> ..."."""
 
-    def __init__(self, found: str):
-        super().__init__(found)
-        self.found = found
+    def __init__(self, why: str):
+        super().__init__(why)
+        self.why = why
 
 
 def _episode_problem(raw: dict[str, Any]) -> str | None:
@@ -323,7 +350,8 @@ def _episode_problem(raw: dict[str, Any]) -> str | None:
         return f"'log' has {int((~np.isfinite(log)).sum())} non-finite values"
     if len(log) and not (log[0, 0] > 0 and (np.diff(log[:, 0]) > 0).all()):
         return "'log' times do not increase from above 0"
-    kinds = {"diverged": "b", "friction": "f", "episode_return": "f", "steps": "iu", "fingerprint": "U"}
+    kinds = {"diverged": "b", "friction": "f", "episode_return": "f", "steps": "iu", "fingerprint": "U",
+             "seed": "iu", "contender": "U"}  # fmt: skip
     for name, kind in kinds.items():
         value = raw[name]
         if value.shape != () or value.dtype.kind not in kind:
@@ -333,21 +361,28 @@ def _episode_problem(raw: dict[str, Any]) -> str | None:
     return None
 
 
-def _read_episode(path: Path, key: str | None = None) -> dict[str, Any]:
+def _read_episode(
+    path: Path, key: str | None = None, contender: str | None = None, seed: int | None = None
+) -> dict[str, Any]:
     """The checked contents of an episode file (:data:`EPISODE_ARRAYS`, scalars as Python values).
 
     Raises:
         FileNotFoundError: there is no such file.
-        _Stale: its fingerprint is not ``key`` (when given).
+        _Stale: its fingerprint is not ``key``, or it records no seed and contender (when ``key``
+            is given).
         CorruptFile: it does not read, or holds something that no episode leaves (wrong shapes
-            or kinds, non-finite samples, times that do not increase); the message names it.
+            or kinds, non-finite samples, times that do not increase), or the episode of another
+            seed or contender than ``seed`` and ``contender`` (when given: a file copied over
+            another); the message names it.
     """
     try:
         with np.load(path, allow_pickle=False) as z:
             if key is not None and "fingerprint" in z.files:
                 found = z["fingerprint"]
                 if isinstance(found, np.ndarray) and found.shape == () and str(found) != key:
-                    raise _Stale(str(found))
+                    raise _Stale(f"was made by other code or settings (fingerprint {found}, expected {key})")
+            if key is not None and not {"seed", "contender"} <= set(z.files):
+                raise _Stale("was made by code that did not record its seed and contender")
             raw = {name: z[name] for name in EPISODE_ARRAYS}
     except (FileNotFoundError, _Stale):
         raise
@@ -356,6 +391,12 @@ def _read_episode(path: Path, key: str | None = None) -> dict[str, Any]:
     problem = _episode_problem(raw)
     if problem is not None:
         raise CorruptFile(f"episode file {path} is damaged: {problem}")
+    found = (str(raw["contender"]), int(raw["seed"]))
+    if (contender is not None and found[0] != contender) or (seed is not None and found[1] != int(seed)):
+        raise CorruptFile(
+            f"episode file {path} holds the episode of seed {found[1]} of {found[0]!r}, not of seed "
+            f"{seed} of {contender!r}: a file copied or renamed over it"
+        )
     return {
         "log": raw["log"].astype(float),
         "diverged": bool(raw["diverged"]),
@@ -363,14 +404,17 @@ def _read_episode(path: Path, key: str | None = None) -> dict[str, Any]:
         "episode_return": float(raw["episode_return"]),
         "steps": int(raw["steps"]),
         "fingerprint": str(raw["fingerprint"]),
+        "seed": found[1],
+        "contender": found[0],
     }
 
 
-def _is_done(path: Path, key: str) -> bool:
-    """An episode file that exists, reads, holds an episode and was made by the same code and
-    settings. A damaged one is named in a warning (it is then computed again)."""
+def _is_done(out_dir: Path, c: Contender, seed: int, key: str) -> bool:
+    """An episode file of ``c`` and ``seed`` that exists, reads, holds an episode and was made by
+    the same code and settings. A damaged one, or one of another seed or contender, is named in a
+    warning (it is then computed again)."""
     try:
-        _read_episode(path, key)
+        _read_episode(_episode_path(out_dir, c, seed), key, c.name, seed)
     except (FileNotFoundError, _Stale):
         return False
     except CorruptFile as e:
@@ -379,24 +423,50 @@ def _is_done(path: Path, key: str) -> bool:
     return True
 
 
-def _remove_partial_files(folder: Path) -> None:
-    """The temporary files of writes that a killed process never finished (none is in use: the
-    caller holds the folder)."""
-    for tmp in folder.glob(".*.tmp"):
-        tmp.unlink(missing_ok=True)
+# -- the results folder ----------------------------------------------------------------------
 
 
-def _holds_results_folder(fn: _F) -> _F:
-    """``fn(out_dir, ...)`` runs holding ``out_dir`` (:data:`LOCK_FILE`): a second evaluation of
-    the same folder is refused (:class:`~dualarm_gym.errors.FolderInUse`, naming the first one's
-    pid) while this one runs, rather than mixing their episodes and summaries."""
+@contextmanager
+def results_folder(out_dir: str | Path, kind: str) -> Iterator[Path]:
+    """Hold ``out_dir`` for an evaluation of ``kind`` (:data:`RESULT_KINDS`) while the block runs.
 
-    @functools.wraps(fn)
-    def held(out_dir, *args, **kwargs):
-        with folder_lock(Path(out_dir), LOCK_FILE, "evaluation"):
-            return fn(out_dir, *args, **kwargs)
+    A folder that holds files that no evaluation of ``kind`` wrote (a training run, a user's own
+    files, another kind of evaluation) is refused before anything is made in it
+    (:class:`~dualarm_gym.errors.StateError`, naming the folder and a few of those files); a
+    second evaluation of the same folder is refused (:class:`~dualarm_gym.errors.FolderInUse`,
+    naming the first one's pid) while this one runs, rather than mixing their episodes and
+    summaries (:data:`LOCK_FILE`). Nested use by one thread is allowed.
+    """
+    if kind not in RESULT_KINDS:
+        raise choice_error("results folder kind", kind, RESULT_KINDS)
+    out_dir = Path(out_dir)
+    check_results_folder(out_dir, kind, (LOCK_FILE,))  # a foreign folder: refused untouched
+    with folder_lock(out_dir, LOCK_FILE, "evaluation"):
+        claim_results_folder(out_dir, kind, (), (LOCK_FILE,))
+        yield out_dir
 
-    return cast(_F, held)
+
+def write_results(out_dir: str | Path, kind: str, contents: Mapping[str, bytes | str]) -> None:
+    """Write ``contents`` (name relative to ``out_dir`` -> bytes, or text as UTF-8) into the
+    results folder ``out_dir`` of ``kind``, each file atomically, recording them in its manifest
+    first (:func:`results_folder`: a folder of other files is refused)."""
+    with results_folder(out_dir, kind) as out:
+        claim_results_folder(out, kind, list(contents), (LOCK_FILE,))
+        for name, data in contents.items():
+            atomic_write_bytes(out / name, data.encode("utf-8") if isinstance(data, str) else data)
+
+
+def check_settle_seconds(settle_seconds: float, episode_seconds: float) -> float:
+    """``settle_seconds`` as a float, or :class:`~dualarm_gym.errors.ConfigError` unless it is
+    finite, >= 0 and shorter than an episode of ``episode_seconds`` [s] (so that the metrics have
+    samples to take)."""
+    settle = float(settle_seconds)
+    if not (math.isfinite(settle) and 0.0 <= settle < float(episode_seconds)):
+        raise ConfigError(
+            f"settle_seconds (--settle-seconds) must be finite, >= 0 and shorter than the episode "
+            f"(duration {float(episode_seconds):g} s), got {settle_seconds!r}"
+        )
+    return settle
 
 
 def _atomic_savez(path: Path, **arrays) -> None:
@@ -405,8 +475,29 @@ def _atomic_savez(path: Path, **arrays) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
-@functools.lru_cache(maxsize=8)
 def _load_agent(path: str):
+    """The agent saved at ``path`` (a constant's JSON, or a policy's folder or ``model.zip``),
+    cached by the content of its files: a policy retrained into the same folder is loaded anew."""
+    if _is_constant(path):
+        files = [Path(path)]
+    else:
+        from dualarm_gym.agents.policies import agent_files
+
+        files = list(agent_files(path))
+    digest = hashlib.sha256()
+    for f in files:
+        try:
+            data = f.read_bytes()
+        except OSError as e:
+            raise DualArmError(f"cannot read {str(f)!r} of the agent {path!r}: {e}") from e
+        digest.update(f"{f.name}\0{len(data)}\0".encode())
+        digest.update(data)
+    return _load_agent_of(path, digest.hexdigest())
+
+
+@functools.lru_cache(maxsize=8)
+def _load_agent_of(path: str, digest: str):
+    """The agent at ``path`` whose files have the sha256 ``digest`` (the key of the cache)."""
     if _is_constant(path):
         from dualarm_gym.baselines import load_constant
 
@@ -443,7 +534,8 @@ def _run(c: Contender, seed: int, video: Path | None = None) -> Episode:
 
 
 def _episode_arrays(c: Contender, seed: int, key: str) -> dict[str, np.ndarray]:
-    """One episode as the arrays of its file (``episodes/<name>_s<seed>.npz``)."""
+    """One episode as the arrays of its file (``episodes/<name>_s<seed>.npz``, which records its
+    seed and contender: a file copied over another is told apart)."""
     ep = _run(c, seed)
     return {
         "log": ep.log,
@@ -452,6 +544,8 @@ def _episode_arrays(c: Contender, seed: int, key: str) -> dict[str, np.ndarray]:
         "episode_return": np.array(ep.episode_return),
         "steps": np.array(ep.steps),
         "fingerprint": np.array(key),
+        "seed": np.array(int(seed)),
+        "contender": np.array(c.name),
     }
 
 
@@ -492,7 +586,6 @@ def _run_on_ray(todo, address: str, workers: int | None, bar) -> None:
             ray.shutdown()
 
 
-@_holds_results_folder
 def run_all(
     out_dir: Path,
     contenders: Sequence[Contender],
@@ -500,6 +593,8 @@ def run_all(
     workers: int | None = None,
     progress: bool = True,
     ray_address: str | None = None,
+    *,
+    kind: str = "episodes",
 ) -> dict[str, str]:
     """Run (or resume) one episode per contender and seed into ``out_dir/episodes``; returns each
     contender's fingerprint by name.
@@ -507,17 +602,21 @@ def run_all(
     The episodes run in worker processes on this machine (``workers``, default all cores), or,
     with ``ray_address`` (``""``: an embedded local Ray; else a cluster's address), as Ray tasks.
     Either way every episode is the same function of its contender and seed, so the files agree.
+    ``out_dir`` is a results folder of ``kind`` (:func:`results_folder`: a folder of other files
+    is refused); the temporary files of writes that a killed run left there are removed.
     """
-    out_dir = Path(out_dir)
-    (out_dir / "episodes").mkdir(parents=True, exist_ok=True)
-    _remove_partial_files(out_dir / "episodes")
-    keys = {c.name: fingerprint(_contender_settings(c)) for c in contenders}
+    with results_folder(out_dir, kind) as out:
+        return _run_all(out, contenders, seeds, workers, progress, ray_address, kind)
+
+
+def _run_all(out_dir, contenders, seeds, workers, progress, ray_address, kind) -> dict[str, str]:
     jobs = [(c, int(s)) for c in contenders for s in seeds]
-    todo = [
-        (c, s, str(out_dir), keys[c.name])
-        for c, s in jobs
-        if not _is_done(_episode_path(out_dir, c, s), keys[c.name])
-    ]
+    names = [_episode_path(out_dir, c, s).relative_to(out_dir).as_posix() for c, s in jobs]
+    claim_results_folder(out_dir, kind, names, (LOCK_FILE,))
+    remove_stale_temporaries(out_dir, (LOCK_FILE,))
+    (out_dir / "episodes").mkdir(parents=True, exist_ok=True)
+    keys = {c.name: fingerprint(_contender_settings(c)) for c in contenders}
+    todo = [(c, s, str(out_dir), keys[c.name]) for c, s in jobs if not _is_done(out_dir, c, s, keys[c.name])]
     if todo:
         from tqdm.auto import tqdm
 
@@ -556,13 +655,12 @@ def load_metrics(
     key = fingerprint(_contender_settings(c)) if key is None else key
     again = "rerun the evaluation (the same command) to compute it again"
     try:
-        ep = _read_episode(path, key)
+        ep = _read_episode(path, key, c.name, seed)
     except FileNotFoundError:
         raise CorruptFile(f"episode file {path} is missing; {again}") from None
     except _Stale as e:
         raise CorruptFile(
-            f"episode file {path} was made by other code or settings (fingerprint {e.found}, expected "
-            f"{key}): another evaluation wrote into this folder; {again}"
+            f"episode file {path} {e.why}: another evaluation wrote into this folder; {again}"
         ) from None
     except CorruptFile as e:
         raise CorruptFile(f"{e}; {again}") from None
@@ -592,7 +690,6 @@ class Case:
         return Contender(self.name, self.name, "analytic", env_id, {**kwargs, "episode_seconds": duration})
 
 
-@_holds_results_folder
 def evaluate(
     out_dir: Path,
     tasks=("table", "cabinet", "mobile_table"),
@@ -609,7 +706,9 @@ def evaluate(
 ) -> dict:
     """Run (or resume) the J_R/J'_R evaluation and write its tables and plots; returns the summary.
 
-    ``ray_address``: run the episodes as Ray tasks (:func:`run_all`); ``None``: worker processes.
+    ``out_dir`` is a results folder of kind ``"eval"`` (:func:`results_folder`: a folder of other
+    files is refused). ``ray_address``: run the episodes as Ray tasks (:func:`run_all`); ``None``:
+    worker processes.
     """
     from dualarm_gym.control import GAIN_PRESETS, JacobianMode
     from dualarm_gym.tasks import TASKS
@@ -622,47 +721,62 @@ def evaluate(
         for v in values:
             if v not in allowed:
                 raise DualArmError(f"unknown {name} {v!r}; valid choices: {sorted(allowed)}")
-    if duration <= settle_seconds:
-        raise DualArmError(f"duration must exceed the {settle_seconds} s force ramp, got {duration}")
-    duration, settle_seconds = float(duration), float(settle_seconds)  # numpy's too; JSON needs plain
-    out_dir = Path(out_dir)
+    duration = _check_duration(duration)
+    settle_seconds = check_settle_seconds(settle_seconds, duration)  # numpy's too; JSON needs plain
     cases = [Case(t, j, int(r), g) for t, g, r, j in itertools.product(tasks, gains, rates, jacobians)]
     contenders = [c.contender(duration) for c in cases]
-    (out_dir / "episodes").mkdir(parents=True, exist_ok=True)
-    keys = {c.name: fingerprint(_contender_settings(c)) for c in contenders}
-    atomic_write_text(
-        out_dir / "config.json",
-        json.dumps(
-            {
-                "tasks": list(tasks),
-                "jacobians": list(jacobians),
-                "rates": [int(r) for r in rates],
-                "gains": list(gains),
-                "seeds": [int(s) for s in seeds],
-                "duration": duration,
-                "settle_seconds": settle_seconds,
-                "fingerprints": keys,
-                "command": sys.argv,
-            },
-            indent=2,
-        ),
-    )
-    run_all(out_dir, contenders, seeds, workers, progress, ray_address)
-    summary = summarize(out_dir, cases, seeds, duration, settle_seconds)
-    plot(out_dir, cases, seeds[0])
-    if video:
-        for case, c in zip(cases, contenders, strict=True):
-            _run(c, seeds[0], video=out_dir / f"video_{case.name}.mp4")
+    with results_folder(out_dir, "eval") as out_dir:
+        keys = {c.name: fingerprint(_contender_settings(c)) for c in contenders}
+        config = {
+            "tasks": list(tasks),
+            "jacobians": list(jacobians),
+            "rates": [int(r) for r in rates],
+            "gains": list(gains),
+            "seeds": [int(s) for s in seeds],
+            "duration": duration,
+            "settle_seconds": settle_seconds,
+            "fingerprints": keys,
+            "command": sys.argv,
+        }
+        write_results(out_dir, "eval", {"config.json": json.dumps(config, indent=2)})
+        run_all(out_dir, contenders, seeds, workers, progress, ray_address, kind="eval")
+        summary = summarize(out_dir, cases, seeds, duration, settle_seconds, keys)
+        plot(out_dir, cases, seeds[0])
+        if video:
+            videos = {case.name: f"video_{case.name}.mp4" for case in cases}
+            claim_results_folder(out_dir, "eval", list(videos.values()), (LOCK_FILE,))
+            for case, c in zip(cases, contenders, strict=True):
+                _run(c, seeds[0], video=out_dir / videos[case.name])
     return summary
 
 
-def summarize(out_dir: Path, cases, seeds, duration: float, settle_seconds: float = SETTLE_SECONDS) -> dict:
+def _check_duration(duration: float) -> float:
+    value = float(duration)
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(
+            f"duration (--episode-seconds) must be a finite number of seconds > 0, got {duration!r}"
+        )
+    return value
+
+
+def summarize(
+    out_dir: Path,
+    cases,
+    seeds,
+    duration: float,
+    settle_seconds: float = SETTLE_SECONDS,
+    keys: Mapping[str, str] | None = None,
+) -> dict:
+    """Summarise the stored episodes of ``cases`` on ``seeds`` and write the J_R/J'_R tables into
+    the results folder ``out_dir`` (kind ``"eval"``); returns the summary. ``keys``: each
+    contender's fingerprint by name (default: the one :func:`run_all` gives it now)."""
     per_case = {}
     for case in cases:
         c = case.contender(duration)
+        key = None if keys is None else keys.get(c.name)
         eps = []
         for seed in seeds:
-            m = load_metrics(out_dir, c, seed, settle_seconds, SETTLE_RULES["sweep"])
+            m = load_metrics(out_dir, c, seed, settle_seconds, SETTLE_RULES["sweep"], key)
             eps.append({k: m[k] for k in (*SWEEP_METRICS, "diverged")})
         row = {
             "case": case.name,
@@ -690,26 +804,27 @@ def summarize(out_dir: Path, cases, seeds, duration: float, settle_seconds: floa
         comparison.append(row)
 
     flat = [{k: v for k, v in r.items() if k != "per_seed"} for r in per_case.values()]
-    _write_csv(out_dir / "summary.csv", flat)
-    _write_csv(out_dir / "comparison.csv", comparison)
-    atomic_write_text(
-        out_dir / "summary.json",
-        json.dumps({"cases": list(per_case.values()), "comparison": comparison}, indent=2),
-    )
     text = format_tables(flat, comparison)
-    atomic_write_text(out_dir / "summary.md", text)
+    tables = {"summary.csv": _csv_text(flat), "comparison.csv": _csv_text(comparison)}
+    contents = {name: t for name, t in tables.items() if t is not None}
+    contents["summary.json"] = json.dumps(
+        {"cases": list(per_case.values()), "comparison": comparison}, indent=2
+    )
+    contents["summary.md"] = text
+    write_results(out_dir, "eval", contents)
     print(text)
     return {"cases": per_case, "comparison": comparison}
 
 
-def _write_csv(path: Path, rows) -> None:
+def _csv_text(rows) -> str | None:
+    """``rows`` (dicts with the same keys) as CSV text with a header; ``None`` for no rows."""
     if not rows:
-        return
+        return None
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=list(rows[0]))
     writer.writeheader()
     writer.writerows(rows)
-    atomic_write_text(path, text.getvalue())
+    return text.getvalue()
 
 
 def format_tables(rows, comparison) -> str:
@@ -761,16 +876,20 @@ def plot(out_dir: Path, cases, seed: int) -> None:
     import matplotlib.pyplot as plt
 
     groups = sorted({(c.task, c.gains, c.control_hz) for c in cases})
+    figures: dict[str, bytes] = {}
     for task, gains, hz in groups:
         pair = [c for c in cases if (c.task, c.gains, c.control_hz) == (task, gains, hz)]
         pair.sort(key=lambda c: c.jacobian)
         logs = {
-            c.jacobian: _read_episode(out_dir / "episodes" / f"{c.name}_s{seed}.npz")["log"] for c in pair
+            c.jacobian: _read_episode(
+                Path(out_dir) / "episodes" / f"{c.name}_s{seed}.npz", None, c.name, seed
+            )
+            for c in pair
         }
         for kind in ("force", "error"):
             fig, axes = plt.subplots(1, len(pair), figsize=(6 * len(pair), 3.6), sharey=True, squeeze=False)
             for ax, c, letter in zip(axes[0], pair, "AB"[: len(pair)], strict=True):
-                log = logs[c.jacobian]
+                log = logs[c.jacobian]["log"]
                 if kind == "force":
                     ax.plot(log[:, 0], log[:, 1], lw=0.8, label="F/T reading $y_R$")
                     ax.plot(log[:, 0], log[:, 3], lw=0.8, alpha=0.8, label="contact force (MuJoCo)")
@@ -788,7 +907,8 @@ def plot(out_dir: Path, cases, seed: int) -> None:
             buffer = io.BytesIO()
             fig.savefig(buffer, format="png", dpi=110)
             plt.close(fig)
-            atomic_write_bytes(out_dir / f"fig_{kind}_{task}_{gains}_{hz}hz.png", buffer.getvalue())
+            figures[f"fig_{kind}_{task}_{gains}_{hz}hz.png"] = buffer.getvalue()
+    write_results(out_dir, "eval", figures)
 
 
 # -- learned agents beside the analytic controllers --------------------------------------------
@@ -936,7 +1056,6 @@ def _comparisons(group: list[Contender], episodes: dict[str, list[dict]], n_resa
     return out
 
 
-@_holds_results_folder
 def evaluate_agents(
     out_dir: Path,
     agent_paths: Sequence[str | Path],
@@ -952,7 +1071,8 @@ def evaluate_agents(
     return the report.
 
     Args:
-        out_dir: results folder (resumable: ``episodes/`` holds one file per episode).
+        out_dir: results folder of kind ``"agent_eval"`` (resumable: ``episodes/`` holds one file
+            per episode; :func:`results_folder`: a folder of other files is refused).
         agent_paths: saved policies (run folders, agent folders or ``model.zip`` files).
         seeds: evaluation seeds, one episode each, the same for every agent.
         episode_seconds: episode length [s]; default each policy's own.
@@ -965,17 +1085,20 @@ def evaluate_agents(
         A JSON-ready report: settings, per-agent summaries and per-seed values, comparisons.
     """
     seeds = [int(s) for s in seeds]
-    settle_seconds = float(settle_seconds)
     if not seeds:
         raise DualArmError("give at least one seed")
+    if episode_seconds is not None:
+        episode_seconds = _check_duration(episode_seconds)
     groups = agent_contenders(agent_paths, episode_seconds)
     contenders = [c for g in groups for c in g]
-    keys = run_all(out_dir, contenders, seeds, workers, progress, ray_address)
-    strict = SETTLE_RULES["agents"]
-    episodes = {
-        c.name: [load_metrics(out_dir, c, s, settle_seconds, strict, keys[c.name]) for s in seeds]
-        for c in contenders
-    }
+    settle_seconds = check_settle_seconds(settle_seconds, min(map(_episode_seconds, contenders)))
+    with results_folder(out_dir, "agent_eval") as out_dir:
+        keys = run_all(out_dir, contenders, seeds, workers, progress, ray_address, kind="agent_eval")
+        strict = SETTLE_RULES["agents"]
+        episodes = {
+            c.name: [load_metrics(out_dir, c, s, settle_seconds, strict, keys[c.name]) for s in seeds]
+            for c in contenders
+        }
     report = {
         "settings": [
             {
@@ -1006,6 +1129,14 @@ def evaluate_agents(
     }
     write_report(report, out_dir)
     return report
+
+
+def _episode_seconds(c: Contender) -> float:
+    """The episode length of ``c``'s env [s]: its own setting, else the env's default."""
+    from dualarm_gym.config import EnvConfig
+
+    default = next(f.default for f in dataclasses.fields(EnvConfig) if f.name == "episode_seconds")
+    return float(c.env_kwargs.get("episode_seconds", default))
 
 
 def _cell(stat: dict[str, Any], scale: float, digits: int) -> str:
@@ -1098,18 +1229,50 @@ def _plot_png(report: dict[str, Any]) -> bytes:
 
 
 def write_report(report: dict[str, Any], out_dir: str | Path) -> dict[str, Path]:
-    """Write ``table.md``, ``summary.csv``, ``report.json`` and ``metrics.png`` into ``out_dir``."""
+    """Write ``table.md``, ``summary.csv``, ``report.json`` and ``metrics.png`` into ``out_dir``,
+    a results folder of kind ``"agent_eval"`` (:func:`results_folder`)."""
     out = Path(out_dir)
     names = {"table": "table.md", "csv": "summary.csv", "json": "report.json", "plot": "metrics.png"}
-    paths = {k: out / v for k, v in names.items()}
-    atomic_write_text(paths["table"], format_table(report) + "\n")
-    atomic_write_text(paths["csv"], _agent_csv(report))
-    atomic_write_json(paths["json"], report)
-    atomic_write_bytes(paths["plot"], _plot_png(report))
-    return paths
+    contents: dict[str, bytes | str] = {
+        names["table"]: format_table(report) + "\n",
+        names["csv"]: _agent_csv(report),
+        names["json"]: json_text(report),
+        names["plot"]: _plot_png(report),
+    }
+    write_results(out, "agent_eval", contents)
+    return {k: out / v for k, v in names.items()}
 
 
 # -- command line ------------------------------------------------------------------------------
+
+
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer >= ``low``, else an argument error that names the value."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def _settle_type(text: str) -> float:
+    """An argparse ``type`` for ``--settle-seconds``: a finite float >= 0 (the episode's length,
+    which it must be shorter than, is checked where it is known)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(
+            f"must be finite, >= 0 and shorter than the episode [s], got {text!r}"
+        )
+    return value
 
 
 def build_parser(prog: str = "dualarm-eval") -> argparse.ArgumentParser:
@@ -1126,7 +1289,8 @@ def build_parser(prog: str = "dualarm-eval") -> argparse.ArgumentParser:
     parser.add_argument(
         "--out",
         type=Path,
-        help="results folder, resumable (default results/eval; results/agent_eval with --agent)",
+        help="results folder: a new or empty one, or one of the same kind of evaluation to resume "
+        "(default results/eval; results/agent_eval with --agent)",
     )
     sweep = "the J_R/J'_R comparison only (without --agent)"
     parser.add_argument("--tasks", nargs="+", help=f"default: table cabinet mobile_table; {sweep}")
@@ -1136,8 +1300,10 @@ def build_parser(prog: str = "dualarm-eval") -> argparse.ArgumentParser:
     parser.add_argument(
         "--video", action="store_true", help=f"also render one MP4 per case (headless); {sweep}"
     )
-    parser.add_argument("--seeds", type=int, help="number of seeds (default 3; 20 with --agent)")
-    parser.add_argument("--seed-start", type=int, help="first seed (default 0; 1000 with --agent: held out)")
+    parser.add_argument("--seeds", type=int_at_least(1), help="number of seeds (default 3; 20 with --agent)")
+    parser.add_argument(
+        "--seed-start", type=int_at_least(0), help="first seed (default 0; 1000 with --agent: held out)"
+    )
     parser.add_argument(
         "--episode-seconds",
         "--duration",
@@ -1147,11 +1313,13 @@ def build_parser(prog: str = "dualarm-eval") -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--settle-seconds",
-        type=float,
-        default=SETTLE_SECONDS,
-        help="leading time left out of the metrics [s] (samples from it on; with --agent, after it)",
+        type=_settle_type,
+        help=f"leading time left out of the metrics [s], >= 0 and shorter than the episode (default "
+        f"{SETTLE_SECONDS:g}; samples from it on; with --agent, after it; not with --heldout)",
     )
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument(
+        "--workers", type=int_at_least(1), default=None, help="worker processes (default: all cores)"
+    )
     parser.add_argument(
         "--ablation",
         action="store_true",
@@ -1184,13 +1352,22 @@ def main(argv: list[str] | None = None) -> int:
     agent_mode = bool(args.agent)
     n_seeds = args.seeds if args.seeds is not None else (20 if agent_mode else 3)
     seed_start = args.seed_start if args.seed_start is not None else (1000 if agent_mode else 0)
-    if n_seeds < 1:
-        parser.error(f"--seeds must be >= 1, got {n_seeds}")
     seeds = tuple(range(seed_start, seed_start + n_seeds))
+    settle = SETTLE_SECONDS if args.settle_seconds is None else args.settle_seconds
     try:
         if args.heldout:
             if agent_mode or args.ablation:
                 raise DualArmError("--heldout scores its own rows; give no --agent or --ablation")
+            if args.settle_seconds is not None:
+                raise DualArmError(
+                    f"--heldout scores every row after the first {SETTLE_SECONDS:g} s, as its "
+                    f"policies' cards do; give no --settle-seconds (got {args.settle_seconds:g})"
+                )
+            if args.episode_seconds is not None:
+                raise DualArmError(
+                    "--heldout runs the episode length its policies were trained on; give no "
+                    f"--episode-seconds (got {args.episode_seconds:g})"
+                )
             from dualarm_gym import heldout
 
             n = args.seeds if args.seeds is not None else len(heldout.SEEDS)
@@ -1208,12 +1385,13 @@ def main(argv: list[str] | None = None) -> int:
             from dualarm_gym import ablation
 
             out = args.out or Path("results/ablation")
+            duration = _check_duration(30.0 if args.episode_seconds is None else args.episode_seconds)
             ablation.run(
                 out,
                 seeds,
-                30.0 if args.episode_seconds is None else args.episode_seconds,
+                duration,
                 args.workers,
-                settle_seconds=args.settle_seconds,
+                settle_seconds=check_settle_seconds(settle, duration),
             )
             print(f"results in {out}/")
         elif agent_mode:
@@ -1233,7 +1411,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.agent,
                 seeds,
                 args.episode_seconds,
-                args.settle_seconds,
+                settle,
                 args.workers,
                 ray_address=args.ray,
             )
@@ -1253,7 +1431,7 @@ def main(argv: list[str] | None = None) -> int:
                 30.0 if args.episode_seconds is None else args.episode_seconds,
                 args.workers,
                 args.video,
-                settle_seconds=args.settle_seconds,
+                settle_seconds=settle,
                 ray_address=args.ray,
             )
             print(f"results in {out}/")

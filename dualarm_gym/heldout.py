@@ -50,10 +50,12 @@ from dualarm_gym.evaluate import (
     _reduction,
     _run,
     _summary,
+    int_at_least,
     load_metrics,
     run_all,
+    write_results,
 )
-from dualarm_gym.files import atomic_write_json, atomic_write_text
+from dualarm_gym.files import atomic_write_json, atomic_write_text, json_text
 
 TASK_IDS = {"table": "DualArmTable-v0", "cabinet": "DualArmCabinet-v0"}
 JACOBIANS = ("JR", "JR_prime")
@@ -284,7 +286,9 @@ def heldout(
     report. ``env``: the episodes' env kwargs (default :data:`HELDOUT_ENV`); ``split``: which
     conditions they draw (``"train"``: the training conditions, to tell a policy's extrapolation
     from what it learned; the oracle is then left out); ``diagnostic``: a name of
-    :data:`DIAGNOSTICS`, the same episodes with some conditions held at zero."""
+    :data:`DIAGNOSTICS`, the same episodes with some conditions held at zero. ``out_dir`` is a
+    results folder of kind ``"heldout"`` (:func:`dualarm_gym.evaluate.results_folder`: a folder
+    of other files is refused)."""
     out_dir = Path(out_dir)
     directory = Path(directory) if directory is not None else _heldout_dir()
     for t in tasks:
@@ -295,7 +299,7 @@ def heldout(
         raise DualArmError(f"give at least two seeds for intervals, got {seeds}")
     env = {**(HELDOUT_ENV if env is None else env), "split": split}
     rows, missing = contenders(directory, tasks, env, diagnostic)
-    keys = run_all(out_dir, rows, seeds, workers, progress)
+    keys = run_all(out_dir, rows, seeds, workers, progress, kind="heldout")
     strict = SETTLE_RULES["agents"]
     metrics = {
         c.name: [load_metrics(out_dir, c, s, SETTLE_SECONDS, strict, keys[c.name]) for s in seeds]
@@ -326,8 +330,7 @@ def heldout(
             case["per_seed"] = here
             case["made_on_diagnostic"] = sorted(c.kind for c in mine if c.label.endswith(MADE_ON_DIAGNOSTIC))
             report["cases"][f"{task} {jac}"] = case
-    atomic_write_json(out_dir / "report.json", report)
-    atomic_write_text(out_dir / "table.md", format_report(report))
+    write_results(out_dir, "heldout", {"report.json": json_text(report), "table.md": format_report(report)})
     return report
 
 
@@ -430,10 +433,12 @@ def build_parser(prog: str = "python -m dualarm_gym.heldout") -> argparse.Argume
         "--out", help="results folder, resumable (default results/heldout, or results/heldout_<diagnostic>)"
     )
     p.add_argument("--dir", help="where the policies and baselines are (default agents/pretrained/heldout)")
-    p.add_argument("--seeds", type=int, default=len(SEEDS), help="number of held-out seeds (default 30)")
-    p.add_argument("--seed-start", type=int, default=SEEDS[0], help="first seed (default 1000)")
+    p.add_argument(
+        "--seeds", type=int_at_least(2), default=len(SEEDS), help="number of held-out seeds (default 30)"
+    )
+    p.add_argument("--seed-start", type=int_at_least(0), default=SEEDS[0], help="first seed (default 1000)")
     p.add_argument("--tasks", nargs="+", default=list(TASK_IDS), help="table cabinet")
-    p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    p.add_argument("--workers", type=int_at_least(1), help="worker processes (default: all cores)")
     p.add_argument(
         "--split",
         default="heldout",
@@ -489,6 +494,24 @@ def main(argv: list[str] | None = None) -> int:
 CARD_FILE = "README.md"
 VIDEO_FILE = "replay.mp4"  # the first held-out seed, beside the card
 METRICS_FILE = "heldout_metrics.json"  # the card's numbers, per seed (tests reproduce them)
+# How closely a card's numbers reproduce on another CPU, from scripts/cross_cpu_drift.py (the
+# measured values in docs/testing.md, "Recorded data on any CPU"): an episode that keeps contact
+# reproduces per seed to CARD_RTOL (largest drift measured 4.6e-4); one out of contact for at least
+# BOUNCING of its samples bounces off the surface, and each impact amplifies the last bits, so its
+# numbers are chaotic (force RMSE moved by up to a factor 1.6 between the variations measured)
+CARD_RTOL = 5e-3
+BOUNCING = 0.1
+
+
+def reproducibility_note(per_seed: dict[str, dict[str, float]]) -> str:
+    """The card's sentence on how its numbers reproduce on another CPU."""
+    bouncing = sum(e["out_of_contact"] >= BOUNCING for e in per_seed.values())
+    return (
+        f"Reproducibility: per seed, an episode that keeps contact reproduces to {CARD_RTOL:.1%} "
+        f"on another CPU; one out of contact for {BOUNCING:.0%} of its samples or more bounces off "
+        f"the surface and is chaotic, its numbers varying between CPUs ({bouncing} of the "
+        f"{len(per_seed)} here; the means move accordingly: docs/testing.md, \"Recorded data on any CPU\")."
+    )
 
 
 def _card(
@@ -583,7 +606,10 @@ def _card(
         )
     if gap is not None:
         lines.append(f"Share of the tuned J'_R-to-J_R force-RMSE gap closed: {_pct(gap)}.")
+    names = ("force_rmse", "out_of_contact")
     lines += [
+        "",
+        reproducibility_note({str(e["seed"]): {m: e[m] for m in names} for e in case["per_seed"][row]}),
         "",
         "Reproduce: `dualarm-eval --heldout` (results/heldout/table.md); the per-seed values are in "
         f"`{METRICS_FILE}` beside this card.",

@@ -356,5 +356,25 @@ def test_a_run_whose_seeds_reach_the_evaluation_seeds_is_warned():
 
     config = training.make_config("DualArmTable-v0", seed=999, n_envs=2)
     with pytest.warns(UserWarning, match=r"trains on seeds 999-1000, which the evaluation scores"):
-        with pytest.raises(Exception):  # stop right after the check: an unwritable run folder
+        with pytest.raises(OSError):  # stop right after the check: an unwritable run folder
             training.train(config, "/proc/no_such_run_dir", progress=False)
+
+
+def test_a_saved_agent_folder_follows_the_umask(tmp_path, monkeypatch):
+    """An agent folder is built aside in a ``mkdtemp`` folder (mode 0700) and renamed into place;
+    it must end as ``mkdir`` would make it, so that colleagues can read a shared one."""
+    from dualarm_gym.agents import _files
+    from dualarm_gym.files import atomic_write_json
+
+    # the folder's mode is the question here, not the files' contents
+    def write_meta(folder, model, vec_normalize, meta):
+        atomic_write_json(folder / "agent.json", meta)
+
+    monkeypatch.setattr(_files, "write_agent_files", write_meta)
+    old = os.umask(0o022)
+    try:
+        _files.write_agent_folder(tmp_path / "agent", None, None, {"env_id": "x"})
+    finally:
+        os.umask(old)
+    assert (tmp_path / "agent").stat().st_mode & 0o777 == 0o755
+    assert (tmp_path / "agent" / "agent.json").stat().st_mode & 0o777 == 0o644

@@ -7,12 +7,12 @@ reference over whole FRI episodes (tests/test_native.py).
 import copy
 import dataclasses
 import math
-from pathlib import Path
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+import recorded
 from helpers import TASK_REFERENCE, data_at, measured_step, torques_at_one_moving_state
 
 import dualarm_gym  # noqa: F401  (registers the envs)
@@ -25,7 +25,6 @@ REF = TASK_REFERENCE["table"]
 PAPER_KP = np.array([200.0, 200.0, 200.0, 100.0, 100.0, 100.0])  # the paper's law, written out
 PAPER_KF = 0.2
 NO_NULL = dataclasses.replace(GAIN_PRESETS["paper"], null_kp=(0.0,) * 6, null_kd=(0.0,) * 6)
-GOLDEN = Path(__file__).with_name("data") / "ideal_episodes.npz"
 
 
 def _env(backend, robot, gains=NO_NULL, **kwargs):
@@ -63,30 +62,24 @@ def test_presets_and_settings():
     assert ROBOT_PRESETS["fri"].cartesian_stiffness == (2000.0, 200.0)
 
 
+@pytest.mark.recorded
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_ideal_robot_reproduces_the_episodes_recorded_before_the_fri_robot_side(backend):
     """``robot="ideal"`` (the default) gives the episodes of the code before the FRI robot side
-    (tests/data/ideal_episodes.npz, recorded at commit b2e3718 by
-    tests/data/record_ideal_episodes.py): bit for bit through the compiled step, to rounding on
-    the numpy reference (rewritten plainly since)."""
-    golden = np.load(GOLDEN)
-    for task in ("table", "cabinet", "mobile_table"):
-        env_id = {
-            "table": "DualArmTable-v0",
-            "cabinet": "DualArmCabinet-v0",
-            "mobile_table": "DualArmMobileTable-v0",
-        }
-        env = gym.make(env_id[task], gains="tuned", backend=backend, robot="ideal")
-        obs, _ = env.reset(seed=7)
-        actions = np.random.default_rng(7).uniform(-1, 1, (150, 6)).astype(np.float32)
-        rows = [obs]
-        for a in actions:
-            rows.append(env.step(a)[0])
-        got = np.array(rows)
-        if backend == "native":
-            np.testing.assert_array_equal(got, golden[task], err_msg=task)
-        else:
-            np.testing.assert_allclose(got, golden[task], rtol=1e-5, atol=1e-6, err_msg=task)
+    (tests/data/ideal_episodes.npz, recorded at commit b2e3718 on an Intel Xeon by
+    tests/data/record_ideal_episodes.py), to the cross-CPU drift measured by
+    scripts/cross_cpu_drift.py (tests/recorded.py) through the compiled step, and to rounding on
+    the numpy reference (rewritten plainly since). Bit-for-bit repetition on one machine is
+    ``test_env.py``'s determinism test."""
+    golden = np.load(recorded.IDEAL_EPISODES)
+    atol, rtol = (
+        (recorded.IDEAL_ATOL, recorded.IDEAL_RTOL)
+        if backend == "native"
+        else (recorded.IDEAL_NUMPY_ATOL, recorded.IDEAL_NUMPY_RTOL)
+    )
+    for task in recorded.IDEAL_ENV_IDS:
+        got = recorded.ideal_episode(task, backend)
+        np.testing.assert_allclose(got, golden[task], rtol=rtol, atol=atol, err_msg=task)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

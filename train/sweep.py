@@ -4,7 +4,9 @@
 
 (``python -m dualarm_gym.train.sweep``; needs ``pip install "dualarm_gym[ray]"``.) Running the same
 command again after an interruption or a kill resumes: finished trials are kept, the others go on
-from their newest checkpoint. Results: ``<root>/sweep.json`` and the run folders.
+from their newest checkpoint. The same command with a larger ``--timesteps`` trains every trial on
+from where it finished to the new budget (a smaller one leaves finished trials as they are).
+Results: ``<root>/sweep.json`` and the run folders.
 """
 
 from __future__ import annotations
@@ -46,7 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--root", default="runs/sweep", help="folder of the trials' run folders (default runs/sweep)"
     )
     p.add_argument(
-        "--timesteps", type=int, help="total env steps per trial (default: the file's n_timesteps)"
+        "--timesteps",
+        type=int,
+        help="total env steps per trial (default: the file's n_timesteps); a rerun with a larger "
+        "value trains the finished trials on to it",
     )
     p.add_argument("--hyperparams", help="YAML keyed by env id (default: the shipped hyperparams/ppo.yml)")
     p.add_argument("--n-envs", type=int, help="envs per trial (default: the file's n_envs)")
