@@ -1,29 +1,43 @@
-"""A curated mutation check: deliberate breakages of the physics, applied one at a time to a
-scratch copy of the repository, each of which the test suite must catch.
+"""A curated mutation check: deliberate breakages, applied one at a time to a scratch copy of the
+repository, each of which the tests named for it must catch.
 
-    .venv/bin/python scripts/mutation_check.py            # all mutations (several minutes)
-    .venv/bin/python scripts/mutation_check.py -k psi     # those whose name contains "psi"
+    .venv/bin/python scripts/mutation_check.py                      # all (about 22 minutes)
+    .venv/bin/python scripts/mutation_check.py -k psi -k "resume:"  # names containing either
+    .venv/bin/python scripts/mutation_check.py --snippets-only      # does the list still apply?
 
 Each mutation replaces one exact snippet of one file (it is an error if the snippet is not found
-exactly once, so the list cannot silently go stale), then runs the behaviour tests on the scratch
-copy with its own compiled-step cache. A mutation the tests do not catch is a *survivor*; the
-script lists them and exits 1 if there are any. It is not part of CI (it takes minutes); its
-last result is recorded in docs/testing.md.
+exactly once, so the list cannot silently go stale), then runs its tests on the scratch copy with
+its own compiled-step cache: the physics breakages run the behaviour tests (``TESTS``), the others
+name the tests of their own layer (evaluation, statistics, held-out verdicts, conditions, results
+store, training and resume, agents). A mutation its tests do not catch is a *survivor*; the script
+lists them and exits 1 if there are any. It is not part of CI (it takes minutes); its last result
+is recorded in docs/testing.md.
+
+The checkout keeps ``agents/``, ``train/`` and ``envs_assets/`` at the top level, and the editable
+install maps them into ``dualarm_gym`` with an import finder that points at *this* checkout: in a
+scratch copy ``dualarm_gym`` would come from the copy but ``dualarm_gym.agents`` from here, and a
+mutation of ``agents/`` would go untested. The copy therefore links them into its own
+``dualarm_gym/`` and puts itself first on ``PYTHONPATH`` (so that the test's child processes, the
+training and evaluation CLIs, import the copy too), and a preflight refuses to run (exit 2) unless
+a child Python, from the copy and from elsewhere, imports every one of them from the copy. (The
+links are why no list names tests/test_model.py: a wheel built from the copy would hold them.)
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TESTS = [
+TESTS = (
     "tests/test_behaviour.py",
     "tests/test_native.py",
     "tests/test_control.py",
@@ -31,16 +45,38 @@ TESTS = [
     "tests/test_layout.py",
     "tests/test_tasks.py",
     "tests/test_fri.py",
-]
+)
+# package folder in a copy of the checkout -> the top-level folder pyproject.toml maps it from
+MAPPED = {
+    "dualarm_gym/agents": "agents",
+    "dualarm_gym/train": "train",
+    "dualarm_gym/envs_assets": "envs_assets",
+}
 PY = "dualarm_gym/control.py"
 C = "dualarm_gym/native/dualarm_step.c"
 TASKS = "dualarm_gym/tasks/__init__.py"
 ENV = "dualarm_gym/envs/dual_arm_env.py"
 
+Edit = tuple[str, str, str]  # (file, exact snippet, replacement)
+
+
+@dataclass(frozen=True)
+class Mutation:
+    """One breakage: its edits, and the tests that must catch it.
+
+    ``tests`` are pytest paths or node ids; ``marker`` is pytest's ``-m`` (``None`` runs every test
+    named, slow ones included, for a breakage that only a named slow test can see).
+    """
+
+    edits: tuple[Edit, ...]
+    tests: tuple[str, ...] = TESTS
+    marker: str | None = "not slow"
+
+
 # name -> the edits that make it, (file, exact snippet, replacement). A behaviour the two backends
 # share is broken in both at once, the same way, so that the cross-backend equality tests cannot
 # catch it and only a test of the behaviour itself can.
-MUTATIONS: dict[str, list[tuple[str, str, str]]] = {
+PHYSICS: dict[str, list[Edit]] = {
     "null space not projected": [
         (PY, "tau = jac.T @ wrench_cmd + tau0 - jac.T @ np.linalg.solve(lam_inv, minv_jt @ tau0)",
          "tau = jac.T @ wrench_cmd + tau0"),
@@ -71,7 +107,7 @@ MUTATIONS: dict[str, list[tuple[str, str, str]]] = {
         (C, "c->kd[i] * sqrt(sm) * exp2", "c->kd[i] * sm * exp2"),
     ],
     "lever term dropped": [
-        (PY, "moment = moment + np.cross(p_sensor - data.site_xpos[tool.ee_site], force)", "moment = moment"),
+        (PY, "moment = moment + np.cross(p_sensor - at.site_xpos[tool.ee_site], force)", "moment = moment"),
         (C, "for (int i = 0; i < 3; i++) lever[i] = p_s[i] - p_ee[i];",
          "for (int i = 0; i < 3; i++) lever[i] = 0.0 * (p_s[i] - p_ee[i]);"),
     ],
@@ -90,16 +126,16 @@ MUTATIONS: dict[str, list[tuple[str, str, str]]] = {
         (C, "f_null[i] = c->null_kp[i] * f_null[i] - c->null_kd[i] * v;", "f_null[i] = c->null_kp[i] * f_null[i];"),
     ],
     "no force feedforward": [
-        (PY, "(target.force if g.force_feedforward else 0.0)", "0.0"),
-        (C, "(c->force_feedforward[0] ? c->t_force[0] : 0.0)", "0.0"),
+        (PY, "(force if g.force_feedforward else 0.0)", "0.0"),
+        (C, "(c->force_feedforward[0] ? t_force : 0.0)", "0.0"),
     ],
     "action not clipped": [
         (ENV, "action = np.clip(action, -1.0, 1.0)", "action = action"),
         (C, "action[i] = fmin(fmax(c->action[i], -1.0), 1.0);", "action[i] = c->action[i];"),
     ],
     "action axes swapped (the layout table)": [
-        ("dualarm_gym/layout.py", '    ("stiffness_rx", 3),\n    ("stiffness_ry", 4),',
-         '    ("stiffness_rx", 4),\n    ("stiffness_ry", 3),'),
+        ("dualarm_gym/layout.py", '(("log2_kp", i),), "gain") for i in MOTION_AXES)',
+         '(("log2_kp", {3: 4, 4: 3}.get(i, i)),), "gain") for i in MOTION_AXES)'),
     ],
     "no divergence check": [
         (ENV, "np.abs(d.qvel).max() < MAX_JOINT_SPEED", "True"),
@@ -164,9 +200,195 @@ MUTATIONS: dict[str, list[tuple[str, str, str]]] = {
     ],
 }  # fmt: skip
 
+STATS = "dualarm_gym/stats.py"
+EVAL = "dualarm_gym/evaluate.py"
+HELDOUT = "dualarm_gym/heldout.py"
+COND = "dualarm_gym/conditions.py"
+FILES = "dualarm_gym/files.py"
+TRAINING = "agents/training.py"
+RUN_FOLDER = "agents/run_folder.py"
+POLICIES = "agents/policies.py"
+
+# the tests of each layer (a catch stops at the first failure, so only a survivor runs them all)
+NUMBERS = "tests/test_eval_numbers.py"
+T_EVAL = (
+    NUMBERS,
+    "tests/test_evaluate.py",
+    "tests/test_agents.py::test_t_critical_values",
+    "tests/test_agents.py::test_mean_ci_and_bootstrap",
+)
+T_HELDOUT = (NUMBERS, "tests/test_heldout.py")
+T_CONDITIONS = (
+    "tests/test_conditions.py",
+    f"{NUMBERS}::test_every_heldout_row_draws_the_same_heldout_conditions_per_seed",
+)
+T_STORE = ("tests/test_results_folder.py", "tests/test_results_defects.py", "tests/test_evaluate.py")
+T_TRAIN = (
+    "tests/test_training_behaviour.py",
+    f"{NUMBERS}::test_training_seeds_its_envs_as_documented",
+    "tests/test_train.py",
+)
+T_AGENTS = ("tests/test_agents.py", "tests/test_agent_defects.py")
+# compared with numbers recorded on another CPU: a tolerance of its own, no behaviour's catch
+NOT_RECORDED = "not slow and not recorded"
+
+
+def _layer(tests: tuple[str, ...], *edits: Edit, marker: str | None = "not slow") -> Mutation:
+    return Mutation(edits, tests, marker)
+
+
+# The layers a user reads the physics through. Each names the tests that must catch it, so that a
+# breakage of the evaluation runs the evaluation's tests, not the physics'.
+LAYERS: dict[str, Mutation] = {
+    # -- statistics (dualarm_gym/stats.py) and the evaluation's numbers (dualarm_gym/evaluate.py)
+    "bootstrap: the samples resampled unpaired": _layer(T_EVAL,
+        (STATS, "stats = np.array([statistic(*(a[i] for a in arrays)) for i in idx], dtype=float)",
+         "stats = np.array([statistic(*(a[rng.integers(0, n, n)] for a in arrays)) for i in idx], dtype=float)")),
+    "bootstrap: a 90 % interval for the 95 % one": _layer(T_EVAL,
+        (STATS, "np.percentile(stats, [2.5, 97.5])", "np.percentile(stats, [5.0, 95.0])")),
+    "t-interval: the spread of the seeds, not of their mean": _layer(T_EVAL,
+        (STATS, "* float(x.std(ddof=1)) / math.sqrt(x.size)", "* float(x.std(ddof=1))")),
+    "t-interval: the normal quantile for few seeds": _layer(T_EVAL,
+        (STATS, "        return _T975[df - 1]\n", "        return _Z975\n")),
+    "force RMSE reduction: its sign": _layer(T_EVAL,
+        (EVAL, "return 1.0 - np.mean(new) / np.mean(base)", "return np.mean(new) / np.mean(base) - 1.0")),
+    "J_R - J'_R rows: the difference's sign": _layer(T_EVAL,
+        (EVAL, "diffs = [ea[k] - eb[k] for ea, eb in", "diffs = [eb[k] - ea[k] for ea, eb in")),
+    "J_R - J'_R rows: the label": _layer(T_EVAL,
+        (EVAL, "Δ force RMSE, J_R − J'_R (N)", "Δ force RMSE, J'_R − J_R (N)")),
+    "J_R - J'_R rows: not paired by seed": _layer(T_EVAL,
+        (EVAL, 'zip(a["per_seed"], b["per_seed"], strict=True)', 'zip(a["per_seed"], b["per_seed"][::-1], strict=True)')),
+    "gap closed: its direction": _layer(T_EVAL,
+        (EVAL, "return (np.mean(base_prime) - np.mean(res_prime)) / (np.mean(base_prime) - np.mean(base_jr))",
+         "return (np.mean(res_prime) - np.mean(base_prime)) / (np.mean(base_prime) - np.mean(base_jr))")),
+    "settle window ignored": _layer(T_EVAL,
+        (EVAL, "keep = log[:, 0] > settle_seconds if strict else log[:, 0] >= settle_seconds", "keep = log[:, 0] >= 0.0")),
+    "settle rules swapped": _layer(T_EVAL,
+        (EVAL, "keep = log[:, 0] > settle_seconds if strict else log[:, 0] >= settle_seconds",
+         "keep = log[:, 0] >= settle_seconds if strict else log[:, 0] > settle_seconds")),
+    "J_R table: the mean over seeds leaves one out": _layer(T_EVAL,
+        (EVAL, "mean, lo, hi = stats.mean_ci([e[k] for e in eps])", "mean, lo, hi = stats.mean_ci([e[k] for e in eps[1:]])")),
+    "agent table: the mean over seeds leaves one out": _layer(T_EVAL,
+        (EVAL, "        values = [e[name] for e in episodes]\n", "        values = [e[name] for e in episodes[1:]]\n")),
+    "agent target: the position errors ignored": _layer(T_EVAL,
+        (EVAL, "bool(red[0] >= TARGET_FORCE_REDUCTION and not worse)", "bool(red[0] >= TARGET_FORCE_REDUCTION)")),
+    # -- held-out verdicts (dualarm_gym/heldout.py)
+    "held-out target: more contact loss allowed": _layer(T_HELDOUT,
+        (HELDOUT, 'if mean > (1e-4 if metric == "out_of_contact" else 0.0):', 'if metric != "out_of_contact" and mean > 0.0:'),
+        marker=NOT_RECORDED),
+    "held-out target: a larger |e_x| allowed": _layer(T_HELDOUT,
+        (HELDOUT, 'if mean > (1e-4 if metric == "out_of_contact" else 0.0):',
+         'if metric != "err_x" and mean > (1e-4 if metric == "out_of_contact" else 0.0):'),
+        marker=NOT_RECORDED),
+    "held-out target: a larger |e_z| allowed": _layer(T_HELDOUT,
+        (HELDOUT, 'if mean > (1e-4 if metric == "out_of_contact" else 0.0):',
+         'if metric != "err_z" and mean > (1e-4 if metric == "out_of_contact" else 0.0):'),
+        marker=NOT_RECORDED),
+    "held-out target: divergence allowed": _layer(T_HELDOUT,
+        (HELDOUT, "bool(red[0] >= TARGET_REDUCTION and not worse and not diverged)", "bool(red[0] >= TARGET_REDUCTION and not worse)"),
+        marker=NOT_RECORDED),
+    "best fixed row: the worst taken": _layer(T_HELDOUT,
+        (HELDOUT, "best = min(fixed, key=lambda r: means[r])", "best = max(fixed, key=lambda r: means[r])"),
+        marker=NOT_RECORDED),
+    "best fixed row: the best constant residual left out": _layer(T_HELDOUT,
+        (HELDOUT, 'fixed = [r for r in ("paper", "tuned", "constant") if r in rows]', 'fixed = [r for r in ("paper", "tuned") if r in rows]'),
+        marker=NOT_RECORDED),
+    "held-out table on the training conditions": _layer(T_HELDOUT,
+        (HELDOUT, '    split: str = "heldout",\n', '    split: str = "train",\n'),
+        marker=NOT_RECORDED),
+    # -- conditions (dualarm_gym/conditions.py): the split and the setters
+    "split: training draws from the whole range": _layer(T_CONDITIONS,
+        (COND, "            v = rng.uniform(h, 1.0 - h, size)\n", "            v = rng.uniform(0.0, 1.0, size)\n")),
+    "split: held-out draws reach into the training part": _layer(T_CONDITIONS,
+        (COND, "            u = rng.uniform(0.0, 2.0 * h, size)\n", "            u = rng.uniform(0.0, 4.0 * h, size)\n")),
+    "split: an integer condition trains on its ends too": _layer(T_CONDITIONS,
+        (COND, 'return values[1:-1] if split == "train" else [values[0], values[-1]]',
+         'return values if split == "train" else [values[0], values[-1]]')),
+    "condition: the tool mass not set": _layer(T_CONDITIONS,
+        (COND, "            model.body_mass[b] = self.mass0 + dm\n", "            model.body_mass[b] = self.mass0\n")),
+    "condition: joint friction not scaled": _layer(T_CONDITIONS,
+        (COND, 'set_joint_friction(model, self.cols, drawn["friction_scale"], self.damping0)',
+         "set_joint_friction(model, self.cols, 1.0, self.damping0)")),
+    "condition: the base calibration error's sign": _layer(T_CONDITIONS,
+        (COND, "model_kin.body_pos[self.base_body] = self.base_pos0 + r_local @ offset",
+         "model_kin.body_pos[self.base_body] = self.base_pos0 - r_local @ offset")),
+    "condition: the contact damping ratio not set": _layer(T_CONDITIONS,
+        (COND, "return t0 * z0 / (damping * math.sqrt(stiffness)), damping", "return t0 * z0 / (damping * math.sqrt(stiffness)), z0")),
+    "condition: the F/T bias moments not scaled by the lever": _layer(T_CONDITIONS,
+        (COND, '            drawn["ft_bias"][3:] *= FT_MOMENT_ARM\n', "            pass\n")),
+    "condition: the surface tilted about swapped axes": _layer(T_CONDITIONS,
+        (COND, "rot = _rotation(tilt[0] * r_2[:, 0] + tilt[1] * r_2[:, 2])", "rot = _rotation(tilt[1] * r_2[:, 0] + tilt[0] * r_2[:, 2])")),
+    # -- the results store (dualarm_gym/evaluate.py, dualarm_gym/files.py)
+    "episode file: the fingerprint not checked": _layer(T_STORE,
+        (EVAL, "and str(found) != key:", "and False:")),
+    "episode file: another seed's episode taken": _layer(T_STORE,
+        (EVAL, "(seed is not None and found[1] != int(seed))", "False")),
+    "episode file: another contender's episode taken": _layer(T_STORE,
+        (EVAL, "(contender is not None and found[0] != contender)", "False")),
+    "episode file: one that records no seed not told stale": _layer(T_STORE,
+        (EVAL, 'if key is not None and not {"seed", "contender"} <= set(z.files):', "if False:")),
+    "episode file: its contents not checked": _layer(T_STORE,
+        (EVAL, "    problem = _episode_problem(raw)\n", "    problem = None\n")),
+    "fingerprint: the episode's settings left out": _layer(T_STORE,
+        (EVAL, 'h.update(f"mujoco {mujoco.__version__} backend {backend} {settings}".encode())',
+         'h.update(f"mujoco {mujoco.__version__} backend {backend}".encode())')),
+    "fingerprint: the agents' code left out": _layer(T_STORE,
+        (EVAL, ', *Path(agents.__file__).parent.glob("*.py")}', "}")),
+    "atomic writes: written in place": _layer(T_STORE,
+        (FILES, "fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)",
+         "fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)"),
+        (FILES, "        os.replace(tmp, path)\n", "        pass\n")),
+    "results folder: files no evaluation wrote overwritten": _layer(T_STORE,
+        (FILES, "    if foreign:\n", "    if False:\n")),
+    "results folder: another kind's folder taken": _layer(T_STORE,
+        (FILES, 'if doc is not None and doc["kind"] != kind:', "if False:")),
+    "results folder: killed writes' temporaries left": _layer(T_STORE,
+        (FILES, "                (Path(top) / name).unlink(missing_ok=True)\n", "                pass\n")),
+    # -- training and resume (agents/training.py, agents/run_folder.py)
+    "resume: a fresh normaliser instead of the checkpoint's": _layer(T_TRAIN,
+        (TRAINING, "        vec_normalize.set_venv(raw)\n",
+         "        vec_normalize = VecNormalize(raw, norm_obs=config.ppo.norm_obs, norm_reward=config.ppo.norm_reward,"
+         " clip_obs=config.ppo.clip_obs, gamma=config.ppo.gamma)\n")),
+    "resume: the normaliser's statistics frozen": _layer(T_TRAIN,
+        (TRAINING, "        vec_normalize.training = True\n", "        vec_normalize.training = False\n")),
+    "resume: the episodes on the run's first seeds": _layer(T_TRAIN,
+        (TRAINING, "vec_normalize.seed(config.seed + RESUME_SEED_OFFSET + int(model.num_timesteps))", "vec_normalize.seed(config.seed)")),
+    "seeding: PPO not seeded": _layer(T_TRAIN,
+        (TRAINING, '        seed=config.seed,\n        device="cpu",\n', '        seed=None,\n        device="cpu",\n')),
+    "seeding: the evaluation env on the training seeds": _layer(T_TRAIN,
+        (TRAINING, "eval_env.seed(config.seed + EVAL_ENV_SEED_OFFSET)", "eval_env.seed(config.seed)")),
+    "seeding: one torch thread only from learn on": _layer(T_TRAIN,
+        (TRAINING, "    torch.set_num_threads(1)\n    config = usable_threads(config)\n", "    config = usable_threads(config)\n")),
+    "checkpoint: resume from the oldest": _layer(T_TRAIN,
+        (RUN_FOLDER, "    return found[-1]\n", "    return found[0]\n")),
+    "checkpoint: none saved at the end of a session": _layer(T_TRAIN,
+        (TRAINING, "            save_checkpoint(run_dir, config, model, config.ppo.keep_checkpoints)\n", "            pass\n")),
+    # -- agents loading (agents/policies.py; the evaluation's cache of them)
+    "policy: observations not normalised": _layer(T_AGENTS,
+        (POLICIES, "return self.model.predict(self.normalize_obs(obs), state, episode_start, deterministic)",
+         "return self.model.predict(obs, state, episode_start, deterministic)")),
+    "policy: stochastic actions": _layer(T_AGENTS,
+        (POLICIES, "return self.model.predict(self.normalize_obs(obs), state, episode_start, deterministic)",
+         "return self.model.predict(self.normalize_obs(obs), state, episode_start, False)")),
+    "load: the model's spaces not checked": _layer(T_AGENTS,
+        (POLICIES, "        if found != expected:\n", "        if False:\n")),
+    "load: the normaliser's shape not checked": _layer(T_AGENTS,
+        (POLICIES, "        if found != obs_shape:\n", "        if False:\n")),
+    "load: the env kwargs it was trained with dropped": _layer(T_AGENTS,
+        (POLICIES, "return ResidualPPOAgent(model, vec_normalize, env_id, env_kwargs, meta, path=str(path))",
+         "return ResidualPPOAgent(model, vec_normalize, env_id, {}, meta, path=str(path))")),
+    "evaluation: a retrained policy not loaded anew": _layer(T_AGENTS,
+        (EVAL, "    return _load_agent_of(path, digest.hexdigest())\n", '    return _load_agent_of(path, "")\n')),
+}  # fmt: skip
+
+MUTATIONS: dict[str, Mutation] = {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS
+
 
 def _scratch_copy() -> Path:
-    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    """A copy of the working tree (tracked files and new ones git does not ignore), importable as
+    ``dualarm_gym`` on its own (see the module docstring)."""
+    listed = ["git", "ls-files", "--cached", "--others", "--exclude-standard"]
+    files = subprocess.run(listed, cwd=ROOT, capture_output=True, text=True, check=True).stdout
     dest = Path(tempfile.mkdtemp(prefix="dualarm_mutants-"))
     for rel in files.splitlines():
         src = ROOT / rel
@@ -175,49 +397,136 @@ def _scratch_copy() -> Path:
             shutil.copy2(src, dest / rel)
     for rel in ("tests/__pycache__",):
         shutil.rmtree(dest / rel, ignore_errors=True)
+    for package, folder in MAPPED.items():
+        (dest / package).symlink_to(Path("..") / folder, target_is_directory=True)
     return dest
 
 
-def _run_tests(scratch: Path, timeout: float) -> tuple[bool, str]:
-    env = {**os.environ, "DUALARM_GYM_CACHE_DIR": str(scratch / ".cache"), "MUJOCO_GL": "egl"}
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-m", "not slow", "-p", "no:cacheprovider", *TESTS]
+def _env(scratch: Path) -> dict[str, str]:
+    return {
+        **os.environ,
+        "DUALARM_GYM_CACHE_DIR": str(scratch / ".cache"),
+        "MUJOCO_GL": "egl",
+        # ahead of the editable install's finder, in the tests' child processes too
+        "PYTHONPATH": os.pathsep.join([str(scratch), *filter(None, [os.environ.get("PYTHONPATH")])]),
+        # a mutation and its restore can share a size and a second of mtime; never trust a .pyc
+        "PYTHONDONTWRITEBYTECODE": "1",
+    }
+
+
+_PROBE = "import importlib, json, sys; print(json.dumps({m: importlib.import_module(m).__file__ for m in sys.argv[1:]}))"
+
+
+def _preflight(scratch: Path) -> str | None:
+    """``None`` where a child Python, run in the copy (as pytest is) and elsewhere (as the tests'
+    child processes may be), imports ``dualarm_gym`` and its mapped packages from the copy; else
+    what it imported from where."""
+    modules = ["dualarm_gym", *(package.replace("/", ".") for package in MAPPED)]
+    for cwd in (scratch, Path(tempfile.gettempdir())):
+        cmd = [sys.executable, "-c", _PROBE, *modules]
+        proc = subprocess.run(cmd, cwd=cwd, env=_env(scratch), capture_output=True, text=True)
+        if proc.returncode != 0:
+            return f"from {cwd}: {proc.stderr.strip().splitlines()[-1:]}"
+        for module, file in json.loads(proc.stdout).items():
+            if not Path(file).resolve().is_relative_to(scratch.resolve()):
+                return f"from {cwd}, {module} is {file}, outside the copy {scratch}"
+    return None
+
+
+def _pytest_args(mutation: Mutation) -> list[str]:
+    return [*(["-m", mutation.marker] if mutation.marker is not None else []), *mutation.tests]
+
+
+def _run_tests(scratch: Path, args: list[str], timeout: float) -> tuple[bool, str]:
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *args]
     try:
-        proc = subprocess.run(cmd, cwd=scratch, env=env, capture_output=True, text=True, timeout=timeout)
+        proc = subprocess.run(
+            cmd, cwd=scratch, env=_env(scratch), capture_output=True, text=True, timeout=timeout
+        )
     except subprocess.TimeoutExpired:
         return True, "timed out (counted as caught)"
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("FAILED") or ln.startswith("ERROR")]
-    return proc.returncode != 0, (lines[0] if lines else proc.stdout.strip().splitlines()[-1])
+    tail = proc.stdout.strip().splitlines() or proc.stderr.strip().splitlines() or ["no output"]
+    return proc.returncode != 0, (lines[0] if lines else tail[-1])
+
+
+def _mutated(scratch: Path, mutation: Mutation) -> dict[str, str]:
+    """``{file: its mutated text}``; a ``ValueError`` where a snippet is not found exactly once or
+    a mutated Python file does not compile (a syntax error is no behaviour caught)."""
+    texts: dict[str, str] = {}
+    for rel, old, new in mutation.edits:
+        if not (scratch / rel).is_file():
+            raise ValueError(f"{rel} does not exist")
+        text = texts[rel] if rel in texts else (scratch / rel).read_text()
+        if text.count(old) != 1:
+            raise ValueError(f"snippet found {text.count(old)} times in {rel}: {old[:60]!r}")
+        texts[rel] = text.replace(old, new)
+    for rel, text in texts.items():
+        if rel.endswith(".py"):
+            try:
+                compile(text, rel, "exec")
+            except SyntaxError as e:
+                raise ValueError(f"the mutated {rel} does not compile: {e}") from e
+    return texts
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("-k", default="", help="only mutations whose name contains this")
+    parser.add_argument(
+        "-k",
+        action="append",
+        default=[],
+        help="only mutations whose name contains this (repeatable: any of them)",
+    )
     parser.add_argument("--timeout", type=float, default=600.0, help="per mutation [s]")
+    parser.add_argument(
+        "--snippets-only", action="store_true", help="check the list's snippets, run no tests"
+    )
     args = parser.parse_args(argv)
-    chosen = [name for name in MUTATIONS if args.k in name]
+    chosen = [name for name in MUTATIONS if not args.k or any(k in name for k in args.k)]
     scratch = _scratch_copy()
-    print(f"scratch copy: {scratch}; {len(chosen)} mutations; tests: {' '.join(TESTS)}", flush=True)
-    failed, last = _run_tests(scratch, args.timeout)
-    if failed:
-        print(f"the unmutated suite fails, nothing to check: {last}")
+    try:
+        return _check(scratch, chosen, args.timeout, args.snippets_only)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _check(scratch: Path, chosen: list[str], timeout: float, snippets_only: bool = False) -> int:
+    print(f"scratch copy: {scratch}; {len(chosen)} mutations", flush=True)
+    problem = _preflight(scratch)
+    if problem is not None:
+        print(f"preflight failed (the copy must import itself, or its mutations go untested): {problem}")
         return 2
+    stale = []
+    for name in chosen:  # every snippet, before minutes of tests
+        try:
+            _mutated(scratch, MUTATIONS[name])
+        except ValueError as e:
+            stale.append(f"{name}: {e}")
+    if stale:
+        print("\n".join([*stale, f"{len(stale)} mutations do not apply; fix the list"]))
+        return 2
+    if snippets_only:
+        print(f"every snippet of the {len(chosen)} mutations is found exactly once")
+        return 0
+    # each test selection once, unmutated: a suite that fails already would catch everything
+    for selection in dict.fromkeys(tuple(_pytest_args(MUTATIONS[name])) for name in chosen):
+        start = time.perf_counter()
+        failed, last = _run_tests(scratch, list(selection), timeout)
+        if failed:
+            print(f"the unmutated tests fail, nothing to check: {' '.join(selection)}: {last}")
+            return 2
+        print(f"unmutated, passes ({time.perf_counter() - start:.0f} s): {' '.join(selection)}", flush=True)
     survivors = []
     for i, name in enumerate(chosen, 1):
-        originals = {}
-        for rel, old, new in MUTATIONS[name]:
-            path = scratch / rel
-            text = originals.setdefault(rel, path.read_text()) if rel not in originals else path.read_text()
-            if text.count(old) != 1:
-                for r, t in originals.items():
-                    (scratch / r).write_text(t)
-                print(
-                    f"[{i}/{len(chosen)}] {name}: snippet found {text.count(old)} times in {rel}; fix the list"
-                )
-                return 2
-            path.write_text(text.replace(old, new))
+        mutation = MUTATIONS[name]
+        texts = _mutated(scratch, mutation)
+        originals = {rel: (scratch / rel).read_text() for rel in texts}
         start = time.perf_counter()
         try:
-            caught, detail = _run_tests(scratch, args.timeout)
+            for rel, text in texts.items():
+                (scratch / rel).write_text(text)
+            caught, detail = _run_tests(scratch, _pytest_args(mutation), timeout)
         finally:
             for rel, text in originals.items():
                 (scratch / rel).write_text(text)
@@ -228,7 +537,6 @@ def main(argv: list[str] | None = None) -> int:
         )
         if not caught:
             survivors.append(name)
-    shutil.rmtree(scratch, ignore_errors=True)
     print(
         f"{len(chosen) - len(survivors)} of {len(chosen)} mutations caught; survivors: {survivors or 'none'}"
     )
