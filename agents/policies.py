@@ -2,7 +2,7 @@
 
 Both implement ``predict(obs, state=None, episode_start=None, deterministic=True) -> (actions,
 state)`` for one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``, so
-``stable_baselines3.common.evaluation.evaluate_policy`` and :mod:`dualarm_gym.evaluate` score them
+``stable_baselines3.common.evaluation.evaluate_policy`` and :mod:`dualarm_gym.evaluation` score them
 the same way.
 """
 
@@ -15,9 +15,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
-from dualarm_gym.agents._files import META_FILE, MODEL_FILE, VECNORM_FILE
+from dualarm_gym.agents.agent_files import META_FILE, MODEL_FILE, VECNORM_FILE
 from dualarm_gym.errors import DualArmError, InvalidObservation
 from dualarm_gym.layout import MAX_COLUMNS, ObservationLayout
 
@@ -235,8 +236,6 @@ def _env_shapes(
     env_id: str, env_kwargs: dict[str, Any], meta_path: Path
 ) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """``(observation shape, action shape)`` of the env that ``agent.json`` records."""
-    import gymnasium as gym
-
     try:
         env = gym.make(env_id, **env_kwargs)
     except (gym.error.Error, TypeError, ValueError) as e:  # unknown id, unknown or bad kwarg

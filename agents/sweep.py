@@ -19,13 +19,15 @@ import dataclasses
 import itertools
 import json
 import shutil
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from dualarm_gym.agents import training
-from dualarm_gym.agents._files import MODEL_FILE, atomic_write_json
+from dualarm_gym.agents.agent_files import MODEL_FILE
+from dualarm_gym.agents.run_config import check_batch
 from dualarm_gym.errors import DualArmError
+from dualarm_gym.storage import atomic_write_json
 
 SWEEP_FILE = "sweep.json"
 TUNE_DIR = "_tune"
@@ -51,7 +53,7 @@ def trials(
     env_id: str,
     root: str | Path,
     seeds: Sequence[int] = (0,),
-    grid: dict[str, Sequence[Any]] | None = None,
+    grid: Mapping[str, Sequence[Any]] | None = None,
     *,
     timesteps: int | None = None,
     hyperparams: str | Path = training.DEFAULT_HYPERPARAMS,
@@ -92,7 +94,7 @@ def trials(
             config = dataclasses.replace(base, ppo=ppo)
             if "n_envs" in overrides:
                 config = dataclasses.replace(config, n_envs=ppo.n_envs)
-            training._check_batch(config)
+            check_batch(config)
             tag = "".join(f"_{n}={_tag(v)}" for n, v in overrides.items())
             name = f"{env_id}_s{seed}{tag}"
             out.append(Trial(name, root / name, config, overrides))

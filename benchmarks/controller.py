@@ -3,7 +3,7 @@
 :func:`measure_native` times the update the environment runs by default, the compiled step's
 (``env.unwrapped.native``), stage by stage through its C entry points; a call from Python to an
 empty C function is timed too, as the interface's own cost. :func:`measure` times the numpy
-reference (:class:`dualarm_gym.control.RelativeController`, plainly written, where the env falls
+reference (:class:`dualarm_gym.controller.RelativeController`, plainly written, where the env falls
 back without a C compiler): the whole update, and the relative kinematics alone.
 """
 
@@ -29,7 +29,8 @@ def measure(
 ) -> dict:
     """Median cost [µs] of one numpy-reference controller update (F/T wrench, relative state,
     eq. 14) and of its relative state alone, on a state in contact."""
-    from dualarm_gym import control
+    from dualarm_gym import controller as control
+    from dualarm_gym import kinematics
 
     env = _settled_env(control_hz, settle_steps, seed)
     u = env.unwrapped
@@ -46,7 +47,7 @@ def measure(
     result: dict = {"calls": calls, "repeats": repeats, "state": f"after {settle_steps} env steps"}
     result["total_us"] = time_per_call_us(update, calls, repeats)
     result["relative_state_us"] = time_per_call_us(
-        lambda: control.relative_state(m, d, cols, u.mode), calls, repeats
+        lambda: kinematics.relative_state(m, d, cols, u.mode.wrench_transform), calls, repeats
     )
     env.close()
     return result

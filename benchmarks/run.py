@@ -229,7 +229,7 @@ def run_controller(rep: Report, sizes: Sizes) -> None:
         "   numpy reference (tool_wrench + RelativeController.torque): "
         f"{_fmt(r['total_us'], '.1f', ' us')}{verdict}"
     )
-    rep.line(f"   numpy control.relative_state alone: {_fmt(r['relative_state_us'], '.1f', ' us')}")
+    rep.line(f"   numpy kinematics.relative_state alone: {_fmt(r['relative_state_us'], '.1f', ' us')}")
 
 
 def run_vector(rep: Report, sizes: Sizes) -> None:

@@ -32,8 +32,9 @@ FAST_HYPERPARAMS = batch.FAST_HYPERPARAMS
 
 
 def main(argv: list[str] | None = None) -> int:
-    from dualarm_gym import evaluate
     from dualarm_gym.agents import training
+    from dualarm_gym.evaluation.report import format_table
+    from dualarm_gym.experiments.agents import evaluate_agents
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env-id", default="DualArmTable-v0")
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     t0 = time.perf_counter()
     seeds = tuple(range(1000, 1000 + args.eval_seeds))
-    report = evaluate.evaluate_agents(args.out / "eval", [r["run_dir"] for r in runs], seeds, progress=False)
+    report = evaluate_agents(args.out / "eval", [r["run_dir"] for r in runs], seeds, progress=False)
     eval_wall = time.perf_counter() - t0
     by_source = {c["agent"]: c for c in report["comparisons"]}
     labels = {a["source"]: a["label"] for a in report["agents"] if a["kind"] == "residual"}
@@ -89,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['train_wall_s']:.0f} s; target (>= 30 %, <= {WALL_TARGET_S:.0f} s): "
             f"{'met' if r['met'] else 'NOT MET'}"
         )
-    print(evaluate.format_table(report))
+    print(format_table(report))
     print(f"evaluation: {len(seeds)} held-out seeds in {eval_wall:.0f} s; all seeds met: {met_all}")
     doc = {"command": shlex_join(sys.argv), "machine": machine, "hyperparams": str(args.hyperparams),
            "wall_target_s": WALL_TARGET_S, "eval_seeds": list(seeds), "runs": runs,

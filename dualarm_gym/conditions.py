@@ -20,23 +20,20 @@ import dataclasses
 import math
 import numbers
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from dualarm_gym.errors import ConfigError, choice_error, parse_settings
 from dualarm_gym.layout import MAX_DELAY_CYCLES
-
-if TYPE_CHECKING:
-    from dualarm_gym.control import Columns
-    from dualarm_gym.tasks import Task
+from dualarm_gym.model import ArmIndices
+from dualarm_gym.robot import set_joint_friction
+from dualarm_gym.tasks import Task
 
 SPLITS = ("train", "heldout")
 SCALES = ("linear", "log", "integer")
 FT_MOMENT_ARM = 0.05  # [m]: a moment axis's F/T bias is this times its draw (as the drift's)
-# the conditions that draw a field of RobotConfig per episode (the same name)
-ROBOT_FIELDS = ("delay_cycles", "cartesian_damping", "ft_cutoff_hz", "friction_scale", "model_error")
 
 
 def _condition(
@@ -310,14 +307,14 @@ class Randomizer:
 
     Args:
         model: the env's (physics) model, as compiled (before any joint friction is added).
-        cols: its :class:`~dualarm_gym.control.Columns`.
+        cols: its :class:`~dualarm_gym.model.ArmIndices`.
         task: the :class:`~dualarm_gym.tasks.Task`.
         conditions: the :class:`Conditions`.
         split: ``"train"``, ``"heldout"`` or ``None``.
     """
 
     def __init__(
-        self, model: mujoco.MjModel, cols: Columns, task: Task, conditions: Conditions, split: str | None
+        self, model: mujoco.MjModel, cols: ArmIndices, task: Task, conditions: Conditions, split: str | None
     ):
         conditions.check_split(split)
         self.conditions, self.split, self.cols = conditions, split, cols
@@ -405,8 +402,6 @@ class Randomizer:
 
     def apply_model(self, model: mujoco.MjModel, drawn: dict[str, Any]) -> None:
         """Before the start state is made: the contact's solref, the tool's mass, joint friction."""
-        from dualarm_gym.control import set_joint_friction
-
         if "surface_stiffness" in drawn or "surface_damping" in drawn:
             model.geom_solref[self.contact_geoms] = self._solref(
                 drawn.get("surface_stiffness", 1.0), drawn.get("surface_damping", self.solref0[0, 1])
@@ -451,16 +446,6 @@ class Randomizer:
         quat = np.empty(4)
         mujoco.mju_mulQuat(quat, self.base_quat0, _quat(_rotation(rotation)))
         model_kin.body_quat[self.base_body] = quat
-
-    def robot_config(self, base: Any, drawn: dict[str, Any]) -> Any:
-        """``base`` (a :class:`~dualarm_gym.config.RobotConfig`) with the drawn robot fields."""
-        fields = {name: drawn[name] for name in ROBOT_FIELDS if name in drawn}
-        return dataclasses.replace(base, **fields) if fields else base
-
-    @staticmethod
-    def ft_bias(drawn: dict[str, Any]) -> np.ndarray | None:
-        """The F/T bias at the start (6,) [N, Nm] in S2 coordinates, or ``None``."""
-        return np.array(drawn["ft_bias"], dtype=float) if "ft_bias" in drawn else None
 
 
 def _rotation_of_quat(quat: np.ndarray) -> np.ndarray:

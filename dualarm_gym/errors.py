@@ -1,4 +1,15 @@
-"""The package's exceptions: one base, :class:`DualArmError`, and a class per kind of fault."""
+"""The package's exceptions (one base, :class:`DualArmError`, and a class per kind of fault) and
+the checks of settings that raise them."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
 
 
 class DualArmError(ValueError):
@@ -47,9 +58,6 @@ def parse_settings(cls, value, what: str, presets, fields_word: str):
         what: the setting's name in messages (``"robot"``).
         fields_word: what its fields are called in messages (``"robot settings"``).
     """
-    import dataclasses
-    from collections.abc import Mapping
-
     if isinstance(value, cls):
         return value
     if isinstance(value, str):  # np.str_ too
@@ -65,3 +73,54 @@ def parse_settings(cls, value, what: str, presets, fields_word: str):
     raise ConfigError(
         f"{what} must be one of {sorted(presets)}, a {cls.__name__} or a mapping of its fields, got {value!r}"
     )
+
+
+def scalar(value: Any) -> Any:
+    """A 0-d numpy array as its scalar (``np.array(0.2)`` is the number 0.2); anything else as is."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        return value[()]
+    return value
+
+
+def check_pair(
+    name: str, value: Any, meaning: str, high: tuple[float | None, float | None] = (None, None)
+) -> tuple[float, float]:
+    """``value`` as two non-negative finite floats ``meaning``, each at most its ``high``."""
+    try:
+        a, b = value
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be {meaning}, got {value!r}") from None
+    return (check_number(f"{name}[0]", a, 0.0, high[0]), check_number(f"{name}[1]", b, 0.0, high[1]))
+
+
+def check_number(name: str, value: Any, low: float | None = None, high: float | None = None) -> float:
+    """``value`` as a float: a real number (numpy scalars too), finite, within ``[low, high]``."""
+    if low is not None and high is not None:
+        allowed = f"a finite number in [{low}, {high}]"
+    elif low is not None:
+        allowed = f"a finite number >= {low}"
+    else:
+        allowed = "a finite number"
+    value = scalar(value)
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} must be {allowed}, got {value!r}")
+    number = float(value)
+    if (
+        not math.isfinite(number)
+        or (low is not None and number < low)
+        or (high is not None and number > high)
+    ):
+        raise ConfigError(f"{name} must be {allowed}, got {number!r}")
+    return number
+
+
+def check_integer(name: str, value: Any, low: int) -> int:
+    value = scalar(value)
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def plain_name(value: Any) -> Any:
+    """A choice given as a ``str`` subclass (``np.str_``) as a plain ``str``."""
+    return str(value) if isinstance(value, str) else value

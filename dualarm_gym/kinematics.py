@@ -11,13 +11,21 @@ Every function takes ``(model, data, ...)`` and reads the kinematics already in 
 
 from __future__ import annotations
 
-import weakref
+import dataclasses
 
 import mujoco
 import numpy as np
 
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.model import N_ARM_JOINTS, ArmIndex, arm_index, check_data, other_arm
+from dualarm_gym.model import (
+    BASE_JOINT_SUFFIXES,
+    ArmIndex,
+    ArmIndices,
+    arm_index,
+    check_data,
+    mobile_base_dofs,
+    other_arm,
+)
 
 
 def skew(p: np.ndarray) -> np.ndarray:
@@ -93,7 +101,7 @@ def arm_jacobian(model: mujoco.MjModel, data: mujoco.MjData, arm: str) -> np.nda
     """
     check_data(model, data)
     idx = arm_index(model, arm)
-    jac = _world_site_jacobian(model, data, idx.ee_site)[:, idx.dof_adr]
+    jac = world_site_jacobian(model, data, idx.ee_site)[:, idx.dof_adr]
     r_base = data.xmat[idx.base_body].reshape(3, 3)
     return rotation_block(r_base.T) @ jac
 
@@ -121,6 +129,66 @@ def relative_pose(
     return r_ref.T @ (p_tool - p_ref), r_ref.T @ r_tool
 
 
+@dataclasses.dataclass
+class RelativeState:
+    """The relative kinematics at one state (:func:`relative_state`).
+
+    Attributes:
+        jac_full: (6, nv) the relative Jacobian over all model dofs, model order.
+        jac: (6, n) the same on the controlled columns (:attr:`~dualarm_gym.model.ArmIndices.dofs`).
+        jac_ref: (6, nv) the reference end-effector's world Jacobian ``[J_A 0]`` (lin; ang).
+        p_rel: (3,) ``²p₃`` [m]; r_rel: (3, 3) ``²R₃``.
+        p_2: (3,) world position of S2 [m]; r_2: (3, 3) its world orientation.
+    """
+
+    jac_full: np.ndarray
+    jac: np.ndarray
+    jac_ref: np.ndarray
+    p_rel: np.ndarray
+    r_rel: np.ndarray
+    p_2: np.ndarray
+    r_2: np.ndarray
+
+
+def relative_state(
+    model: mujoco.MjModel, data: mujoco.MjData, arms: ArmIndices, wrench_transform: bool = True
+) -> RelativeState:
+    """The relative Jacobian (``J_R``, or ``J'_R`` without ``Ψ``) and the relative pose, from
+    world-frame site Jacobians: the one implementation of ``J_R`` (eqs. 1 and 4), which
+    :func:`relative_jacobian`, :func:`relative_jacobian_mobile` and the controller read.
+
+    ``²Ω₁ J_A = blockdiag(R₂ᵀ) J_A,world`` and ``²Ω₄ J_B = blockdiag(R₂ᵀ) J_B,world`` for fixed
+    bases, so this is eq. (1)'s block form (``tests/test_kinematics.py`` builds that form and
+    compares). The two arms are separate kinematic chains, so ``J'_R`` over all of the model's
+    dofs is simply ``blockdiag(R₂ᵀ) (J_B,world - J_A,world)``, and ``J_R`` adds ``S(²p₃) R₂ᵀ J_ω,A`` to the
+    reference columns' linear rows (``-Ψ``).
+
+    With mobile bases the world Jacobians carry the base columns too: the reference side's are
+    taken at p₂ (``J_bA``), the tool side's at p₃ (``²Ψ₃ ²Ω₀ J_bB`` with ``J_bB`` at p₂, exactly
+    eq. 4's block; without ``Ψ`` the tool-base columns are moved back to p₂).
+    """
+    jac_ref = world_site_jacobian(model, data, arms.ref.ee_site)
+    jac_tool = world_site_jacobian(model, data, arms.tool.ee_site)
+    r_2 = data.site_xmat[arms.ref.ee_site].reshape(3, 3).copy()
+    p_2 = data.site_xpos[arms.ref.ee_site].copy()
+    p_rel = r_2.T @ (data.site_xpos[arms.tool.ee_site] - p_2)
+    r_rel = r_2.T @ data.site_xmat[arms.tool.ee_site].reshape(3, 3)
+    diff = jac_tool - jac_ref
+    full = np.vstack([r_2.T @ diff[:3], r_2.T @ diff[3:]])
+    s = skew(p_rel)
+    if wrench_transform:
+        # -Ψ Ω J_A: the reference columns' linear rows lose S(²p₃) times their angular rows (the
+        # reference base's columns too).
+        rc = arms.ref_dofs
+        full[:3, rc] -= s @ full[3:, rc]
+    elif arms.mobile:
+        # Without Ψ, eq. (4)'s tool-base block is ²Ω₀ J_bB with J_bB taken at p₂ (not p₃):
+        # v(p₂) = v(p₃) + S(p₃ - p₂) ω.
+        bc = arms.tool_base_dofs
+        full[:3, bc] += s @ full[3:, bc]
+    return RelativeState(full, full[:, arms.dofs], jac_ref, p_rel, r_rel, p_2, r_2)
+
+
 def relative_jacobian(
     model: mujoco.MjModel,
     data: mujoco.MjData,
@@ -132,7 +200,8 @@ def relative_jacobian(
     ``J_R = [-²Ψ₃ ²Ω₁ J_A, ²Ω₄ J_B]`` with ``J_A`` the reference arm's Jacobian in its base S1,
     ``J_B`` the tool arm's in its base S4, ``²Ω₁ = blockdiag(R_Aᵀ, R_Aᵀ)`` (eq. 5 prints ``²Ω₃``;
     see docs/design.md#paper-errata) and ``²Ω₄ = blockdiag(R_Aᵀ ¹R₄, R_Aᵀ ¹R₄)``. With
-    ``wrench_transform=False`` this is ``J'_R`` of the earlier literature (``²Ψ₃ = I``).
+    ``wrench_transform=False`` this is ``J'_R`` of the earlier literature (``²Ψ₃ = I``). Computed
+    by :func:`relative_state` (from world-frame site Jacobians, the same matrix).
 
     Args:
         model: the dual-arm model.
@@ -144,21 +213,8 @@ def relative_jacobian(
         (6, 14) Jacobian; columns are the reference arm's j1..j7, then the tool arm's j1..j7.
     """
     check_data(model, data)
-    tool = other_arm(reference)
-    jac_a = arm_jacobian(model, data, reference)  # in S1
-    jac_b = arm_jacobian(model, data, tool)  # in S4
-    p_a, r_a = ee_pose_in_base(model, data, reference)  # ¹p₂, ¹R₂
-    _, r_1 = base_pose(model, data, reference)
-    _, r_4 = base_pose(model, data, tool)
-    r_14 = r_1.T @ r_4  # ¹R₄
-    omega_21 = rotation_block(r_a.T)
-    omega_24 = rotation_block(r_a.T @ r_14)
-    if wrench_transform:
-        p_23, _ = relative_pose(model, data, reference)
-        left_block = -wrench_transformation_matrix(p_23) @ omega_21 @ jac_a
-    else:
-        left_block = -omega_21 @ jac_a
-    return np.hstack([left_block, omega_24 @ jac_b])
+    jac = relative_state(model, data, ArmIndices(model, reference), wrench_transform).jac_full
+    return jac[:, relative_dofs(model, reference)]
 
 
 def relative_jacobian_joints(model: mujoco.MjModel, reference: str = "left") -> tuple[str, ...]:
@@ -177,7 +233,8 @@ def _base(data: mujoco.MjData, idx: ArmIndex) -> tuple[np.ndarray, np.ndarray]:
     return data.xpos[idx.base_body], data.xmat[idx.base_body].reshape(3, 3)
 
 
-def _world_site_jacobian(model: mujoco.MjModel, data: mujoco.MjData, site: int) -> np.ndarray:
+def world_site_jacobian(model: mujoco.MjModel, data: mujoco.MjData, site: int) -> np.ndarray:
+    """(6, nv) ``[linear; angular]`` Jacobian of ``site``'s origin over all model dofs, world frame."""
     jac = np.zeros((6, model.nv))
     mujoco.mj_jacSite(model, data, jac[:3], jac[3:], site)
     return jac
@@ -202,10 +259,6 @@ def _matrix(x, shape: tuple[int, int], name: str) -> np.ndarray:
 # S0 is the world frame. In a model with mobile bases (``load_model("mobile_table")``) each arm base
 # rides a holonomic platform with joints ``<arm>_base_x``, ``<arm>_base_y`` (slides along world x,
 # y) and ``<arm>_base_yaw`` (hinge about world z), in that order, so S1 and S4 move.
-
-BASE_JOINT_SUFFIXES = ("x", "y", "yaw")
-_MOBILE_BASE_SCENE = "mobile_table"
-_BASE_DOF_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def base_jacobian(
@@ -235,7 +288,7 @@ def base_jacobian(
     instead would give the block ``²Ω₀ J_bB`` without ``²Ψ₃``; with the printed ``²Ψ₃`` that choice
     is wrong by ``⁰R₂ᵀ ω × (p₃ - p₂)``.)
 
-    Columns, for joints x, y, yaw: ``[e_x; 0]``, ``[e_y; 0]``, ``[e_z × (p₂ - a); e_z]`` with ``a``
+    The columns, for joints x, y, yaw: ``[e_x; 0]``, ``[e_y; 0]``, ``[e_z × (p₂ - a); e_z]`` with ``a``
     any point on the base's yaw axis.
 
     Args:
@@ -272,7 +325,7 @@ def relative_jacobian_mobile(
     its printed signs), and the arm blocks those of :func:`relative_jacobian` (eq. 1), whose
     ``¹R₄``, ``R_A`` are read from the current, moving, base poses. ``J_RT q̇ = [²v₃; ²ω₃]`` as in
     eq. (1). With ``wrench_transform=False`` every ``²Ψ₃`` is replaced by ``I`` (the mobile analogue
-    of ``J'_R``); it is then not the relative twist.
+    of ``J'_R``); it is then not the relative twist. Computed by :func:`relative_state`.
 
     Args:
         model: a model with mobile bases (``load_model("mobile_table")``).
@@ -285,19 +338,8 @@ def relative_jacobian_mobile(
         (x, y, yaw), the reference arm's j1..j7, the tool base (x, y, yaw), the tool arm's j1..j7.
     """
     check_data(model, data)
-    tool = other_arm(reference)
-    jac_ba = base_jacobian(model, data, reference, reference)  # in S0, at p₂
-    jac_bb = base_jacobian(model, data, tool, reference)  # in S0, at p₂
-    jac_arms = relative_jacobian(model, data, reference, wrench_transform)  # eq. (1) blocks
-    r_02 = data.site_xmat[arm_index(model, reference).ee_site].reshape(3, 3)  # ⁰R₂
-    omega_20 = rotation_block(r_02.T)
-    if wrench_transform:
-        p_23, _ = relative_pose(model, data, reference)
-        psi = wrench_transformation_matrix(p_23)
-    else:
-        psi = np.eye(6)
-    n = N_ARM_JOINTS
-    return np.hstack([-psi @ omega_20 @ jac_ba, jac_arms[:, :n], psi @ omega_20 @ jac_bb, jac_arms[:, n:]])
+    jac = relative_state(model, data, ArmIndices(model, reference), wrench_transform).jac_full
+    return jac[:, relative_mobile_dofs(model, reference)]
 
 
 def relative_jacobian_mobile_joints(model: mujoco.MjModel, reference: str = "left") -> tuple[str, ...]:
@@ -317,43 +359,3 @@ def relative_mobile_dofs(model: mujoco.MjModel, reference: str = "left") -> np.n
             for arm in (reference, other_arm(reference))
         ]
     )
-
-
-def mobile_base_dofs(model: mujoco.MjModel, arm: str) -> np.ndarray:
-    """(3,) dof addresses of the mobile base joints under ``arm``: x, y, yaw; computed once per model.
-
-    Raises:
-        DualArmError: unknown ``arm``, or a model without mobile bases (such as ``"table"``).
-    """
-    idx = arm_index(model, arm)
-    per_model = _BASE_DOF_CACHE.setdefault(model, {})
-    if arm in per_model:
-        return per_model[arm]
-    names = tuple(f"{arm}_base_{s}" for s in BASE_JOINT_SUFFIXES)
-    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
-    missing = [n for n, j in zip(names, ids, strict=True) if j < 0]
-    if missing:
-        raise DualArmError(
-            f"the model has no mobile base joints {missing}; a mobile-base Jacobian needs joints "
-            f"{list(names)} under {arm}_base, as in load_model({_MOBILE_BASE_SCENE!r})"
-        )
-    expected = (mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE)
-    for name, j, kind in zip(names, ids, expected, strict=True):
-        if model.jnt_type[j] != kind or not _is_ancestor(model, model.jnt_bodyid[j], idx.base_body):
-            raise DualArmError(
-                f"joint {name!r} must be a {kind.name.removeprefix('mjJNT_').lower()} joint that "
-                f"carries body {arm}_base; got a {mujoco.mjtJoint(model.jnt_type[j]).name} joint on "
-                f"body {model.body(model.jnt_bodyid[j]).name!r}"
-            )
-    dofs = np.array([model.jnt_dofadr[j] for j in ids])
-    dofs.setflags(write=False)  # shared by every caller through the cache
-    per_model[arm] = dofs
-    return dofs
-
-
-def _is_ancestor(model: mujoco.MjModel, ancestor: int, body: int) -> bool:
-    while body > 0:
-        if body == ancestor:
-            return True
-        body = model.body_parentid[body]
-    return ancestor == body

@@ -26,6 +26,9 @@ MAX_SURFACES = 8  # surfaces a task's stylus may touch
 # random-walk steps (6), command jitter in physics steps (1)
 NOISE_COLUMNS = 13
 MAX_DELAY_CYCLES = 4  # robot.delay_cycles: the length of the compiled step's command queue
+# a step is in contact where the stylus's normal contact force (MuJoCo's, along y_R) is below
+# this [N]: a press of more than 0.1 N (``info["in_contact"]``)
+IN_CONTACT_FORCE = -0.1
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,6 +18,10 @@ SCENES = {
 }
 ARMS = ("left", "right")
 N_ARM_JOINTS = 7
+# a mobile base's joints under each arm, in their dof order: <arm>_base_x, _y (slides along world
+# x, y) and _yaw (a hinge about world z)
+BASE_JOINT_SUFFIXES = ("x", "y", "yaw")
+_MOBILE_BASE_SCENE = "mobile_table"
 
 
 def load_model(scene: str = "table") -> mujoco.MjModel:
@@ -61,6 +65,7 @@ def _lookup(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str) -> int:
 
 
 _INDEX_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_BASE_DOF_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def arm_index(model: mujoco.MjModel, side: str) -> ArmIndex:
@@ -111,3 +116,105 @@ def other_arm(side: str) -> str:
     if side not in ARMS:
         raise choice_error("arm", side, ARMS)
     return "right" if side == "left" else "left"
+
+
+def mobile_base_dofs(model: mujoco.MjModel, arm: str) -> np.ndarray:
+    """(3,) dof addresses of the mobile base joints under ``arm``: x, y, yaw; computed once per model.
+
+    Raises:
+        DualArmError: unknown ``arm``, or a model without mobile bases (such as ``"table"``).
+    """
+    idx = arm_index(model, arm)
+    per_model = _BASE_DOF_CACHE.setdefault(model, {})
+    if arm in per_model:
+        return per_model[arm]
+    names = tuple(f"{arm}_base_{s}" for s in BASE_JOINT_SUFFIXES)
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
+    missing = [n for n, j in zip(names, ids, strict=True) if j < 0]
+    if missing:
+        raise DualArmError(
+            f"the model has no mobile base joints {missing}; a mobile-base Jacobian needs joints "
+            f"{list(names)} under {arm}_base, as in load_model({_MOBILE_BASE_SCENE!r})"
+        )
+    expected = (mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE)
+    for name, j, kind in zip(names, ids, expected, strict=True):
+        if model.jnt_type[j] != kind or not _is_ancestor(model, model.jnt_bodyid[j], idx.base_body):
+            raise DualArmError(
+                f"joint {name!r} must be a {kind.name.removeprefix('mjJNT_').lower()} joint that "
+                f"carries body {arm}_base; got a {mujoco.mjtJoint(model.jnt_type[j]).name} joint on "
+                f"body {model.body(model.jnt_bodyid[j]).name!r}"
+            )
+    dofs = np.array([model.jnt_dofadr[j] for j in ids])
+    dofs.setflags(write=False)  # shared by every caller through the cache
+    per_model[arm] = dofs
+    return dofs
+
+
+def _is_ancestor(model: mujoco.MjModel, ancestor: int, body: int) -> bool:
+    while body > 0:
+        if body == ancestor:
+            return True
+        body = model.body_parentid[body]
+    return ancestor == body
+
+
+class ArmIndices:
+    """Which model dofs, actuators, sites and sensors of each arm the controller and the robot side
+    use (the controlled columns), and the tool's weight: indices only.
+
+    The controlled columns are the reference side's, then the tool side's. On a model with mobile
+    bases (``load_model("mobile_table")``) each side's columns are its base (x, y, yaw) then its arm
+    (j1..j7), as in :func:`dualarm_gym.kinematics.relative_jacobian_mobile`, and the controller uses
+    ``J_RT`` (eq. 4).
+
+    Attributes:
+        reference: the reference arm (``"left"`` or ``"right"``); its end-effector is S2.
+        ref, tool: the two arms' :class:`~dualarm_gym.model.ArmIndex`.
+        force_axis: the relative axis that is force-controlled (1: ``y_R``).
+        mobile: whether the arms ride on mobile bases.
+        n: controlled columns (14, or 20 with mobile bases).
+        dofs, actuators, qpos: (n,) model dof, actuator and qpos address of each column.
+        ref_dofs: slice of the model dofs of the reference side (contiguous).
+        tool_base_dofs: model dofs of the tool side's base (empty without mobile bases).
+        base_dofs, base_qpos: both bases' dofs and qpos addresses (empty without mobile bases).
+        base_home: (len(base_dofs),) the bases' null-space home pose.
+        weight: (3,) the tool's weight ``m g`` [N], world frame.
+    """
+
+    def __init__(self, model: mujoco.MjModel, reference: str = "left", force_axis: int = 1):
+        self.reference = reference
+        self.force_axis = force_axis
+        self.ref = ref = arm_index(model, reference)
+        self.tool = tool = arm_index(model, other_arm(reference))
+        self.mobile = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{reference}_base_x") >= 0
+        dofs, actuators, base_dofs = [], [], []
+        for idx in (ref, tool):
+            if self.mobile:
+                base = mobile_base_dofs(model, idx.side)
+                motors = [
+                    mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{idx.side}_base_{s}_motor")
+                    for s in ("x", "y", "yaw")
+                ]
+                if min(motors) < 0:
+                    raise DualArmError(f"mobile base of {idx.side} arm has no motors {idx.side}_base_*_motor")
+                dofs += list(base)
+                actuators += motors
+                base_dofs.append(np.asarray(base))
+            dofs += list(idx.dof_adr)
+            actuators += list(idx.actuator_ids)
+        self.dofs = np.array(dofs, dtype=int)
+        self.actuators = np.array(actuators, dtype=int)
+        self.n = len(self.dofs)
+        self.qpos = model.jnt_qposadr[model.dof_jntid[self.dofs]]
+        ref_dofs = self.dofs[: self.n // 2]
+        if not np.array_equal(ref_dofs, np.arange(ref_dofs[0], ref_dofs[0] + len(ref_dofs))):
+            raise DualArmError(f"the reference side's dofs must be contiguous, got {ref_dofs}")
+        self.ref_dofs = slice(int(ref_dofs[0]), int(ref_dofs[-1]) + 1)
+        self.tool_base_dofs = base_dofs[1] if self.mobile else np.zeros(0, int)
+        self.base_dofs = np.concatenate(base_dofs) if self.mobile else np.zeros(0, int)
+        self.base_qpos = model.jnt_qposadr[model.dof_jntid[self.base_dofs]]
+        self.base_home = np.zeros(len(self.base_dofs))
+        self.weight = float(model.body_subtreemass[tool.tool_body]) * model.opt.gravity
+        # each arm's 7 joints: their model dofs and their places among the columns
+        self.arm_dofs = np.array([ref.dof_adr, tool.dof_adr])
+        self.arm_cols = np.array([[list(self.dofs).index(d) for d in arm] for arm in self.arm_dofs])

@@ -14,11 +14,11 @@ dest=agents/pretrained/heldout
 diag=no_ft_offset
 py=.venv/bin/python
 conditions() {  # [DIAGNOSTIC]: the "conditions" env kwarg, as JSON
-  $py -c "import json, sys; from dualarm_gym.heldout import diagnostic_conditions as d
+  $py -c "import json, sys; from dualarm_gym.experiments.heldout import diagnostic_conditions as d
 print(json.dumps(d(sys.argv[1]) if len(sys.argv) > 1 else 'all'))" "$@"
 }
 episodes() {  # JACOBIAN SPLIT CONDITIONS: the episodes' env kwargs (those of train/hyperparams/heldout.yml, the reward aside)
-  $py -c "import json, sys; from dualarm_gym.heldout import HELDOUT_ENV as e
+  $py -c "import json, sys; from dualarm_gym.experiments.heldout import HELDOUT_ENV as e
 print(json.dumps({**e, 'jacobian': sys.argv[1], 'split': sys.argv[2], 'conditions': json.loads(sys.argv[3])}))" "$@"
 }
 env_id() { [ "$1" = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0; }
@@ -46,7 +46,7 @@ make_rows() {  # RUNS DEST CONDITIONS: the twelve PPO runs and the four best con
         policy "$runs" "$dest" "$cond" $task $jac $mode
       done
       const=$dest/baselines/constant_${task}_${jac}.json
-      [ -f "$const" ] || $py -m dualarm_gym.baselines "$(env_id $task)" --env-kwargs "$(episodes $jac train "$cond")" \
+      [ -f "$const" ] || $py -m dualarm_gym.experiments.baselines "$(env_id $task)" --env-kwargs "$(episodes $jac train "$cond")" \
         --seeds 0-5 --budget 400000 --objective force_rmse --out "$const"
     done
   done
@@ -56,7 +56,7 @@ make_rows() {  # RUNS DEST CONDITIONS: the twelve PPO runs and the four best con
 oracles() {  # CONDITIONS SUFFIX: the per-condition oracles on the held-out episodes of CONDITIONS
   for task in table cabinet; do
     for jac in JR JR_prime; do
-      $py -m dualarm_gym.baselines "$(env_id $task)" --env-kwargs "$(episodes $jac heldout "$1")" --oracle \
+      $py -m dualarm_gym.experiments.baselines "$(env_id $task)" --env-kwargs "$(episodes $jac heldout "$1")" --oracle \
         --seeds 1000-1029 --budget 30000 --start "$dest/baselines/constant_${task}_${jac}.json" \
         --out "$dest/baselines/oracle_${task}_${jac}$2.json"
     done
@@ -65,16 +65,16 @@ oracles() {  # CONDITIONS SUFFIX: the per-condition oracles on the held-out epis
 
 make_rows "$runs" "$dest" "$(conditions)"
 oracles "$(conditions)" ""
-$py -m dualarm_gym.heldout --cards --video     # results/heldout/table.md, the model cards, the videos
+$py -m dualarm_gym.experiments.heldout --cards --video     # results/heldout/table.md, the model cards, the videos
 # the diagnostic: its oracles, then the shipped rows on its episodes
 oracles "$(conditions $diag)" "_$diag"
-$py -m dualarm_gym.heldout --diagnostic $diag  # results/heldout_no_ft_offset/table.md
+$py -m dualarm_gym.experiments.heldout --diagnostic $diag  # results/heldout_no_ft_offset/table.md
 # ... and everything made again on its training conditions (the same PPO, searches and budgets;
 # the oracle is the one above): does learning find the room there?
 make_rows "$runs/$diag" "$dest/$diag" "$(conditions $diag)"
 cp "$dest"/baselines/oracle_*_$diag.json "$dest/$diag/baselines/"
-$py -m dualarm_gym.heldout --diagnostic $diag --dir "$dest/$diag" --out results/heldout_${diag}_made
-$py -m dualarm_gym.heldout --diagnostic $diag --dir "$dest/$diag" --split train --out results/heldout_${diag}_made_train
+$py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$dest/$diag" --out results/heldout_${diag}_made
+$py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$dest/$diag" --split train --out results/heldout_${diag}_made_train
 # ... and with the reward on force alone (motion weight 0), J_R, gains and delta pose: is it the
 # reward's trade of force for motion?
 fo=$dest/${diag}_force_only
@@ -85,8 +85,8 @@ for task in table cabinet; do
   mkdir -p "$fo/baselines"
   cp "$dest/$diag/baselines/constant_${task}_JR.json" "$dest/baselines/oracle_${task}_JR_$diag.json" "$fo/baselines/"
 done
-$py -m dualarm_gym.heldout --diagnostic $diag --dir "$fo" --out results/heldout_${diag}_force_only
-$py -m dualarm_gym.heldout --diagnostic $diag --dir "$fo" --split train --out results/heldout_${diag}_force_only_train
+$py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$fo" --out results/heldout_${diag}_force_only
+$py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$fo" --split train --out results/heldout_${diag}_force_only_train
 # ... and the table's two of them with a tenth of the exploration noise (heldout_low_noise.yml)
 lo=$dest/${diag}_low_noise
 for mode in gains delta_pose; do
@@ -95,5 +95,5 @@ for mode in gains delta_pose; do
 done
 mkdir -p "$lo/baselines"
 cp "$dest/$diag/baselines/constant_table_JR.json" "$dest/baselines/oracle_table_JR_$diag.json" "$lo/baselines/"
-$py -m dualarm_gym.heldout --diagnostic $diag --dir "$lo" --tasks table --out results/heldout_${diag}_low_noise
-$py -m dualarm_gym.heldout --diagnostic $diag --dir "$lo" --tasks table --split train --out results/heldout_${diag}_low_noise_train
+$py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$lo" --tasks table --out results/heldout_${diag}_low_noise
+$py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$lo" --tasks table --split train --out results/heldout_${diag}_low_noise_train

@@ -52,12 +52,13 @@ MAPPED = {
     "dualarm_gym/train": "train",
     "dualarm_gym/envs_assets": "envs_assets",
 }
-PY = "dualarm_gym/control.py"
+# a room of files: a snippet must occur exactly once among them (the one edited)
+PY = ("dualarm_gym/controller.py", "dualarm_gym/kinematics.py", "dualarm_gym/robot.py")
 C = "dualarm_gym/native/dualarm_step.c"
-TASKS = "dualarm_gym/tasks/__init__.py"
-ENV = "dualarm_gym/envs/dual_arm_env.py"
+TASKS = "dualarm_gym/tasks.py"
+ENV = ("dualarm_gym/envs/dual_arm_env.py", "dualarm_gym/robot.py")
 
-Edit = tuple[str, str, str]  # (file, exact snippet, replacement)
+Edit = tuple[str | tuple[str, ...], str, str]  # (file or room of files, exact snippet, replacement)
 
 
 @dataclass(frozen=True)
@@ -154,7 +155,7 @@ PHYSICS: dict[str, list[Edit]] = {
         (C, "fmin(em * em, 4.0)", "fmin(fabs(em), 4.0)"),
     ],
     "sensor noise not added": [
-        (ENV, "wrench = wrench + row[0:6] + self.robot.ft_bias", "wrench = wrench + self.robot.ft_bias"),
+        (ENV, "wrench = wrench + row[0:6] + self.ft_bias", "wrench = wrench + self.ft_bias"),
         (C, "      c->wrench[i] += row[i];\n", ""),
     ],
     "mobile J'_R: tool-base columns not moved to p2": [
@@ -200,11 +201,15 @@ PHYSICS: dict[str, list[Edit]] = {
     ],
 }  # fmt: skip
 
-STATS = "dualarm_gym/stats.py"
-EVAL = "dualarm_gym/evaluate.py"
-HELDOUT = "dualarm_gym/heldout.py"
+STATS = "dualarm_gym/evaluation/stats.py"
+EVAL = tuple(
+    f"dualarm_gym/{m}.py"
+    for m in ("evaluation/runner", "evaluation/store", "evaluation/metrics", "evaluation/report",
+              "experiments/comparison", "experiments/agents")
+)  # fmt: skip
+HELDOUT = "dualarm_gym/experiments/heldout.py"
 COND = "dualarm_gym/conditions.py"
-FILES = "dualarm_gym/files.py"
+FILES = "dualarm_gym/storage.py"
 TRAINING = "agents/training.py"
 RUN_FOLDER = "agents/run_folder.py"
 POLICIES = "agents/policies.py"
@@ -454,12 +459,18 @@ def _mutated(scratch: Path, mutation: Mutation) -> dict[str, str]:
     """``{file: its mutated text}``; a ``ValueError`` where a snippet is not found exactly once or
     a mutated Python file does not compile (a syntax error is no behaviour caught)."""
     texts: dict[str, str] = {}
-    for rel, old, new in mutation.edits:
-        if not (scratch / rel).is_file():
-            raise ValueError(f"{rel} does not exist")
+    for where, old, new in mutation.edits:
+        room = (where,) if isinstance(where, str) else where
+        counts = {}
+        for rel in room:
+            if not (scratch / rel).is_file():
+                raise ValueError(f"{rel} does not exist")
+            counts[rel] = (texts[rel] if rel in texts else (scratch / rel).read_text()).count(old)
+        found = [rel for rel, n in counts.items() if n]
+        if sum(counts.values()) != 1:
+            raise ValueError(f"snippet found {sum(counts.values())} times in {list(room)}: {old[:60]!r}")
+        rel = found[0]
         text = texts[rel] if rel in texts else (scratch / rel).read_text()
-        if text.count(old) != 1:
-            raise ValueError(f"snippet found {text.count(old)} times in {rel}: {old[:60]!r}")
         texts[rel] = text.replace(old, new)
     for rel, text in texts.items():
         if rel.endswith(".py"):

@@ -7,4 +7,5 @@ export MUJOCO_GL=${MUJOCO_GL:-egl}
 # a test that would skip for a missing [train] extra fails here instead (tests/conftest.py)
 export DUALARM_GYM_REQUIRE_EXTRAS=${DUALARM_GYM_REQUIRE_EXTRAS:-1}
 .venv/bin/mypy  # the package's types (files and settings: pyproject.toml [tool.mypy])
+.venv/bin/python scripts/lint_imports.py  # the import contracts (pyproject.toml [tool.importlinter])
 exec .venv/bin/python -m pytest "$@"

@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 import dualarm_gym  # noqa: F401  (registers the envs)
-from dualarm_gym import heldout
+from dualarm_gym.experiments import cards
 
 IDEAL_EPISODES = Path(__file__).with_name("data") / "ideal_episodes.npz"
 IDEAL_ENV_IDS = {
@@ -47,9 +47,9 @@ IDEAL_NUMPY_ATOL = 1e-6
 IDEAL_NUMPY_RTOL = 1e-5
 #: a card's per-seed metrics of an episode that keeps contact, relative (the card states it).
 #: Measured over 30 held-out seeds of the four policies: at most 4.6e-4.
-CARD_RTOL = heldout.CARD_RTOL
+CARD_RTOL = cards.CARD_RTOL
 #: an episode out of contact for at least this share of its samples bounces and is chaotic
-BOUNCING = heldout.BOUNCING
+BOUNCING = cards.BOUNCING
 #: such an episode still bounces on another CPU, and its force RMSE stays within this factor of
 #: the recorded one. Measured: out of contact 19 % or more where 53-85 % was recorded; force RMSE
 #: within a factor 1.6.
@@ -73,14 +73,15 @@ def card_metrics(name: str, seeds=CARD_SEEDS) -> dict[int, dict[str, float]]:
     """``{seed: {metric: value}}`` of the shipped held-out policy ``name`` on held-out ``seeds``,
     through the evaluation's own runner and metrics, as its card was made."""
     from dualarm_gym import agents
-    from dualarm_gym.evaluate import SETTLE_RULES, Contender, _run, episode_metrics
+    from dualarm_gym.evaluation.metrics import SETTLE_RULES, episode_metrics
+    from dualarm_gym.evaluation.runner import Contender, run_contender
 
     folder = agents.PRETRAINED_DIR / "heldout" / name
     agent = agents.load(folder)
     c = Contender(name, name, "learned", agent.env_id, {**agent.env_kwargs, "split": "heldout"}, str(folder))
     out = {}
     for seed in seeds:
-        ep = _run(c, seed)
+        ep = run_contender(c, seed)
         m = episode_metrics(ep.log, ep.diverged, ep.episode_return, strict=SETTLE_RULES["agents"])
         out[seed] = {k: float(m[k]) for k in CARD_METRICS}
     return out

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from dualarm_gym import ablation
+from dualarm_gym.experiments import ablation
 
 
 def _episodes(force_rmse, p5, out_of_contact, err_z, n=3):
@@ -36,7 +36,7 @@ def test_the_papers_three_findings_as_stated():
 
 
 def test_every_row_is_a_valid_robot_setting():
-    from dualarm_gym.config import RobotConfig
+    from dualarm_gym.robot import RobotConfig
 
     labels = [label for label, _, _ in ablation.ROWS]
     assert len(set(labels)) == len(labels)

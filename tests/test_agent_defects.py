@@ -20,11 +20,15 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
-from dualarm_gym import agents, baselines  # noqa: E402
-from dualarm_gym import evaluate as ev  # noqa: E402
-from dualarm_gym.agents import training  # noqa: E402
-from dualarm_gym.agents._files import atomic_write_json  # noqa: E402
+from dualarm_gym import agents  # noqa: E402
+from dualarm_gym.agents import (
+    constant,  # noqa: E402
+    training,  # noqa: E402
+)
+from dualarm_gym.cli import evaluate as cli  # noqa: E402
 from dualarm_gym.errors import DualArmError  # noqa: E402
+from dualarm_gym.evaluation import runner  # noqa: E402
+from dualarm_gym.storage import atomic_write_json  # noqa: E402
 from dualarm_gym.train import train as train_cli  # noqa: E402
 
 PRETRAINED = agents.PRETRAINED_DIR
@@ -156,7 +160,7 @@ def test_a_malformed_constant_file_is_an_error_naming_it(tmp_path, content, expe
     path = tmp_path / "constant.json"
     path.write_bytes(content)
     with pytest.raises(DualArmError) as exc:
-        baselines.load_constant(path)
+        constant.load_constant(path)
     message = str(exc.value)
     assert str(path) in message and expected in message, message
 
@@ -165,7 +169,7 @@ def test_dualarm_eval_with_a_binary_agent_json_exits_2_naming_it(tmp_path, capsy
     path = tmp_path / "constant.json"
     path.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)))
     with pytest.raises(SystemExit) as exc:
-        ev.main(["--agent", str(path), "--seeds", "1", "--out", str(tmp_path / "out")])
+        cli.main(["--agent", str(path), "--seeds", "1", "--out", str(tmp_path / "out")])
     assert exc.value.code == 2
     assert str(path) in capsys.readouterr().err
 
@@ -177,7 +181,7 @@ def test_a_policy_run_on_another_env_names_itself_and_the_shapes():
     agent = agents.load(PRETRAINED / "table_JR")
     env = gym.make("DualArmMobileTable-v0", episode_seconds=0.1)
     with pytest.raises(DualArmError) as exc:
-        ev.run_episode(agent, env, 0)
+        runner.run_episode(agent, env, 0)
     env.close()
     message = str(exc.value)
     assert str(PRETRAINED / "table_JR") in message
@@ -187,7 +191,7 @@ def test_a_policy_run_on_another_env_names_itself_and_the_shapes():
 def test_a_constant_run_on_another_env_names_its_file_and_the_shapes(tmp_path):
     path = tmp_path / "constant.json"
     path.write_text(json.dumps(_constant_doc()))
-    agent, _, _ = baselines.load_constant(path)
+    agent, _, _ = constant.load_constant(path)
     with pytest.raises(DualArmError) as exc:
         agent.predict(np.zeros(62))
     message = str(exc.value)
@@ -329,24 +333,24 @@ def test_resume_removes_the_stale_temporary_files_of_a_killed_session(tmp_path, 
 
 
 def test_load_agent_reloads_a_policy_whose_files_changed(agent_copy):
-    first = ev._load_agent(str(agent_copy))
+    first = runner.load_agent(str(agent_copy))
     assert first.env_kwargs["jacobian"] == "JR"
-    assert ev._load_agent(str(agent_copy)) is first  # unchanged files: the cached agent
+    assert runner.load_agent(str(agent_copy)) is first  # unchanged files: the cached agent
     for f in (PRETRAINED / "table_JR_prime").iterdir():
         shutil.copy(f, agent_copy / f.name)
-    second = ev._load_agent(str(agent_copy))
+    second = runner.load_agent(str(agent_copy))
     assert second.env_kwargs["jacobian"] == "JR_prime"
-    assert ev._load_agent(str(agent_copy)) is second
+    assert runner.load_agent(str(agent_copy)) is second
 
 
 def test_load_agent_reloads_a_constant_whose_file_changed(tmp_path):
     path = tmp_path / "constant.json"
     path.write_text(json.dumps(_constant_doc(constant_action=[0.1] * 6)))
-    np.testing.assert_allclose(ev._load_agent(str(path)).action, [0.1] * 6)
+    np.testing.assert_allclose(runner.load_agent(str(path)).action, [0.1] * 6)
     stat = path.stat()
     path.write_text(json.dumps(_constant_doc(constant_action=[0.2] * 6)))
     os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))  # same size and mtime: content decides
-    np.testing.assert_allclose(ev._load_agent(str(path)).action, [0.2] * 6)
+    np.testing.assert_allclose(runner.load_agent(str(path)).action, [0.2] * 6)
 
 
 def test_a_run_whose_seeds_reach_the_evaluation_seeds_is_warned():
@@ -363,17 +367,16 @@ def test_a_run_whose_seeds_reach_the_evaluation_seeds_is_warned():
 def test_a_saved_agent_folder_follows_the_umask(tmp_path, monkeypatch):
     """An agent folder is built aside in a ``mkdtemp`` folder (mode 0700) and renamed into place;
     it must end as ``mkdir`` would make it, so that colleagues can read a shared one."""
-    from dualarm_gym.agents import _files
-    from dualarm_gym.files import atomic_write_json
+    from dualarm_gym.agents import agent_files
 
     # the folder's mode is the question here, not the files' contents
     def write_meta(folder, model, vec_normalize, meta):
         atomic_write_json(folder / "agent.json", meta)
 
-    monkeypatch.setattr(_files, "write_agent_files", write_meta)
+    monkeypatch.setattr(agent_files, "write_agent_files", write_meta)
     old = os.umask(0o022)
     try:
-        _files.write_agent_folder(tmp_path / "agent", None, None, {"env_id": "x"})
+        agent_files.write_agent_folder(tmp_path / "agent", None, None, {"env_id": "x"})
     finally:
         os.umask(old)
     assert (tmp_path / "agent").stat().st_mode & 0o777 == 0o755

@@ -16,9 +16,10 @@ from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
-from dualarm_gym import agents, stats  # noqa: E402
-from dualarm_gym import evaluate as ev  # noqa: E402
+from dualarm_gym import agents  # noqa: E402
+from dualarm_gym.cli import evaluate as cli  # noqa: E402
 from dualarm_gym.errors import DualArmError  # noqa: E402
+from dualarm_gym.evaluation import stats  # noqa: E402
 
 PRETRAINED = agents.PRETRAINED_DIR
 NAMES = ("table_JR", "table_JR_prime")
@@ -160,7 +161,7 @@ def _agent_eval_argv(out, *extra):
 
 
 def test_agent_cli_prints_one_table_of_analytic_and_learned_rows_on_the_same_seeds(tmp_path, capsys):
-    assert ev.main([*_agent_eval_argv(tmp_path / "a"), "--workers", "1"]) == 0
+    assert cli.main([*_agent_eval_argv(tmp_path / "a"), "--workers", "1"]) == 0
     out = capsys.readouterr().out
     table = [line for line in out.splitlines() if line.startswith("|")]
     assert sum(line.startswith("| agent ") for line in table) == 1, out
@@ -186,9 +187,9 @@ def test_agent_cli_prints_one_table_of_analytic_and_learned_rows_on_the_same_see
     # resumable: a rerun reuses every episode file; a process pool gives the same report
     stamp = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "a" / "episodes").glob("*.npz")}
     assert len(stamp) == 8
-    ev.main([*_agent_eval_argv(tmp_path / "a"), "--workers", "1"])
+    cli.main([*_agent_eval_argv(tmp_path / "a"), "--workers", "1"])
     assert stamp == {p.name: p.stat().st_mtime_ns for p in (tmp_path / "a" / "episodes").glob("*.npz")}
-    ev.main([*_agent_eval_argv(tmp_path / "b"), "--workers", "2"])
+    cli.main([*_agent_eval_argv(tmp_path / "b"), "--workers", "2"])
     again = json.loads((tmp_path / "b" / "report.json").read_text())
     assert again["agents"] == report["agents"] and again["comparisons"] == report["comparisons"]
     assert capsys.readouterr().out.count("| agent ") == 2
@@ -197,7 +198,7 @@ def test_agent_cli_prints_one_table_of_analytic_and_learned_rows_on_the_same_see
 def test_train_evaluate_is_an_alias_of_the_agent_cli(tmp_path, capsys):
     from dualarm_gym.train import evaluate as alias
 
-    ev.main([*_agent_eval_argv(tmp_path / "new"), "--workers", "1"])
+    cli.main([*_agent_eval_argv(tmp_path / "new"), "--workers", "1"])
     new = capsys.readouterr().out
     alias.main([str(PRETRAINED / n) for n in NAMES] + ["--seeds", "2", "--seed-start", "1000",
                "--episode-seconds", "1.6", "--out", str(tmp_path / "old"), "--workers", "1"])  # fmt: skip
@@ -207,10 +208,10 @@ def test_train_evaluate_is_an_alias_of_the_agent_cli(tmp_path, capsys):
 
 def test_agent_cli_argument_errors(tmp_path, capsys):
     with pytest.raises(SystemExit):
-        ev.main([*_agent_eval_argv(tmp_path), "--tasks", "cabinet"])
+        cli.main([*_agent_eval_argv(tmp_path), "--tasks", "cabinet"])
     assert "apply to the J_R/J'_R comparison" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        ev.main(["--agent", str(tmp_path / "nope"), "--out", str(tmp_path)])
+        cli.main(["--agent", str(tmp_path / "nope"), "--out", str(tmp_path)])
     assert "does not exist" in capsys.readouterr().err
 
 

@@ -6,17 +6,19 @@ import json
 import numpy as np
 import pytest
 
-from dualarm_gym import baselines
-from dualarm_gym import evaluate as ev
+from dualarm_gym.agents.constant import ConstantAgent
+from dualarm_gym.errors import DualArmError
+from dualarm_gym.evaluation import runner
+from dualarm_gym.experiments import baselines
 
 
 def test_constant_agent_holds_its_action():
-    agent = baselines.ConstantAgent([0.5, 0, 0, 0, 0, -1])
+    agent = ConstantAgent([0.5, 0, 0, 0, 0, -1])
     a, _ = agent.predict(np.zeros(50))
     np.testing.assert_array_equal(a, np.float32([0.5, 0, 0, 0, 0, -1]))
     assert agent.predict(np.zeros((3, 50)))[0].shape == (3, 6)
-    with pytest.raises(baselines.DualArmError, match="finite"):
-        baselines.ConstantAgent([np.nan] * 6)
+    with pytest.raises(DualArmError, match="finite"):
+        ConstantAgent([np.nan] * 6)
 
 
 def test_search_improves_on_the_analytic_controller_within_its_budget(tmp_path, monkeypatch):
@@ -54,6 +56,6 @@ def test_search_improves_on_the_analytic_controller_within_its_budget(tmp_path, 
     # the result is an agent for the unified evaluation
     out = tmp_path / "constant.json"
     out.write_text(json.dumps(more))
-    agent = ev._load_agent(str(out))
+    agent = runner.load_agent(str(out))
     np.testing.assert_allclose(agent.action, more["constant_action"], rtol=1e-6)
-    assert ev._agent_settings(out) == ("DualArmTable-v0", kwargs)
+    assert runner.agent_settings(out) == ("DualArmTable-v0", kwargs)

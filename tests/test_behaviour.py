@@ -18,7 +18,7 @@ from helpers import TASK_REFERENCE, data_at, measured_step, torques_at_one_movin
 
 import dualarm_gym  # noqa: F401  (registers the envs)
 from dualarm_gym import kinematics
-from dualarm_gym.control import GAIN_PRESETS
+from dualarm_gym.controller import GAIN_PRESETS
 
 BACKENDS = ("native", "numpy")
 REF = TASK_REFERENCE["table"]

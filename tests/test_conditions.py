@@ -19,9 +19,9 @@ import pytest
 import dualarm_gym  # noqa: F401  (registers the envs)
 from dualarm_gym import kinematics
 from dualarm_gym.conditions import CONDITION_PRESETS, CONDITIONS, Conditions
-from dualarm_gym.config import ROBOT_PRESETS
-from dualarm_gym.control import tool_wrench
+from dualarm_gym.controller import tool_wrench
 from dualarm_gym.errors import ConfigError
+from dualarm_gym.robot import LWR_FRICTION, ROBOT_PRESETS
 
 BACKENDS = ("native", "numpy")
 ZERO = np.zeros(6, np.float32)
@@ -434,6 +434,31 @@ def test_fri_effects_drawn_at_a_value_are_that_robot(backend):
     assert info["conditions"]["delay_cycles"] == 1 and type(info["conditions"]["delay_cycles"]) is int
     plain, _ = _run(_env(backend, None, **kwargs), 0, 120, action)
     assert not np.array_equal(drawn, plain)  # the effects act
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_drawn_friction_scale_scales_mujocos_joint_friction_and_damping(backend):
+    """A drawn ``friction_scale`` reaches the joint friction MuJoCo integrates, not only the
+    Stribeck term: on the FRI robot each arm joint's ``dof_frictionloss`` is ``s`` times the LWR's
+    breakaway torque and its ``dof_damping`` the compiled damping plus ``s`` times its viscous
+    friction, at two scales either side of the preset's 1 (so a scale left at 1 cannot pass)."""
+    nominal = _env(backend).unwrapped.model  # the ideal robot: no joint friction added
+    breakaway, viscous = np.array(LWR_FRICTION["breakaway"]), np.array(LWR_FRICTION["viscous"])
+    for s in (0.4, 1.6):
+        env = _env(backend, _fixed(friction_scale=s), robot="fri")
+        _, info = env.reset(seed=0)
+        u = env.unwrapped
+        assert info["conditions"]["friction_scale"] == s
+        for arm in u.cols.arm_dofs:
+            np.testing.assert_allclose(u.model.dof_frictionloss[arm], s * breakaway, rtol=1e-12)
+            np.testing.assert_allclose(
+                u.model.dof_damping[arm] - nominal.dof_damping[arm], s * viscous, rtol=1e-12, atol=1e-15
+            )
+        # the same joint friction as a robot configured with that scale
+        fixed = _env(backend, None, robot=dataclasses.replace(ROBOT_PRESETS["fri"], friction_scale=s))
+        fixed.reset(seed=0)
+        np.testing.assert_array_equal(u.model.dof_frictionloss, fixed.unwrapped.model.dof_frictionloss)
+        np.testing.assert_array_equal(u.model.dof_damping, fixed.unwrapped.model.dof_damping)
 
 
 def test_a_drawn_model_error_bounds_the_robot_models_errors():

@@ -6,9 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_gym.config import EnvConfig, RewardWeights
+from dualarm_gym.config import EnvConfig
 from dualarm_gym.envs import DualArmEnv
 from dualarm_gym.errors import ConfigError
+from dualarm_gym.tasks import RewardWeights
 
 NAN, INF = float("nan"), float("inf")
 

@@ -4,11 +4,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from dualarm_gym import DualArmError, kinematics, load_model
-from dualarm_gym import control as C
+from dualarm_gym import DualArmError, load_model
+from dualarm_gym import controller as C
 from dualarm_gym import tasks as T
-from dualarm_gym.config import RobotConfig
 from dualarm_gym.envs import DualArmEnv
+from dualarm_gym.kinematics import relative_state
+from dualarm_gym.model import ArmIndices, arm_index
+from dualarm_gym.robot import RobotConfig, RobotSide
 
 
 def _free_config(model, rng):
@@ -30,8 +32,8 @@ def test_dynamically_consistent_null_space_leaves_relative_task_undisturbed(mode
     rng = np.random.default_rng(3)
     for _ in range(5):
         data = _free_config(model, rng)
-        ws = C.Columns(model, reference)
-        jac = C.relative_state(model, data, ws, mode).jac
+        ws = ArmIndices(model, reference)
+        jac = relative_state(model, data, ws, mode.wrench_transform).jac
         proj = C.null_space_projector(model, data, ws, mode, "dynamic")
         tau0 = rng.normal(size=14) * 10
 
@@ -60,17 +62,15 @@ def test_mobile_null_space_and_jacobian(mode):
     for _ in range(3):
         data.qpos[:] = 0.0
         for side in ("left", "right"):
-            idx = C.arm_index(model, side)
+            idx = arm_index(model, side)
             data.qpos[idx.qpos_adr] = rng.uniform(-1.5, 1.5, 7)
             for s in ("x", "y", "yaw"):
                 data.qpos[model.joint(f"{side}_base_{s}").qposadr[0]] = rng.uniform(-0.3, 0.3)
         data.qvel[:] = rng.normal(size=model.nv) * 0.2
         mujoco.mj_forward(model, data)
-        ws = C.Columns(model, "left")
+        ws = ArmIndices(model, "left")
         assert ws.mobile and ws.n == 20
-        jac = C.relative_state(model, data, ws, mode).jac
-        lib = kinematics.relative_jacobian_mobile(model, data, "left", mode is C.JacobianMode.JR)
-        np.testing.assert_allclose(jac, lib, atol=1e-12)
+        jac = relative_state(model, data, ws, mode.wrench_transform).jac
         proj = C.null_space_projector(model, data, ws, mode)
         tau0 = rng.normal(size=20) * 10
         accel = []
@@ -80,22 +80,6 @@ def test_mobile_null_space_and_jacobian(mode):
             mujoco.mj_forward(model, data)
             accel.append(jac @ data.qacc[ws.dofs])
         assert np.linalg.norm(accel[2] - accel[0]) < 1e-8 * np.linalg.norm(accel[1] - accel[0])
-
-
-def test_relative_state_matches_the_kinematics_library():
-    model = load_model("cabinet")
-    rng = np.random.default_rng(4)
-    data = _free_config(model, rng)
-    for reference in ("left", "right"):
-        ws = C.Columns(model, reference)
-        for mode in C.JacobianMode:
-            rel = C.relative_state(model, data, ws, mode)
-            jac, p, r = rel.jac, rel.p_rel, rel.r_rel
-            ref = kinematics.relative_jacobian(model, data, reference, mode is C.JacobianMode.JR)
-            np.testing.assert_allclose(jac, ref, atol=1e-12)
-            p_lib, r_lib = kinematics.relative_pose(model, data, reference)
-            np.testing.assert_allclose(p, p_lib, atol=1e-12)
-            np.testing.assert_allclose(r, r_lib, atol=1e-12)
 
 
 @pytest.mark.parametrize("task", ["table", "cabinet"])
@@ -123,8 +107,8 @@ def test_tool_wrench_at_rest_in_free_space_is_zero():
     T.get_task("table").initialize_episode(model, data)
     data.qpos[model.joint("right_j2").qposadr[0]] += 0.3  # lift the stylus off the table
     mujoco.mj_forward(model, data)
-    ws = C.Columns(model, "left")
-    robot = C.Robot(model, ws, RobotConfig())  # the ideal robot side, holding a zero user torque
+    ws = ArmIndices(model, "left")
+    robot = RobotSide(model, ws, RobotConfig())  # the ideal robot side, holding a zero user torque
     for _ in range(300):
         mujoco.mj_step1(model, data)
         robot.apply(data, 0)
@@ -169,7 +153,7 @@ def test_torque_is_held_between_control_updates(monkeypatch):
 
 @pytest.mark.parametrize("backend", ["numpy", "native"])
 def test_zero_action_is_exactly_the_analytic_controller(backend):
-    """The env under the zero action is the control.py loop written out: bit for bit on the numpy
+    """The env under the zero action is the controller loop written out: bit for bit on the numpy
     path, to rounding (another order of summation) through the compiled step."""
     env = DualArmEnv(
         task="table",
@@ -189,8 +173,8 @@ def test_zero_action_is_exactly_the_analytic_controller(backend):
     model.geom_friction[[model.geom("right_tip").id, model.geom("table_top").id], 0] = 0.3
     data = mujoco.MjData(model)
     state = spec.initialize_episode(model, data)
-    ws = C.Columns(model, "left")
-    robot = C.Robot(model, ws, RobotConfig())
+    ws = ArmIndices(model, "left")
+    robot = RobotSide(model, ws, RobotConfig())
     robot.apply(data, 0)
     mujoco.mj_forward(model, data)
     dt = 0.008

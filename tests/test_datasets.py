@@ -82,7 +82,7 @@ def test_bad_requests_fail_before_any_episode_is_run():
 
 def test_the_command_line(tmp_path):
     env = dict(os.environ, MINARI_DATASETS_PATH=str(tmp_path / "cli"))
-    run = [sys.executable, "-m", "dualarm_gym.datasets"]
+    run = [sys.executable, "-m", "dualarm_gym.cli.datasets"]
     help_ = subprocess.run([*run, "--help"], capture_output=True, text=True, env=env, timeout=120)
     assert help_.returncode == 0 and "--seeds" in help_.stdout and "--agent" in help_.stdout
     args = ["dualarm/mobile/analytic-v0", "--env", "DualArmMobileTable-v0", "--seeds", "0-1"]

@@ -8,7 +8,7 @@ import pytest
 
 import dualarm_gym  # noqa: F401  (registers the envs)
 from dualarm_gym import DualArmError
-from dualarm_gym.control import Gains
+from dualarm_gym.controller import Gains
 from dualarm_gym.envs import DualArmEnv
 
 ENV_IDS = ["DualArmTable-v0", "DualArmCabinet-v0", "DualArmMobileTable-v0"]

@@ -1,11 +1,12 @@
 """The numbers of the evaluation tables, held to truths computed here, not by the evaluation.
 
 Every table a user reads goes through a few functions: the paired bootstrap
-(:func:`dualarm_gym.stats.bootstrap_ci`), the J_R - J'_R rows of ``dualarm-eval``
-(:func:`dualarm_gym.evaluate.summarize`), the agent table (:func:`~dualarm_gym.evaluate.evaluate_agents`,
-:func:`~dualarm_gym.evaluate.format_table`) and the held-out table (:func:`dualarm_gym.heldout.heldout`,
-:func:`~dualarm_gym.heldout.compare`, :func:`~dualarm_gym.heldout.format_report`). Here they run
-on synthetic episodes whose metrics are known in closed form (a force RMSE is a constant force
+(:func:`dualarm_gym.evaluation.stats.bootstrap_ci`), the J_R - J'_R rows of ``dualarm-eval``
+(:func:`dualarm_gym.experiments.comparison.summarize`), the agent table
+(:func:`~dualarm_gym.experiments.agents.evaluate_agents`, :func:`~dualarm_gym.evaluation.report.format_table`)
+and the held-out table (:func:`dualarm_gym.experiments.heldout.heldout`,
+:func:`~dualarm_gym.experiments.heldout.compare`, :func:`~dualarm_gym.experiments.heldout.format_report`).
+Here they run on synthetic episodes whose metrics are known in closed form (a force RMSE is a constant force
 error, a contact loss a share of samples out of contact): only the physics is replaced (the
 ``episodes`` fixture); the results store writes and reads them and the tables are made from them
 as from real ones. The truths are algebraic: values paired exactly
@@ -32,9 +33,12 @@ import numpy as np
 import pytest
 
 import dualarm_gym  # noqa: F401  (registers the envs)
-from dualarm_gym import evaluate as ev
-from dualarm_gym import heldout, stats
+from dualarm_gym.cli import evaluate as cli
 from dualarm_gym.conditions import CONDITION_PRESETS, CONDITIONS
+from dualarm_gym.evaluation import metrics, runner, stats
+from dualarm_gym.evaluation.report import format_table
+from dualarm_gym.experiments import agents as agent_comparison
+from dualarm_gym.experiments import comparison, heldout
 
 # per-seed offsets common to every row of a seed: the seed's condition, which pairing cancels
 SPREAD = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])
@@ -61,16 +65,16 @@ def _log(force_error: float, err_x: float = 0.0, err_z: float = 0.0, out_of_cont
 def episodes(monkeypatch):
     """Synthetic episodes in place of the physics: ``episodes(fn)`` makes every episode the
     evaluation runs the :func:`_log` of ``fn(contender, seed)`` (its keyword arguments). Only the
-    runner (:func:`evaluate._run`) is replaced: the results store writes, fingerprints and reads
-    them back, and the tables are made from them, as from real episodes (in this process:
-    ``workers=1``)."""
+    runner (:func:`dualarm_gym.evaluation.runner.run_contender`) is replaced: the results store
+    writes, fingerprints and reads them back, and the tables are made from them, as from real
+    episodes (in this process: ``workers=1``)."""
 
     def use(fn):
         def run(c, seed, video=None):
             log = _log(**fn(c, int(seed)))
-            return ev.Episode(log=log, episode_return=-1.0, steps=len(log), diverged=False, friction=0.3)
+            return runner.Episode(log=log, episode_return=-1.0, steps=len(log), diverged=False, friction=0.3)
 
-        monkeypatch.setattr(ev, "_run", run)
+        monkeypatch.setattr(runner, "run_contender", run)
 
     return use
 
@@ -143,7 +147,7 @@ def test_the_paired_interval_is_the_percentile_bootstrap_over_seed_indices_and_n
 def test_gap_closed_is_the_share_of_the_jr_prime_to_jr_gap(res_prime, closed):
     """J'_R at 10 N, J_R at 6 N: a J'_R row at 8 N closes half of the 4 N gap; one worse than J'_R
     closes a negative share; one below J_R more than all of it."""
-    assert ev._gap_closed([10.0], [6.0], [res_prime]) == pytest.approx(closed, abs=1e-12)
+    assert metrics.gap_closed([10.0], [6.0], [res_prime]) == pytest.approx(closed, abs=1e-12)
 
 
 # -- the J_R / J'_R comparison of dualarm-eval ---------------------------------------------------
@@ -166,10 +170,10 @@ def test_the_jr_minus_jr_prime_rows_have_its_sign_its_label_and_pair_by_seed(tmp
 
     episodes(episode)
     sweep = dict(tasks=("table",), rates=(125,), gains=("paper",), duration=2.0, workers=1, progress=False)
-    ev.evaluate(tmp_path, seeds=tuple(offsets), **sweep)
+    comparison.evaluate(tmp_path, seeds=tuple(offsets), **sweep)
     capsys.readouterr()
-    summary = ev.evaluate(tmp_path, seeds=seeds, **sweep)
-    cases = [ev.Case("table", j, 125, "paper") for j in ("JR", "JR_prime")]
+    summary = comparison.evaluate(tmp_path, seeds=seeds, **sweep)
+    cases = [comparison.Case("table", j, 125, "paper") for j in ("JR", "JR_prime")]
     mean_off = np.mean([offsets[s] for s in seeds])  # 3.5 N
     (row,) = summary["comparison"]
     assert row["d_force_rmse"] == pytest.approx(-2.0, abs=1e-9)
@@ -214,7 +218,7 @@ AGENT_ENV = {"jacobian": "JR", "gains": "tuned", "control_hz": 125, "episode_sec
 
 
 def _constant_agent(folder: Path, name: str, jacobian: str) -> Path:
-    """A saved constant residual (:func:`dualarm_gym.baselines.load_constant`'s file): an agent
+    """A saved constant residual (:func:`dualarm_gym.agents.constant.load_constant`'s file): an agent
     of the agent table that needs no torch."""
     path = folder / f"{name}.json"
     doc = {
@@ -234,7 +238,7 @@ def test_the_agent_table_reads_the_reduction_the_gap_closed_and_the_verdict(tmp_
     does not, and it closes 50 % [50, 50] of the 4 N gap. The rows' means and t-intervals are
     the ones written out here."""
     agents = [_constant_agent(tmp_path, "jr", "JR"), _constant_agent(tmp_path, "prime", "JR_prime")]
-    (group,) = ev.agent_contenders(agents)
+    (group,) = agent_comparison.agent_contenders(agents)
     assert [c.label for c in group] == [
         "analytic JR", "analytic JR_prime", "residual JR (jr.json)", "residual JR_prime (prime.json)"
     ]  # fmt: skip
@@ -251,7 +255,9 @@ def test_the_agent_table_reads_the_reduction_the_gap_closed_and_the_verdict(tmp_
         }
     )  # fmt: skip
     out = tmp_path / "eval"
-    report = ev.evaluate_agents(out, agents, AGENT_SEEDS, workers=1, n_resamples=2000, progress=False)
+    report = agent_comparison.evaluate_agents(
+        out, agents, AGENT_SEEDS, workers=1, n_resamples=2000, progress=False
+    )
     assert report["seeds"] == AGENT_SEEDS
     rows = {a["label"]: a for a in report["agents"]}
     for label, a in rows.items():
@@ -275,7 +281,7 @@ def test_the_agent_table_reads_the_reduction_the_gap_closed_and_the_verdict(tmp_
     assert gap["gap_N"] == pytest.approx(4.0, abs=1e-9)
     # what the user reads: table.md (units: N, % of samples, mm), summary.csv (SI), report.json
     table = (out / "table.md").read_text()
-    assert table == ev.format_table(report) + "\n"
+    assert table == format_table(report) + "\n"
     half = T975_4 * np.std(SPREAD, ddof=1) / math.sqrt(len(SPREAD))
     (jr_line,) = [ln for ln in table.splitlines() if ln.startswith("| analytic JR ")]
     cells = [c.strip() for c in jr_line.strip("|").split("|")]
@@ -309,9 +315,9 @@ def _episodes(rmse, err_x=0.002, err_z=0.004, out_of_contact=0.0, diverged=()):
     out = []
     for k, (s, r) in enumerate(zip(AGENT_SEEDS, rmse, strict=True)):
         if k in diverged:
-            m = ev.episode_metrics(np.zeros((0, 8)), diverged=True)
+            m = metrics.episode_metrics(np.zeros((0, 8)), diverged=True)
         else:
-            m = ev.episode_metrics(_log(r, err_x, err_z, out_of_contact), False, strict=True)
+            m = metrics.episode_metrics(_log(r, err_x, err_z, out_of_contact), False, strict=True)
         out.append({"seed": s, **m})
     return out
 
@@ -328,11 +334,11 @@ AGENT_VIOLATIONS = {
 def test_the_agent_target_is_met_only_with_30_percent_less_force_error_and_no_larger_x_or_z_error(
     change, met
 ):
-    base = ev.Contender("a", "analytic JR", "analytic", "DualArmTable-v0", dict(AGENT_ENV))
-    prime = ev.Contender(
+    base = runner.Contender("a", "analytic JR", "analytic", "DualArmTable-v0", dict(AGENT_ENV))
+    prime = runner.Contender(
         "b", "analytic JR_prime", "analytic", "DualArmTable-v0", {**AGENT_ENV, "jacobian": "JR_prime"}
     )
-    agent = ev.Contender("c", "residual JR (x)", "residual", "DualArmTable-v0", dict(AGENT_ENV), "x")
+    agent = runner.Contender("c", "residual JR (x)", "residual", "DualArmTable-v0", dict(AGENT_ENV), "x")
     rmse = 6.0 + SPREAD
     err_x, err_z = change.get("err_x", 0.002), change.get("err_z", 0.004)
     per_seed = {
@@ -340,7 +346,7 @@ def test_the_agent_target_is_met_only_with_30_percent_less_force_error_and_no_la
         "b": _episodes(rmse + 4.0),
         "c": _episodes(change.get("scale", 0.6) * rmse, err_x, err_z),
     }
-    (entry,) = ev._comparisons([base, prime, agent], per_seed, 500)
+    (entry,) = agent_comparison.compare_agents([base, prime, agent], per_seed, 500)
     assert entry["target_met"] is met
     worse = [axis for axis in ("err_x", "err_z") if axis in change]
     assert entry["position_error_worse_on"] == worse
@@ -350,14 +356,14 @@ def test_a_diverged_episode_is_counted_and_left_out_of_the_means():
     """The agent table's mean of a row with one diverged seed is over the other four, its
     interval a t-interval of four values, and its diverged column reads 1/5."""
     eps = _episodes(6.0 + SPREAD, diverged=(4,))
-    s = ev._summary(eps)
+    s = metrics.metric_summary(eps)
     kept = 6.0 + SPREAD[:4]
     half = 3.182 * np.std(kept, ddof=1) / 2
     assert s["diverged"] == 1 and s["force_rmse"]["n"] == 4
     assert s["force_rmse"]["mean"] == pytest.approx(kept.mean(), abs=1e-9)
     assert s["force_rmse"]["ci95"] == pytest.approx([kept.mean() - half, kept.mean() + half], abs=1e-9)
     report = {"seeds": AGENT_SEEDS, "agents": [{"label": "x", "summary": s}], "comparisons": []}
-    cells = [c.strip() for c in ev.format_table(report).splitlines()[2].strip("|").split("|")]
+    cells = [c.strip() for c in format_table(report).splitlines()[2].strip("|").split("|")]
     assert cells[1] == f"{kept.mean():.2f} [{kept.mean() - half:.2f}, {kept.mean() + half:.2f}]"
     assert cells[-1] == "1/5"
 
@@ -519,7 +525,7 @@ def _default_seeds(monkeypatch, argv, target, name) -> list[int]:
 
     monkeypatch.setattr(target, name, fake)
     with pytest.raises(Called):
-        ev.main(argv)
+        cli.main(argv)
     return got["seeds"]
 
 
@@ -585,7 +591,7 @@ def test_the_agent_evaluations_default_seeds_are_none_that_training_used(monkeyp
 
     from dualarm_gym.agents import PRETRAINED_DIR, training
 
-    agent_seeds = _default_seeds(monkeypatch, ["--agent", "x"], ev, "evaluate_agents")
+    agent_seeds = _default_seeds(monkeypatch, ["--agent", "x"], agent_comparison, "evaluate_agents")
     assert agent_seeds == list(range(1000, 1020))
     held = _default_seeds(monkeypatch, ["--heldout"], heldout, "heldout")
     assert held == list(heldout.SEEDS) == list(range(1000, 1030))

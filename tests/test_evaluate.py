@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from helpers import TINY_SWEEP
 
-from dualarm_gym import DualArmError, stats
-from dualarm_gym import evaluate as ev
+from dualarm_gym import DualArmError
+from dualarm_gym.cli import evaluate as cli
+from dualarm_gym.evaluation import metrics, runner, stats
+from dualarm_gym.experiments import comparison
 
 
 def test_episode_metrics_from_a_known_log():
@@ -25,26 +27,27 @@ def test_episode_metrics_from_a_known_log():
             np.full_like(t, 0.03),
         ]
     )
-    m = ev.episode_metrics(log, diverged=False)
+    m = metrics.episode_metrics(log, diverged=False)
     assert m["force_rmse"] == pytest.approx(2.0)
     # forces are scored on MuJoCo's contact force (column 3), the F/T reading (column 1) beside it
     biased = log.copy()
     biased[:, 1] += 3.0  # a reading 3 N off the truth
-    b = ev.episode_metrics(biased, diverged=False)
+    b = metrics.episode_metrics(biased, diverged=False)
     assert b["force_rmse"] == pytest.approx(2.0) and b["force_mean"] == pytest.approx(m["force_mean"])
     assert b["reading_rmse"] == pytest.approx(np.sqrt(np.mean((force[t >= 1] + 3.0 + 20.0) ** 2)))
-    kept = t >= ev.SETTLE_SECONDS
+    kept = t >= metrics.SETTLE_SECONDS
     assert m["out_of_contact"] == pytest.approx(1 - (t[kept] < 2.5).mean())
     assert (m["err_x"], m["err_y"], m["err_z"]) == pytest.approx((0.01, 0.02, 0.03))
-    assert np.isnan(ev.episode_metrics(log, diverged=True)["force_rmse"])
+    assert np.isnan(metrics.episode_metrics(log, diverged=True)["force_rmse"])
 
 
 def test_the_two_settle_rules_differ_by_the_sample_at_the_settle_time():
     t = np.array([0.992, 1.0, 1.008, 1.016])
     force = [-25.0, -30.0, -20.0, -20.0]
     log = np.column_stack([t, force, np.full(4, -20.0), force, np.zeros((4, 4))])
-    at = ev.episode_metrics(log, diverged=False, settle_seconds=1.0, strict=ev.SETTLE_RULES["sweep"])
-    after = ev.episode_metrics(log, diverged=False, settle_seconds=1.0, strict=ev.SETTLE_RULES["agents"])
+    rules = metrics.SETTLE_RULES
+    at = metrics.episode_metrics(log, diverged=False, settle_seconds=1.0, strict=rules["sweep"])
+    after = metrics.episode_metrics(log, diverged=False, settle_seconds=1.0, strict=rules["agents"])
     assert at["force_rmse"] == pytest.approx(np.sqrt(100 / 3)) and after["force_rmse"] == 0.0
     assert at["force_mean"] == pytest.approx(-70 / 3) and after["force_mean"] == -20.0
 
@@ -65,10 +68,10 @@ def test_one_runner_for_every_agent_on_a_short_episode():
 
     env = gym.make("DualArmTable-v0", control_hz=1000, episode_seconds=0.5)
     agent = Recorder()
-    ep = ev.run_episode(agent, env, seed=3)
+    ep = runner.run_episode(agent, env, seed=3)
     assert ep.steps == 500 and not ep.diverged
     assert agent.starts == [True] + [False] * 499 and all(isinstance(s, bool) for s in agent.starts)
-    assert ep.log.shape == (63, len(ev.LOG_COLUMNS))  # 125 Hz of 1 kHz: steps 0, 8, ..., 496
+    assert ep.log.shape == (63, len(metrics.LOG_COLUMNS))  # 125 Hz of 1 kHz: steps 0, 8, ..., 496
     np.testing.assert_allclose(np.diff(ep.log[:, 0]), 0.008)
     # the same episode by hand: the same friction, return and logged values
     _, info = env.reset(seed=3)
@@ -103,8 +106,8 @@ def test_mean_ci_skips_diverged_episodes():
 
 def test_evaluation_runs_resumes_and_parallel_equals_serial(tmp_path, capsys):
     kwargs = TINY_SWEEP
-    serial = ev.evaluate(tmp_path / "serial", workers=1, **kwargs)
-    parallel = ev.evaluate(tmp_path / "parallel", workers=2, **kwargs)
+    serial = comparison.evaluate(tmp_path / "serial", workers=1, **kwargs)
+    parallel = comparison.evaluate(tmp_path / "parallel", workers=2, **kwargs)
     for name, row in serial["cases"].items():
         assert row["per_seed"] == parallel["cases"][name]["per_seed"]
     out = tmp_path / "serial"
@@ -122,7 +125,7 @@ def test_evaluation_runs_resumes_and_parallel_equals_serial(tmp_path, capsys):
     assert "J_R − J'_R" in capsys.readouterr().out
     # resume: finished episodes are not rerun
     stamp = {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
-    ev.evaluate(out, workers=1, **kwargs)
+    comparison.evaluate(out, workers=1, **kwargs)
     assert stamp == {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
     # ... but an episode made by other code or settings (another fingerprint) or cut short is
     stale = out / "episodes" / "table_paper_JR_250hz_s0.npz"
@@ -132,7 +135,7 @@ def test_evaluation_runs_resumes_and_parallel_equals_serial(tmp_path, capsys):
     cut = out / "episodes" / "table_paper_JR_250hz_s1.npz"
     cut.write_bytes(cut.read_bytes()[:100])
     with pytest.warns(RuntimeWarning, match=rf"{cut.name} is damaged"):  # the stale one is no news
-        again = ev.evaluate(out, workers=1, **kwargs)
+        again = comparison.evaluate(out, workers=1, **kwargs)
     rerun = {p.name for p in (out / "episodes").glob("*.npz") if p.stat().st_mtime_ns != stamp[p.name]}
     assert rerun == {stale.name, cut.name}
     assert again["cases"] == serial["cases"]
@@ -140,13 +143,13 @@ def test_evaluation_runs_resumes_and_parallel_equals_serial(tmp_path, capsys):
 
 def test_bad_arguments(tmp_path):
     with pytest.raises(DualArmError, match="unknown task 'x'"):
-        ev.evaluate(tmp_path, tasks=("x",))
+        comparison.evaluate(tmp_path, tasks=("x",))
     with pytest.raises(DualArmError, match="unknown jacobian"):
-        ev.evaluate(tmp_path, jacobians=("JX",))
+        comparison.evaluate(tmp_path, jacobians=("JX",))
     with pytest.raises(DualArmError, match="duration"):
-        ev.evaluate(tmp_path, duration=0.5)
+        comparison.evaluate(tmp_path, duration=0.5)
     with pytest.raises(SystemExit):
-        ev.main(["--seeds", "0", "--out", str(tmp_path)])
+        cli.main(["--seeds", "0", "--out", str(tmp_path)])
 
 
 @pytest.mark.slow
@@ -157,7 +160,7 @@ def test_video_of_one_episode_is_rendered_headless(tmp_path):
 
     path = tmp_path / "episode.mp4"
     env = gym.make("DualArmTable-v0", episode_seconds=1.2, render_mode="rgb_array")
-    episode = ev.run_episode(AnalyticAgent(), env, seed=0, video=path)
+    episode = runner.run_episode(AnalyticAgent(), env, seed=0, video=path)
     env.close()
     assert path.stat().st_size > 1000
     assert len(episode.log) == 150

@@ -17,8 +17,9 @@ from helpers import TASK_REFERENCE, data_at, measured_step, torques_at_one_movin
 
 import dualarm_gym  # noqa: F401  (registers the envs)
 from dualarm_gym import kinematics
-from dualarm_gym.config import ROBOT_PRESETS, RobotConfig
-from dualarm_gym.control import GAIN_PRESETS, LWR_FRICTION, Columns, Robot
+from dualarm_gym.controller import GAIN_PRESETS
+from dualarm_gym.model import ArmIndices
+from dualarm_gym.robot import LWR_FRICTION, ROBOT_PRESETS, RobotConfig, RobotSide
 
 BACKENDS = ("native", "numpy")
 REF = TASK_REFERENCE["table"]
@@ -110,8 +111,8 @@ def test_jitter_switches_the_command_within_the_cycle():
     model = dualarm_gym.load_model("table")
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    cols = Columns(model, "left")
-    robot = Robot(model, cols, RobotConfig(delay_cycles=1))
+    cols = ArmIndices(model, "left")
+    robot = RobotSide(model, cols, RobotConfig(delay_cycles=1))
     robot.reset(None, data)
     first, second = np.full(14, 1.0), np.full(14, 2.0)
     robot.command(data, first, 0)
@@ -129,9 +130,9 @@ def test_ft_filter_step_response_matches_its_cutoff():
     α = 1 - exp(-2π f_c Δt), i.e. 1 - e⁻¹ (63.2 %) after the time constant 1 / (2π f_c)."""
     model = dualarm_gym.load_model("table")
     data = mujoco.MjData(model)
-    cols = Columns(model, "left")
+    cols = ArmIndices(model, "left")
     cutoff = 25.0
-    robot = Robot(model, cols, RobotConfig(ft_cutoff_hz=cutoff))
+    robot = RobotSide(model, cols, RobotConfig(ft_cutoff_hz=cutoff))
     robot.start_sensor(data)  # all zeros
     adr = cols.tool.force_adr
     data.sensordata[adr] = 1.0
@@ -214,8 +215,8 @@ def test_joint_friction_holds_below_breakaway_and_slips_above(joint):
     joint holds (MuJoCo's friction constraint is soft, so it creeps by under 2 mrad); at 150 % it
     slips, more than ten times as far."""
     model, data = _free_model()
-    cols = Columns(model, "left")
-    robot = Robot(model, cols, RobotConfig(friction_scale=1.0))
+    cols = ArmIndices(model, "left")
+    robot = RobotSide(model, cols, RobotConfig(friction_scale=1.0))
     dof = cols.ref.dof_adr[joint]
     act = cols.ref.actuator_ids[joint]
     breakaway = LWR_FRICTION["breakaway"][joint]
@@ -235,8 +236,8 @@ def test_joint_friction_holds_below_breakaway_and_slips_above(joint):
 
 def test_stribeck_term_turns_breakaway_into_coulomb_friction_in_motion():
     model, data = _free_model()
-    cols = Columns(model, "left")
-    robot = Robot(model, cols, RobotConfig(friction_scale=1.0))
+    cols = ArmIndices(model, "left")
+    robot = RobotSide(model, cols, RobotConfig(friction_scale=1.0))
     for v, expected in ((0.0, 0.0), (1e-4, 0.0), (1.0, None)):
         data.qvel[:] = 0.0
         data.qvel[cols.ref.dof_adr[0]] = v

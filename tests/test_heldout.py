@@ -1,4 +1,4 @@
-"""The held-out comparison (``python -m dualarm_gym.heldout``) on a small, real set of rows."""
+"""The held-out comparison (``python -m dualarm_gym.experiments.heldout``) on a small, real set of rows."""
 
 import json
 
@@ -10,9 +10,11 @@ import yaml
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("cma")
 
-from dualarm_gym import baselines, heldout  # noqa: E402
 from dualarm_gym.agents import training  # noqa: E402
+from dualarm_gym.agents.constant import load_constant  # noqa: E402
 from dualarm_gym.errors import DualArmError  # noqa: E402
+from dualarm_gym.evaluation.report import ci_text  # noqa: E402
+from dualarm_gym.experiments import baselines, cards, heldout  # noqa: E402
 
 ENV = {**heldout.HELDOUT_ENV, "episode_seconds": 1.5}
 SEEDS = [1000, 1001]
@@ -82,8 +84,8 @@ def test_every_row_runs_the_same_heldout_episodes(rows, tmp_path):
     assert card.parent.name == "table_JR_impedance" and text.startswith(
         "---\nlibrary_name: stable-baselines3"
     )
-    assert heldout._ci(case["summaries"]["impedance"]["force_rmse"]) in text
-    saved = json.loads((card.parent / heldout.METRICS_FILE).read_text())["per_seed"]
+    assert ci_text(case["summaries"]["impedance"]["force_rmse"]) in text
+    saved = json.loads((card.parent / cards.METRICS_FILE).read_text())["per_seed"]
     assert {int(k): v["force_rmse"] for k, v in saved.items()} == per_seed["impedance"]
 
 
@@ -98,7 +100,7 @@ def test_a_row_made_for_other_episodes_is_refused(rows, tmp_path):
 
 
 def test_the_oracle_refuses_a_seed_it_was_not_searched_on(rows):
-    agent, _, _ = baselines.load_constant(rows[0] / "baselines" / "oracle_table_JR.json")
+    agent, _, _ = load_constant(rows[0] / "baselines" / "oracle_table_JR.json")
     assert np.array_equal(agent.for_seed(1000).action, np.float32(rows[2]["actions_by_seed"]["1000"]))
     with pytest.raises(DualArmError, match="not on seed 5"):
         agent.for_seed(5)
@@ -117,17 +119,17 @@ def test_shipped_policies_reproduce_their_model_cards(name):
     folder = agents.PRETRAINED_DIR / "heldout" / name
     agent = agents.load(folder)
     assert agent.env_kwargs["robot"] == "fri" and agent.env_kwargs["split"] == "train"
-    card = (folder / heldout.CARD_FILE).read_text()
-    saved = json.loads((folder / heldout.METRICS_FILE).read_text())
+    card = (folder / cards.CARD_FILE).read_text()
+    saved = json.loads((folder / cards.METRICS_FILE).read_text())
     assert len(saved["per_seed"]) >= 30  # the card's table is over at least 30 held-out seeds
     for seed, got in recorded.card_metrics(name).items():
         recorded.assert_card_metrics(got, saved["per_seed"][str(seed)], (name, seed))
     assert f"{agent.env_id}" in card and "Held-out evaluation" in card
-    assert heldout.reproducibility_note(saved["per_seed"]) in card  # how closely it reproduces
+    assert cards.reproducibility_note(saved["per_seed"]) in card  # how closely it reproduces
 
 
 def test_dualarm_eval_heldout_refuses_agents_and_ablation(capsys):
-    from dualarm_gym import evaluate
+    from dualarm_gym.cli import evaluate
 
     for extra in (["--agent", "agents/pretrained/table_JR"], ["--ablation"]):
         with pytest.raises(SystemExit) as exc:

@@ -193,7 +193,7 @@ def test_a_second_training_session_of_a_running_run_is_refused(tmp_path, slow_ch
 
 def _eval_cmd(out: Path, *args: str) -> list[str]:
     return [
-        sys.executable, "-m", "dualarm_gym.evaluate", "--out", str(out), "--tasks", "table",
+        sys.executable, "-m", "dualarm_gym.cli.evaluate", "--out", str(out), "--tasks", "table",
         "--jacobians", "JR", "JR_prime", "--rates", "125", "--gains", "paper", "--seeds", "40",
         "--episode-seconds", "20", *args,
     ]  # fmt: skip

@@ -6,7 +6,7 @@ import pytest
 from helpers import fd_relative_twist, random_config, rot_y, rot_z
 
 from dualarm_gym import DualArmError, kinematics, load_model
-from dualarm_gym.model import arm_index
+from dualarm_gym.model import ArmIndices, arm_index
 
 H = 1e-6
 
@@ -85,6 +85,41 @@ def test_skew_psi_omega():
     np.testing.assert_allclose(om[:3, :3], r)
     np.testing.assert_allclose(om[3:, 3:], r)
     assert not om[:3, 3:].any() and not om[3:, :3].any()
+
+
+def _eq1_block_form(model, data, reference, wrench_transform):
+    """``[-²Ψ₃ ²Ω₁ J_A, ²Ω₄ J_B]`` of eq. (1) as printed, from each arm's Jacobian in its base."""
+    tool = "right" if reference == "left" else "left"
+    jac_a = kinematics.arm_jacobian(model, data, reference)  # in S1
+    jac_b = kinematics.arm_jacobian(model, data, tool)  # in S4
+    _, r_a = kinematics.ee_pose_in_base(model, data, reference)  # ¹R₂
+    _, r_1 = kinematics.base_pose(model, data, reference)
+    _, r_4 = kinematics.base_pose(model, data, tool)
+    omega_21 = kinematics.rotation_block(r_a.T)
+    omega_24 = kinematics.rotation_block(r_a.T @ r_1.T @ r_4)
+    p_23, _ = kinematics.relative_pose(model, data, reference)
+    psi = kinematics.wrench_transformation_matrix(p_23) if wrench_transform else np.eye(6)
+    return np.hstack([-psi @ omega_21 @ jac_a, omega_24 @ jac_b])
+
+
+@pytest.mark.parametrize("scene", ["table", "cabinet"])
+@pytest.mark.parametrize("reference", ["left", "right"])
+def test_relative_jacobian_is_the_block_form_of_eq_1(scene, reference):
+    """The one J_R implementation (world-frame site Jacobians, :func:`kinematics.relative_state`)
+    equals eq. (1)'s block form, with and without Ψ, and its relative pose is
+    :func:`kinematics.relative_pose`."""
+    model = load_model(scene)
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        data = random_config(model, rng)
+        for wrench_transform in (True, False):
+            jac = kinematics.relative_jacobian(model, data, reference, wrench_transform)
+            block_form = _eq1_block_form(model, data, reference, wrench_transform)
+            np.testing.assert_allclose(jac, block_form, atol=1e-12)
+        rel = kinematics.relative_state(model, data, ArmIndices(model, reference))
+        p_lib, r_lib = kinematics.relative_pose(model, data, reference)
+        np.testing.assert_allclose(rel.p_rel, p_lib, atol=1e-12)
+        np.testing.assert_allclose(rel.r_rel, r_lib, atol=1e-12)
 
 
 @pytest.mark.parametrize("scene", ["table", "cabinet", "mobile_table"])  # mobile: at zero base joints

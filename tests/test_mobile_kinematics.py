@@ -6,7 +6,7 @@ import pytest
 from helpers import fd_relative_twist, random_config
 
 from dualarm_gym import DualArmError, kinematics, load_model
-from dualarm_gym.model import arm_index
+from dualarm_gym.model import arm_index, mobile_base_dofs
 
 H = 1e-6
 TOL = 1e-5
@@ -114,7 +114,7 @@ def test_printed_signs_need_the_tool_base_twist_at_the_reference_end_effector(mo
     tool = arm_index(model, "right")
     jac_at_tool = np.zeros((6, model.nv))
     mujoco.mj_jac(model, data, jac_at_tool[:3], jac_at_tool[3:], data.site_xpos[tool.ee_site], tool.base_body)
-    jac_bb_at_p3 = jac_at_tool[:, kinematics.mobile_base_dofs(model, "right")]
+    jac_bb_at_p3 = jac_at_tool[:, mobile_base_dofs(model, "right")]
     p_23, _ = kinematics.relative_pose(model, data, "left")
     psi = kinematics.wrench_transformation_matrix(p_23)
     omega_20 = kinematics.rotation_block(data.site_xmat[arm_index(model, "left").ee_site].reshape(3, 3).T)

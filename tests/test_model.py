@@ -144,7 +144,8 @@ def test_wheel_ships_the_data_under_dualarm_gym_only(tmp_path):
     entry_points = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     scripts = zipfile.ZipFile(wheel).read(entry_points).decode()
     for line in (
-        "dualarm-eval = dualarm_gym.evaluate:main",
+        "dualarm-eval = dualarm_gym.cli.evaluate:main",
+        "dualarm-info = dualarm_gym.cli.info:main",
         "dualarm-train = dualarm_gym.train.train:main",
     ):
         assert line in scripts

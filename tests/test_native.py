@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 from helpers import random_config
 
-from dualarm_gym import control as C
+from dualarm_gym import controller as C
 from dualarm_gym import layout, native
 from dualarm_gym.envs import DualArmEnv
 from dualarm_gym.errors import DualArmError
+from dualarm_gym.kinematics import relative_state
 
 TASKS = ("table", "cabinet", "mobile_table")
 
@@ -40,7 +41,7 @@ def _env_at_random_state(task, jacobian, gains, seed):
 @pytest.mark.parametrize("gains", ["paper", "tuned"])
 def test_controller_update_equals_the_numpy_reference(task, jacobian, gains):
     """Relative state, tool wrench, eq. 14's torque and the force integrator, on random states
-    with random action effects (every gain factor and target shift), agree with control.py to
+    with random action effects (every gain factor and target shift), agree with controller.py to
     rounding."""
     for seed in range(3):
         env, rng = _env_at_random_state(task, jacobian, gains, seed)
@@ -60,7 +61,7 @@ def test_controller_update_equals_the_numpy_reference(task, jacobian, gains):
             wrench = C.tool_wrench(m, d, cols)
             tau = controller.torque(d, target, wrench, C.Residual.from_effects(effect))
             full, p_rel, r_rel = nat.relative
-            ref = C.relative_state(m, d, cols, env.mode)
+            ref = relative_state(m, d, cols, env.mode.wrench_transform)
             np.testing.assert_allclose(nat.wrench, wrench, rtol=1e-12, atol=1e-10)
             np.testing.assert_allclose(full, ref.jac_full, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(p_rel, ref.p_rel, atol=1e-14)
@@ -289,5 +290,6 @@ def test_an_unwritable_home_cache_falls_back_to_the_temporary_directory(tmp_path
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert native.cache_dir() == tmp_path / "dualarm_gym"
     # a cache folder that cannot be written (as for a read-only home; root would write anyway)
-    monkeypatch.setattr(native.os, "access", lambda path, mode: Path(path) != tmp_path / "dualarm_gym")
+    fallback = tmp_path / "dualarm_gym"
+    monkeypatch.setattr(native.library.os, "access", lambda path, mode: Path(path) != fallback)
     assert native.cache_dir().parent == Path(tempfile.gettempdir())

@@ -159,21 +159,21 @@ def test_a_library_without_its_checksum_is_rebuilt_before_it_is_loaded(built, tm
 def _read_only(path: Path, monkeypatch) -> None:
     """``path`` cannot be written: by its mode, and (root writes anyway) by ``mkstemp``'s refusal."""
     path.chmod(stat.S_IRUSR | stat.S_IXUSR)
-    real = native.tempfile.mkstemp
+    real = native.library.tempfile.mkstemp
 
     def mkstemp(*args, dir=None, **kwargs):
         if dir is not None and Path(dir) == path:
             raise PermissionError(13, "Permission denied", str(path))
         return real(*args, dir=dir, **kwargs)
 
-    monkeypatch.setattr(native.tempfile, "mkstemp", mkstemp)
+    monkeypatch.setattr(native.library.tempfile, "mkstemp", mkstemp)
 
 
 def test_a_read_only_cache_folder_builds_in_the_temporary_directory(tmp_path, monkeypatch):
     cache = tmp_path / "read-only"
     cache.mkdir()
     monkeypatch.setenv("DUALARM_GYM_CACHE_DIR", str(cache))
-    monkeypatch.setattr(native.tempfile, "tempdir", str(tmp_path / "tmp"))
+    monkeypatch.setattr(native.library.tempfile, "tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
     _read_only(cache, monkeypatch)
     try:

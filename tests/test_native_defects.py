@@ -23,7 +23,7 @@ import pytest
 
 import dualarm_gym  # noqa: F401  (registers the envs)
 from dualarm_gym import native
-from dualarm_gym.control import GAIN_PRESETS
+from dualarm_gym.controller import GAIN_PRESETS
 from dualarm_gym.envs import vector
 from dualarm_gym.envs.vector import DualArmVectorEnv
 from dualarm_gym.errors import ConfigError, DualArmError
@@ -57,7 +57,7 @@ def private_tmp(tmp_path, monkeypatch) -> Path:
     """A temporary directory of this test's own (the fallback cache folder lies in it)."""
     path = tmp_path / "tmp"
     path.mkdir()
-    monkeypatch.setattr(native.tempfile, "tempdir", str(path))
+    monkeypatch.setattr(native.library.tempfile, "tempdir", str(path))
     native.load.cache_clear()
     yield path
     native.load.cache_clear()
@@ -76,21 +76,21 @@ def native_cache(built, tmp_path, private_tmp, monkeypatch) -> Path:
 def test_a_writable_cache_folder_gets_the_library_that_the_fallback_folder_holds(
     built, tmp_path, private_tmp, monkeypatch
 ):
-    fallback = native._temporary_cache_dir()
+    fallback = native.library._temporary_cache_dir()
     shutil.copytree(built, fallback)
     fallback.chmod(0o700)
     cache = tmp_path / "new" / "dir"  # the prebuilt-cache recipe: a folder that does not exist yet
     monkeypatch.setenv("DUALARM_GYM_CACHE_DIR", str(cache))
     path = native.build()
     assert path.parent == cache
-    assert native._verified(path) and path.with_name(path.name + ".sha256").is_file()
+    assert native.library._verified(path) and path.with_name(path.name + ".sha256").is_file()
     assert path.read_bytes() == (fallback / path.name).read_bytes()
     assert not list(cache.glob("*.tmp*"))
     assert native.build() == path  # and it is used from there
 
 
 def test_stale_temporary_files_of_a_killed_build_are_removed_and_live_ones_kept(native_cache, monkeypatch):
-    monkeypatch.setenv(native.CC_TIMEOUT_ENV, "10")
+    monkeypatch.setenv(native.library.CC_TIMEOUT_ENV, "10")
     name = native.library_path().name
     old = time.time() - 3600
     stale = [native_cache / f"{name}.k1ll3d.tmp", native_cache / f"{name}.k1ll3d.tmp.sha256"]
@@ -117,7 +117,7 @@ def test_a_compiler_command_of_several_words_is_split_as_make_does(tmp_path, pri
     monkeypatch.setenv("CC", f"'{wrapper}' cc")
     monkeypatch.setenv("DUALARM_GYM_CACHE_DIR", str(tmp_path / "cache"))
     path = native.build()
-    assert path.parent == tmp_path / "cache" and native._verified(path)
+    assert path.parent == tmp_path / "cache" and native.library._verified(path)
     assert marker.read_text().split()[0] == "cc"
 
 

@@ -22,8 +22,9 @@ pytest.importorskip("ray.tune")
 
 from helpers import TINY_SWEEP  # noqa: E402
 
-from dualarm_gym import evaluate as ev  # noqa: E402
 from dualarm_gym.agents import sweep, training  # noqa: E402
+from dualarm_gym.cli import evaluate as cli  # noqa: E402
+from dualarm_gym.experiments import comparison  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -50,8 +51,8 @@ def tiny_hyperparams(tmp_path) -> Path:
 
 def test_ray_evaluation_equals_the_local_one(tmp_path, local_ray):
     kwargs = {**TINY_SWEEP, "tasks": ("table", "cabinet"), "duration": 1.2}
-    local = ev.evaluate(tmp_path / "local", workers=2, **kwargs)
-    on_ray = ev.evaluate(tmp_path / "ray", ray_address="", **kwargs)
+    local = comparison.evaluate(tmp_path / "local", workers=2, **kwargs)
+    on_ray = comparison.evaluate(tmp_path / "ray", ray_address="", **kwargs)
     assert on_ray["cases"] == local["cases"] and on_ray["comparison"] == local["comparison"]
     for f in (tmp_path / "local" / "episodes").glob("*.npz"):
         with np.load(f) as a, np.load(tmp_path / "ray" / "episodes" / f.name) as b:
@@ -65,7 +66,7 @@ def test_ray_evaluation_equals_the_local_one(tmp_path, local_ray):
 def test_ray_evaluation_from_the_command_line(tmp_path, local_ray):
     out = tmp_path / "cli"
     argv = ["--tasks", "table", "--jacobians", "JR", "--rates", "250", "--gains", "paper", "--seeds", "1"]
-    assert ev.main([*argv, "--episode-seconds", "1.2", "--out", str(out), "--ray"]) == 0
+    assert cli.main([*argv, "--episode-seconds", "1.2", "--out", str(out), "--ray"]) == 0
     assert (out / "episodes" / "table_paper_JR_250hz_s0.npz").is_file()
 
 

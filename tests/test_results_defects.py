@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import os
+import pkgutil
+import re
 import shutil
 import warnings
 import zipfile
@@ -15,9 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dualarm_gym import ablation, files, heldout
-from dualarm_gym import evaluate as ev
+from dualarm_gym import envs_assets, storage
+from dualarm_gym.cli import evaluate as cli
 from dualarm_gym.errors import DualArmError
+from dualarm_gym.evaluation import runner, store
+from dualarm_gym.experiments import ablation, comparison, heldout
+from dualarm_gym.experiments import agents as agent_comparison
 
 PRETRAINED = Path(__file__).resolve().parent.parent / "agents" / "pretrained"
 TINY = dict(
@@ -51,7 +56,7 @@ def _training_run_folder(path: Path) -> Path:
 
 def _refused(argv: list[str], capsys) -> str:
     with pytest.raises(SystemExit) as exit_:
-        ev.main(argv)
+        cli.main(argv)
     assert exit_.value.code == 2
     return capsys.readouterr().err
 
@@ -87,7 +92,7 @@ def test_a_users_own_files_in_out_survive(tmp_path, capsys, monkeypatch):
 
 def test_a_comparison_into_an_agent_results_folder_is_refused_and_each_kind_resumes(tmp_path, capsys):
     out = tmp_path / "agent_eval"
-    assert ev.main([*AGENT_CLI, "--out", str(out)]) == 0
+    assert cli.main([*AGENT_CLI, "--out", str(out)]) == 0
     capsys.readouterr()
     before = _snapshot(out)
     err = _refused([*CLI, "--out", str(out)], capsys)
@@ -95,12 +100,12 @@ def test_a_comparison_into_an_agent_results_folder_is_refused_and_each_kind_resu
     assert _snapshot(out) == before
     # an agent evaluation again resumes: no episode is computed again, the report is the same
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
-    assert ev.main([*AGENT_CLI, "--out", str(out)]) == 0
+    assert cli.main([*AGENT_CLI, "--out", str(out)]) == 0
     assert stamps == {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
     assert json.loads((out / "report.json").read_text()) == json.loads(before["report.json"])
     # and the other way round: an agent evaluation into a comparison's folder
     other = tmp_path / "eval"
-    assert ev.main([*CLI, "--out", str(other)]) == 0
+    assert cli.main([*CLI, "--out", str(other)]) == 0
     capsys.readouterr()
     err = _refused([*AGENT_CLI, "--out", str(other)], capsys)
     assert str(other) in err and "eval" in err, err
@@ -111,7 +116,7 @@ def test_a_results_folder_without_a_manifest_is_refused_with_what_to_do(tmp_path
     this kind's: its summaries would be replaced. The message says what to do."""
     out = tmp_path / "older"
     (out / "episodes").mkdir(parents=True)
-    (out / ev.LOCK_FILE).write_text("")
+    (out / store.LOCK_FILE).write_text("")
     (out / "summary.csv").write_text("case\n")
     (out / "episodes" / EPISODE.format(0)).write_bytes(b"an episode")
     err = _refused([*CLI, "--out", str(out)], capsys)
@@ -131,13 +136,13 @@ def test_heldout_takes_no_episode_seconds(capsys):
 
 def test_a_same_kind_rerun_resumes(tmp_path):
     out = tmp_path / "out"
-    first = ev.evaluate(out, **TINY)
+    first = comparison.evaluate(out, **TINY)
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
-    again = ev.evaluate(out, **TINY)
+    again = comparison.evaluate(out, **TINY)
     assert stamps == {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
     assert again["cases"] == first["cases"]
     # a comparison of other cases into the same folder is the same kind: it goes on
-    ev.evaluate(out, **{**TINY, "jacobians": ("JR_prime",)})
+    comparison.evaluate(out, **{**TINY, "jacobians": ("JR_prime",)})
 
 
 def test_an_ablation_into_a_folder_of_other_files_is_refused(tmp_path):
@@ -187,23 +192,78 @@ def test_settle_seconds_outside_its_range_is_an_error_with_agents(tmp_path, caps
 
 def test_an_episode_file_copied_over_another_seeds_is_named_and_computed_again(tmp_path):
     out = tmp_path / "out"
-    first = ev.evaluate(out, **TINY)
+    first = comparison.evaluate(out, **TINY)
     s0, s1 = (out / "episodes" / EPISODE.format(s) for s in (0, 1))
     shutil.copyfile(s0, s1)
-    case = ev.Case("table", "JR", 250, "paper")
+    case = comparison.Case("table", "JR", 250, "paper")
     with pytest.raises(DualArmError, match=rf"{s1.name}.*seed 0.*not.*seed 1.*rerun"):
-        ev.summarize(out, [case], (0, 1), 1.2)
+        comparison.summarize(out, [case], (0, 1), 1.2)
     with pytest.warns(RuntimeWarning, match=rf"{s1.name}.*seed 0.*again"):
-        again = ev.evaluate(out, **TINY)
+        again = comparison.evaluate(out, **TINY)
     assert again["cases"] == first["cases"]
     with np.load(s1) as z:
         assert int(z["seed"]) == 1 and str(z["contender"]) == "table_paper_JR_250hz"
 
 
+def test_an_episode_file_copied_over_another_contenders_is_named_and_computed_again(tmp_path):
+    """The twin of the seed's case: one constant residual scored under two names has one
+    fingerprint (the same env settings and action), so only the contender its file records tells
+    the copy apart."""
+    doc = {"env_id": "DualArmTable-v0", "env_kwargs": {"episode_seconds": 1.2}, "constant_action": [0.1] * 6}
+    paths = [tmp_path / "a.json", tmp_path / "b.json"]
+    for path in paths:
+        path.write_text(json.dumps(doc))
+    (group,) = agent_comparison.agent_contenders(paths)
+    a, b = group[2:]
+    assert runner.contender_settings(a) == runner.contender_settings(b) and a.name != b.name
+    out = tmp_path / "out"
+    settings = dict(seeds=(0,), workers=1, n_resamples=200, progress=False)
+    first = agent_comparison.evaluate_agents(out, paths, **settings)
+    to = store.episode_path(out, b.name, 0)
+    shutil.copyfile(store.episode_path(out, a.name, 0), to)
+    copied = rf"{to.name}.*seed 0 of '{re.escape(a.name)}', not of seed 0 of '{re.escape(b.name)}'"
+    with pytest.raises(DualArmError, match=rf"{copied}.*rerun"):
+        runner.load_metrics(out, b, 0)
+    with pytest.warns(RuntimeWarning, match=rf"{copied}.*again"):
+        again = agent_comparison.evaluate_agents(out, paths, **settings)
+    assert again["agents"] == first["agents"]
+    with np.load(to) as z:
+        assert int(z["seed"]) == 0 and str(z["contender"]) == b.name
+
+
+def test_the_fingerprint_covers_every_module_of_the_agents(tmp_path, monkeypatch):
+    """A learned or constant contender runs through ``dualarm_gym.agents`` (loading, normalising,
+    acting), which lives outside the package folder in a checkout: every one of its modules is
+    among the fingerprint's code files (as are the scenes' model files), and editing one (here in
+    a copy of the package) changes the fingerprint, so that the stored episodes are computed again."""
+    from dualarm_gym import agents
+
+    folder = Path(agents.__file__).parent
+    modules = {m.name: m.ispkg for m in pkgutil.iter_modules([str(folder)])}
+    assert "policies" in modules and not any(modules.values())  # modules only, no subpackage
+    code = {f.resolve() for f in store._code_files()}
+    missing = sorted(name for name in ["__init__", *modules] if (folder / f"{name}.py").resolve() not in code)
+    assert not missing, f"agents modules left out of the fingerprint: {missing}"
+    models = {f.resolve() for f in Path(envs_assets.__file__).parent.glob("*.xml")}
+    assert models and models <= code  # and the scenes the episodes run in
+
+    copy = tmp_path / "agents"
+    copy.mkdir()
+    for name in ["__init__", *modules]:
+        shutil.copyfile(folder / f"{name}.py", copy / f"{name}.py")
+    monkeypatch.setattr(agents, "__file__", str(copy / "__init__.py"))
+    settings = '{"env_id": "DualArmTable-v0", "env_kwargs": {}} constant {"constant_action": [0.1]}'
+    before = store.fingerprint(settings)
+    assert store.fingerprint(settings) == before
+    policies = copy / "policies.py"
+    policies.write_text(policies.read_text() + "\n# an edit\n")
+    assert store.fingerprint(settings) != before
+
+
 def test_an_episode_file_that_records_no_seed_is_stale(tmp_path):
     """A file of code that recorded no seed is computed again (like one of other code), silently."""
     out = tmp_path / "out"
-    ev.evaluate(out, **TINY)
+    comparison.evaluate(out, **TINY)
     path = out / "episodes" / EPISODE.format(0)
     with np.load(path) as z:
         arrays = {k: z[k] for k in z.files if k not in ("seed", "contender")}
@@ -213,7 +273,7 @@ def test_an_episode_file_that_records_no_seed_is_stale(tmp_path):
     np.savez(path, **arrays)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no "damaged" warning: it is stale, not damaged
-        ev.evaluate(out, **TINY)
+        comparison.evaluate(out, **TINY)
     with np.load(path) as z:
         assert int(z["seed"]) == 0
 
@@ -263,8 +323,8 @@ def test_counts_out_of_range_are_argument_errors_of_the_heldout_command(tmp_path
 def test_results_files_follow_the_umask(tmp_path):
     old = os.umask(0o022)
     try:
-        files.atomic_write_text(tmp_path / "plain.txt", "x")
-        ev.evaluate(tmp_path / "out", **{**TINY, "seeds": (0,)})
+        storage.atomic_write_text(tmp_path / "plain.txt", "x")
+        comparison.evaluate(tmp_path / "out", **{**TINY, "seeds": (0,)})
     finally:
         os.umask(old)
     assert (tmp_path / "plain.txt").stat().st_mode & 0o777 == 0o644
@@ -274,13 +334,31 @@ def test_results_files_follow_the_umask(tmp_path):
 
 def test_a_resume_removes_the_temporary_files_of_killed_writes(tmp_path):
     out = tmp_path / "out"
-    ev.evaluate(out, **TINY)
+    comparison.evaluate(out, **TINY)
     left = [out / ".summary.csv.k3j2h1g0.tmp", out / "episodes" / f".{EPISODE.format(0)}.abcd_123.tmp"]
     for tmp in left:
         tmp.write_bytes(b"half a file")
-    ev.evaluate(out, **TINY)
+    comparison.evaluate(out, **TINY)
     assert not [p for p in left if p.exists()]
     assert not list(out.rglob("*.tmp"))
+
+
+def test_a_write_that_fails_half_way_leaves_the_old_file_whole(tmp_path, monkeypatch):
+    """A write that dies before it is on disk (a full disk, a lost mount: ``fsync`` raises) leaves
+    the file it was to replace as it was, and no temporary file beside it."""
+    path = tmp_path / "results" / "summary.csv"
+    old = b"contender,force_rmse\n" + b"table_paper_JR_250hz,1.0\n" * 100
+    storage.atomic_write_bytes(path, old)
+
+    def no_space(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", no_space)
+    with pytest.raises(OSError, match="No space left"):
+        storage.atomic_write_bytes(path, b"contender,force_rmse\n" + b"table_paper_JR_250hz,2.0\n" * 200)
+    monkeypatch.undo()
+    assert path.read_bytes() == old
+    assert [p.name for p in path.parent.iterdir()] == [path.name]
 
 
 # -- D3: a sweep given a larger budget ------------------------------------------------------

@@ -17,8 +17,10 @@ import numpy as np
 import pytest
 from helpers import TINY_SWEEP
 
-from dualarm_gym import evaluate as ev
+from dualarm_gym.cli import evaluate as cli
 from dualarm_gym.errors import DualArmError
+from dualarm_gym.evaluation import store
+from dualarm_gym.experiments import comparison
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = {**TINY_SWEEP, "workers": 1}
@@ -29,7 +31,7 @@ VICTIM = "table_paper_JR_250hz_s1.npz"
 def finished(tmp_path_factory) -> tuple[Path, dict]:
     """A finished tiny evaluation: its folder and its summary."""
     out = tmp_path_factory.mktemp("eval") / "out"
-    return out, ev.evaluate(out, **TINY)
+    return out, comparison.evaluate(out, **TINY)
 
 
 def _copy(finished, tmp_path) -> Path:
@@ -99,7 +101,7 @@ def test_a_damaged_episode_file_is_named_and_computed_again(finished, tmp_path, 
     _damage(victim, how)
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "episodes").glob("*.npz")}
     with pytest.warns(RuntimeWarning, match=rf"{VICTIM}.*(unreadable|damaged).*again"):
-        again = ev.evaluate(out, **TINY)
+        again = comparison.evaluate(out, **TINY)
     rerun = {p.name for p in (out / "episodes").glob("*.npz") if p.stat().st_mtime_ns != stamps[p.name]}
     assert rerun == {VICTIM}
     assert again["cases"] == finished[1]["cases"]
@@ -109,21 +111,21 @@ def test_a_damaged_episode_file_is_named_and_computed_again(finished, tmp_path, 
 def test_reading_a_damaged_episode_file_is_an_error_that_names_it(finished, tmp_path, how):
     out = _copy(finished, tmp_path)
     _damage(out / "episodes" / VICTIM, how)
-    case = ev.Case("table", "JR", 250, "paper")
+    case = comparison.Case("table", "JR", 250, "paper")
     with pytest.raises(DualArmError, match=rf"{VICTIM}.*rerun"):
-        ev.summarize(out, [case], (0, 1), 1.5)
+        comparison.summarize(out, [case], (0, 1), 1.5)
 
 
 def test_an_episode_another_evaluation_overwrote_is_not_summarised(finished, tmp_path):
     """Two writers with different settings: the summary of one must not take the other's file."""
     out = _copy(finished, tmp_path)
-    other = ev.evaluate(tmp_path / "other", **{**TINY, "duration": 2.0})
+    other = comparison.evaluate(tmp_path / "other", **{**TINY, "duration": 2.0})
     assert other["cases"] != finished[1]["cases"]
     # the other evaluation's episode lands in this folder after this one's run finished
     (out / "episodes" / VICTIM).write_bytes((tmp_path / "other" / "episodes" / VICTIM).read_bytes())
-    case = ev.Case("table", "JR", 250, "paper")
+    case = comparison.Case("table", "JR", 250, "paper")
     with pytest.raises(DualArmError, match=rf"{VICTIM}.*other code or settings"):
-        ev.summarize(out, [case], (0, 1), 1.5)
+        comparison.summarize(out, [case], (0, 1), 1.5)
 
 
 # -- one writer at a time ------------------------------------------------------------------
@@ -131,7 +133,7 @@ def test_an_episode_another_evaluation_overwrote_is_not_summarised(finished, tmp
 
 def _eval_cmd(out: Path, seconds: str) -> list[str]:
     return [
-        sys.executable, "-m", "dualarm_gym.evaluate", "--out", str(out), "--tasks", "table",
+        sys.executable, "-m", "dualarm_gym.cli.evaluate", "--out", str(out), "--tasks", "table",
         "--jacobians", "JR", "JR_prime", "--rates", "125", "--gains", "paper", "--seeds", "40",
         "--episode-seconds", seconds, "--workers", "1",
     ]  # fmt: skip
@@ -151,7 +153,7 @@ def test_a_second_evaluation_of_the_same_folder_is_refused_and_a_dead_ones_lock_
             assert time.monotonic() < deadline, "the first evaluation wrote no episode"
             time.sleep(0.1)
         with pytest.raises(SystemExit) as refused:
-            ev.main(["--out", str(out), "--tasks", "table", "--rates", "250", "--gains", "paper",
+            cli.main(["--out", str(out), "--tasks", "table", "--rates", "250", "--gains", "paper",
                      "--seeds", "2", "--episode-seconds", "1.5", "--workers", "1"])  # fmt: skip
         assert refused.value.code == 2
         message = capsys.readouterr().err
@@ -160,6 +162,6 @@ def test_a_second_evaluation_of_the_same_folder_is_refused_and_a_dead_ones_lock_
     finally:
         os.killpg(first.pid, signal.SIGKILL)  # dies holding the folder: its lock file stays
         first.wait(timeout=30)
-    assert (out / ev.LOCK_FILE).exists()
-    summary = ev.evaluate(out, **TINY)  # a dead owner's lock does not block
+    assert (out / store.LOCK_FILE).exists()
+    summary = comparison.evaluate(out, **TINY)  # a dead owner's lock does not block
     assert summary["cases"].keys() == {"table_paper_JR_250hz", "table_paper_JR_prime_250hz"}

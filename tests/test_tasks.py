@@ -8,7 +8,7 @@ import pytest
 
 from dualarm_gym import load_model
 from dualarm_gym import tasks as T
-from dualarm_gym.info import summary
+from dualarm_gym.cli.info import summary
 from dualarm_gym.model import arm_index
 
 

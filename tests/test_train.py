@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import json
 import os
 import pickle
@@ -9,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import pytest
@@ -18,8 +20,8 @@ pytest.importorskip("stable_baselines3")
 
 from dualarm_gym import agents  # noqa: E402
 from dualarm_gym.agents import training  # noqa: E402
-from dualarm_gym.agents._files import atomic_write_json  # noqa: E402
 from dualarm_gym.errors import DualArmError  # noqa: E402
+from dualarm_gym.storage import atomic_write_json  # noqa: E402
 from dualarm_gym.train import train as train_cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -187,6 +189,34 @@ def test_short_run_loads_and_resumes_to_total(tmp_path, fast_hyperparams):
     sessions = json.loads((run / "config.json").read_text())["sessions"]
     assert [s["status"] for s in sessions] == ["done", "done"]
     assert sessions[1]["from_timesteps"] == 1024
+
+
+class _FrozenClock(datetime.datetime):
+    """``datetime.datetime`` whose ``now()`` is always the same second."""
+
+    @classmethod
+    def now(cls, tz=None):
+        return cls(2024, 5, 1, 12, 0, 0)
+
+
+def test_a_resume_started_in_the_same_second_keeps_the_previous_session(
+    tmp_path, fast_hyperparams, monkeypatch
+):
+    """Sessions were told apart by their start time in whole seconds, so a resume started in the
+    second its previous session started replaced that session's record."""
+    monkeypatch.setattr(training, "datetime", types.SimpleNamespace(datetime=_FrozenClock))
+    config = training.make_config("DualArmTable-v0", timesteps=256, hyperparams=fast_hyperparams)
+    run = tmp_path / "run"
+    training.train(config, run, progress=False, command="first")
+    training.resume(run, 512, progress=False, command="second")
+    sessions = json.loads((run / "config.json").read_text())["sessions"]
+    assert [(s["command"], s["status"], s["from_timesteps"]) for s in sessions] == [
+        ("first", "done", 0),
+        ("second", "done", 256),
+    ]
+    assert sessions[0]["started"] == sessions[1]["started"]
+    assert [s["session"] for s in sessions] == [1, 2]  # the id the record tells them apart by
+    assert (run / "command.txt").read_text() == "first\nsecond\n"
 
 
 @pytest.mark.slow

@@ -150,6 +150,20 @@ def test_resume_restores_the_normaliser_and_the_model(tmp_path, tiny_config):
     assert saved["obs_rms.count"] + more <= after["obs_rms.count"] <= saved["obs_rms.count"] + more + 10
 
 
+def test_a_session_ends_with_a_checkpoint_of_its_final_model(tmp_path, tiny_config):
+    """The newest checkpoint is the session's end, not the periodic one saved during the last
+    rollout (before its update): a resume, which starts from it, continues the final model.
+    Policy, optimizer and VecNormalize statistics equal the run folder's, at the session's steps."""
+    from dualarm_gym.agents import training
+
+    result = _train(tiny_config(), tmp_path / "run")
+    checkpoint = training.latest_checkpoint(result.run_dir)
+    final = _state(result.run_dir)
+    assert result.num_timesteps == TRAIN_STEPS and final["num_timesteps"] == TRAIN_STEPS
+    assert checkpoint.name == f"{training.CHECKPOINT_PREFIX}{TRAIN_STEPS:09d}"
+    _assert_same(_state(checkpoint), final)
+
+
 def test_resume_is_deterministic_but_not_an_uninterrupted_run(tmp_path, tiny_config):
     """Interrupt-and-resume cannot equal an uninterrupted run of the same total steps, and this
     test holds the strongest property that is true instead (docs/testing.md says why):
@@ -192,7 +206,8 @@ def test_shipped_residuals_beat_their_baseline_by_30_percent(jacobian, backend):
 
     from dualarm_gym import agents
     from dualarm_gym.agents.policies import AnalyticAgent
-    from dualarm_gym.evaluate import episode_metrics, run_episode
+    from dualarm_gym.evaluation.metrics import episode_metrics
+    from dualarm_gym.evaluation.runner import run_episode
 
     residual = agents.load(PRETRAINED / f"table_{jacobian}")
     assert residual.env_kwargs["jacobian"] == jacobian

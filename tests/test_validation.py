@@ -146,13 +146,16 @@ def test_predict_accepts_what_the_envs_give(residual, which):
 
 
 def test_the_evaluation_takes_numpy_numbers(tmp_path):
-    from dualarm_gym import evaluate as ev
+    from dualarm_gym.experiments import agents as agent_comparison
+    from dualarm_gym.experiments import comparison
 
-    summary = ev.evaluate(
+    summary = comparison.evaluate(
         tmp_path, tasks=("table",), jacobians=("JR",), rates=(np.int64(250),), gains=("paper",),
         seeds=np.arange(1), duration=np.float32(1.5), settle_seconds=np.float64(1.0), workers=1,
         progress=False,
     )  # fmt: skip
     assert summary["cases"]["table_paper_JR_250hz"]["seeds"] == 1
-    contenders = ev.agent_contenders([agents.PRETRAINED_DIR / "table_JR"], episode_seconds=np.float32(2))
+    contenders = agent_comparison.agent_contenders(
+        [agents.PRETRAINED_DIR / "table_JR"], episode_seconds=np.float32(2)
+    )
     assert {type(c.env_kwargs["episode_seconds"]) for g in contenders for c in g} == {float}

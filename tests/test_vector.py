@@ -7,7 +7,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import dualarm_gym  # noqa: F401  (registers the envs)
-from dualarm_gym.control import Gains
+from dualarm_gym.controller import Gains
 from dualarm_gym.envs import ENV_IDS, DualArmVectorEnv, vector
 from dualarm_gym.errors import DualArmError, InvalidAction, StateError
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from dualarm_gym.cli import evaluate
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.splitlines()[0])
@@ -22,8 +24,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from dualarm_gym import evaluate
-
     args = build_parser().parse_args(argv)
     forwarded = [a for m in args.models for a in ("--agent", m)]
     for option in ("seeds", "seed_start", "episode_seconds", "settle_seconds", "out", "workers"):

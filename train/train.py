@@ -17,8 +17,8 @@ import json
 import shlex
 import sys
 
+from dualarm_gym.console import say
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.files import say
 
 
 def build_parser() -> argparse.ArgumentParser:

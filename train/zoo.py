@@ -33,7 +33,7 @@ from typing import Any
 
 import yaml
 
-from dualarm_gym.agents.training import DEFAULT_HYPERPARAMS, PPOSettings, load_hyperparams
+from dualarm_gym.agents.run_config import DEFAULT_HYPERPARAMS, PPOSettings, load_hyperparams
 
 ZOO_HYPERPARAMS = DEFAULT_HYPERPARAMS.with_name("zoo_ppo.yml")
 PPO_ARGS = (

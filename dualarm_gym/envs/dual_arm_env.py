@@ -12,9 +12,9 @@ The env composes its parts; it does not contain them:
 
 * :class:`~dualarm_gym.config.EnvConfig`: the settings, validated once;
 * :class:`~dualarm_gym.tasks.Task`: start state, target, reward, contact metric;
-* :class:`~dualarm_gym.control.RelativeController` (eq. 14) and
-  :class:`~dualarm_gym.control.Robot` (the robot side, ideal or FRI:
-  :class:`~dualarm_gym.config.RobotConfig`);
+* :class:`~dualarm_gym.controller.RelativeController` (eq. 14) and
+  :class:`~dualarm_gym.robot.RobotSide` (the robot side and its F/T sensor, ideal or FRI:
+  :class:`~dualarm_gym.robot.RobotConfig`);
 * :class:`~dualarm_gym.conditions.Randomizer`: the randomised conditions drawn at each reset
   (:class:`~dualarm_gym.conditions.Conditions`; none by default);
 * :mod:`dualarm_gym.layout`: the observation and step-output tables;
@@ -28,8 +28,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import os
-import sys
 import warnings
 from collections import OrderedDict
 from collections.abc import Mapping
@@ -42,47 +40,29 @@ from gymnasium import spaces
 
 from dualarm_gym import kinematics, layout, native
 from dualarm_gym.conditions import Conditions, Randomizer
-from dualarm_gym.config import EnvConfig, RewardWeights, RobotConfig
-from dualarm_gym.control import (
-    Columns,
+from dualarm_gym.config import EnvConfig
+from dualarm_gym.controller import (
     Gains,
     JacobianMode,
     RelativeController,
-    RelativeState,
     Residual,
-    Robot,
     Target,
-    add_joint_friction,
     make_gains,
-    relative_state,
     rotation_error,
     substeps_per_control,
-    tool_wrench,
 )
+from dualarm_gym.envs.rendering import human_render_problem, make_camera, make_renderer
+from dualarm_gym.envs.step_info import step_info
 from dualarm_gym.errors import ConfigError, InvalidAction, RenderError, StateError
-from dualarm_gym.model import load_model
-from dualarm_gym.tasks import Task, TaskState, get_task
+from dualarm_gym.kinematics import RelativeState, relative_state
+from dualarm_gym.model import ArmIndices, load_model
+from dualarm_gym.robot import RobotConfig, RobotSide, add_joint_friction
+from dualarm_gym.tasks import RewardWeights, Task, TaskState, get_task
 
 MAX_JOINT_SPEED = 20.0  # [rad/s]: beyond this (≈ 6× the LWR's limits) the simulation has diverged
-NOISE_BLOCK = 1024  # sensor readings' random draws made per call to the env's generator
 DIVERGED_REWARD = -10.0
-# indices into the step outputs, resolved once
-_OUT_REWARD = layout.OUT["reward"].start
-_OUT_NORMAL = layout.OUT["normal_force"].start
-_OUT_DESIRED = layout.OUT["desired_force"].start
-_OUT_CONTACT = layout.OUT["contact_normal_force"].start
-_OUT_REL_ERR = layout.OUT["rel_pos_error"]
-_OUT_REWARD_TERMS = tuple((f"reward_{t}", layout.OUT[f"reward_{t}"].start) for t in layout.REWARD_TERMS)
+_OUT_REWARD = layout.OUT["reward"].start  # index into the step outputs, resolved once
 _FALLBACK_WARNED = False
-
-
-def _make_camera() -> mujoco.MjvCamera:
-    camera = mujoco.MjvCamera()
-    camera.lookat[:] = (0.0, 0.45, 0.95)
-    camera.distance = 2.4
-    camera.azimuth = -90.0
-    camera.elevation = -25.0
-    return camera
 
 
 def _warn_numpy_fallback(reason: str) -> None:
@@ -106,9 +86,9 @@ class DualArmEnv(gym.Env):
             (experiment I on mobile bases, through ``J_RT``).
         jacobian: ``"JR"`` (with the wrench transformation matrix) or ``"JR_prime"`` (without).
         control_hz: user-controller and policy rate [Hz]; must divide the 1 kHz physics rate.
-        gains: gain preset, ``"paper"`` or ``"tuned"``, a :class:`~dualarm_gym.control.Gains`,
+        gains: gain preset, ``"paper"`` or ``"tuned"``, a :class:`~dualarm_gym.controller.Gains`,
             or a mapping of some of its fields, the others the ``"paper"`` preset's
-            (:func:`~dualarm_gym.control.make_gains`).
+            (:func:`~dualarm_gym.controller.make_gains`).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
         episode_seconds: episode length [s].
         residual_scale: k in the ``2 ** (k · a)`` gain factors (k = 2: factors in [1/4, 4]).
@@ -116,7 +96,7 @@ class DualArmEnv(gym.Env):
         force_noise: standard deviation of the F/T sensor's force noise [N] (moment noise is
             this times 0.05 m).
         reward_weights: the reward's weights by name, a
-            :class:`~dualarm_gym.config.RewardWeights` or a mapping such as
+            :class:`~dualarm_gym.tasks.RewardWeights` or a mapping such as
             ``{"force": 1.0, "motion": 4.0, "action": 0.01}`` (missing names keep their default).
         width, height: rendered image size [px].
         backend: ``"native"`` (the compiled step of :mod:`dualarm_gym.native`; an error if it
@@ -129,7 +109,7 @@ class DualArmEnv(gym.Env):
         robot: the robot side: ``"ideal"`` (an ideal torque source with exact gravity
             compensation), ``"fri"`` (the KUKA LWR under FRI: Cartesian damping, one cycle of
             command delay, a filtered and drifting F/T sensor, joint friction, an imperfect
-            dynamics model; docs/fri.md), a :class:`~dualarm_gym.config.RobotConfig`, or a dict
+            dynamics model; docs/fri.md), a :class:`~dualarm_gym.robot.RobotConfig`, or a dict
             of its fields (those effects alone, for ablations).
         conditions: randomised conditions drawn at each reset and reported in its
             ``info["conditions"]``: ``None`` (none: the env is exactly as without them),
@@ -210,7 +190,7 @@ class DualArmEnv(gym.Env):
             raise ConfigError(
                 f"episode_seconds={episode_seconds!r} is shorter than one control period ({self.dt} s)"
             )
-        self.cols = Columns(self.model, self.task.reference)
+        self.cols = ArmIndices(self.model, self.task.reference)
         self.controller = RelativeController(
             self.model, self.cols, self.gains, self.mode, self.dt, config.null_space
         )
@@ -221,7 +201,15 @@ class DualArmEnv(gym.Env):
         if config.robot.friction_scale > 0 and config.conditions.friction_scale is None:
             add_joint_friction(self.model, self.cols, config.robot.friction_scale)
         rz = self._randomizer
-        self.robot = Robot(self.model, self.cols, config.robot, rz is not None and rz.needs_dynamics_model)
+        self.robot = RobotSide(
+            self.model,
+            self.cols,
+            config.robot,
+            rz is not None and rz.needs_dynamics_model,
+            force_noise=config.force_noise,
+            reading_dt=self.dt,
+            start_bias=config.conditions.ft_bias is not None,
+        )
         # The user side's own kinematic model of the robot: the physics model itself, or, with a
         # base calibration error, a copy whose tool-arm base sits where the controller believes it.
         self._kin: tuple[mujoco.MjModel, mujoco.MjData] | None = None
@@ -255,14 +243,7 @@ class DualArmEnv(gym.Env):
         self._renderer = None
         self._viewer = None
         self._closed = False
-        self._camera = _make_camera()
-        # per sensor reading: force/torque noise (6), bias-drift steps (6), command jitter (1)
-        self._noise_block = np.zeros((NOISE_BLOCK, layout.NOISE_COLUMNS))
-        self._noise_i = NOISE_BLOCK
-        self._jitter = 0
-        rc = config.robot
-        self._random_readings = config.force_noise > 0 or rc.ft_drift > 0 or rc.jitter_ms > 0
-        self._start_bias = config.conditions.ft_bias is not None  # added to every reading
+        self._camera = make_camera()
         self._native = self._make_native(config.backend)
 
     def _make_native(self, backend: str) -> native.NativeStep | None:
@@ -281,7 +262,6 @@ class DualArmEnv(gym.Env):
                 self.n_substeps,
                 self.max_steps,
                 MAX_JOINT_SPEED,
-                self._noise_block if self._random_readings else None,
                 self.robot,
                 self._kin,
             )
@@ -294,8 +274,8 @@ class DualArmEnv(gym.Env):
     # -- settings, fixed at construction (the compiled step holds a copy of them) ---------------
     config = property(lambda self: self._config, doc="The :class:`~dualarm_gym.config.EnvConfig`.")
     task = property(lambda self: self._task, doc="The :class:`~dualarm_gym.tasks.Task`.")
-    gains = property(lambda self: self._gains, doc="The :class:`~dualarm_gym.control.Gains`.")
-    mode = property(lambda self: self._mode, doc="The :class:`~dualarm_gym.control.JacobianMode`.")
+    gains = property(lambda self: self._gains, doc="The :class:`~dualarm_gym.controller.Gains`.")
+    mode = property(lambda self: self._mode, doc="The :class:`~dualarm_gym.controller.JacobianMode`.")
     residual_scale = property(
         lambda self: self._config.residual_scale, doc="k in the ``2 ** (k a)`` factors."
     )
@@ -334,7 +314,7 @@ class DualArmEnv(gym.Env):
     def __setstate__(self, state: dict[str, Any]) -> None:
         snapshot = state.pop("_native_snapshot", None)
         self.__dict__.update(state)
-        self._camera = _make_camera()
+        self._camera = make_camera()
         if snapshot is not None:
             self._native = nat = self._make_native("native")
             assert nat is not None  # "native" raises where it cannot be made
@@ -373,20 +353,12 @@ class DualArmEnv(gym.Env):
         if rz is not None:
             rz.apply_model(self.model, conditions)
         self._state = self.task.initialize_episode(self.model, self.data)
-        robot_config = ft_bias = None
         if rz is not None:
             rz.apply_surface(self.model, self.data, conditions)
             if self._kin is not None:
                 rz.apply_calibration(self._kin[0], conditions)
                 self._state = self._controller_start(self._state)
-            robot_config, ft_bias = rz.robot_config(self.config.robot, conditions), rz.ft_bias(conditions)
-        self._noise_i = NOISE_BLOCK  # used up: the first reading draws a fresh block
-        self._jitter = 0
-        drawn = self.robot.reset(self.np_random, self.data, robot_config, ft_bias)
-        # The robot side holds the arm from the first instant: settle the sensors on it.
-        self.robot.apply(self.data, 0)
-        mujoco.mj_forward(self.model, self.data)
-        self.robot.start_sensor(self.data)
+        drawn = self.robot.reset(self.np_random, self.data, conditions, self._native)
         self._fresh = True
         self.controller.reset()
         self._step_count = 0
@@ -398,9 +370,6 @@ class DualArmEnv(gym.Env):
         if self._native is not None:
             nat = self._native
             nat.set_task_state(self._state)
-            if rz is not None:
-                nat.set_robot(self.robot)
-            self._refill_noise()
             nat.reset()
             return nat.obs.copy(), info
         self._target = self.task.target(self._state, 0.0)
@@ -440,7 +409,7 @@ class DualArmEnv(gym.Env):
         nat = self._native
         assert nat is not None
         if status == layout.NEED_NOISE:
-            self._refill_noise()
+            self.robot.refill_noise(self.np_random, nat)
             status = nat.step()
         if status == layout.BAD_ACTION:
             raise InvalidAction(f"action must be finite, got {nat.action}")
@@ -473,12 +442,12 @@ class DualArmEnv(gym.Env):
                 if not self._fresh:
                     self._wrench = self._measure_wrench()
                     if self._kin is not None:
-                        rel = relative_state(*self._controller_kinematics(), self.cols, self.mode)
+                        rel = self._relative_state()
                 self._tau = self.controller.torque(d, self._target, self._wrench, residual, rel)
                 if not np.all(np.isfinite(self._tau)):
                     diverged = True
                     break
-                self.robot.command(d, self._tau, self._jitter)
+                self.robot.command(d, self._tau, self.robot.jitter)
             self.robot.apply(d, k)
             mujoco.mj_step2(m, d)
             self.robot.sense(d)
@@ -516,23 +485,6 @@ class DualArmEnv(gym.Env):
         out[layout.OUT["rel_pos_error"]] = rel_err
         return reward, False, out
 
-    def _refill_noise(self) -> None:
-        """Draw the next block of the sensor readings' random parts from the env's seeded
-        generator (one call per :data:`NOISE_BLOCK` readings instead of one per reading): force
-        and torque noise, the F/T bias's random-walk steps, the command jitter [physics steps]."""
-        block, rc = self._noise_block, self.config.robot
-        if self.force_noise > 0:
-            block[:, 0:6] = self.np_random.normal(0.0, self.force_noise, (NOISE_BLOCK, 6))
-            block[:, 3:6] *= 0.05
-        if rc.ft_drift > 0:
-            block[:, 6:12] = self.np_random.normal(0.0, rc.ft_drift * math.sqrt(self.dt), (NOISE_BLOCK, 6))
-            block[:, 9:12] *= 0.05
-        if rc.jitter_ms > 0:
-            block[:, 12] = self.np_random.integers(0, rc.jitter_ms + 1, NOISE_BLOCK)
-        self._noise_i = 0
-        if self._native is not None:
-            self._native.noise_index = 0
-
     def _controller_kinematics(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """The model and data the user side's kinematics come from: the physics' own, or (with a
         base calibration error) its own kinematic model brought to the physics' joint positions."""
@@ -543,6 +495,10 @@ class DualArmEnv(gym.Env):
         mujoco.mj_kinematics(model_kin, data_kin)
         mujoco.mj_comPos(model_kin, data_kin)
         return model_kin, data_kin
+
+    def _relative_state(self) -> RelativeState:
+        """The relative state the controller measures (through its own kinematics)."""
+        return relative_state(*self._controller_kinematics(), self.cols, self.mode.wrench_transform)
 
     def _controller_start(self, state: TaskState) -> TaskState:
         """``state`` with the start's relative pose as the controller measures it (its own
@@ -557,31 +513,16 @@ class DualArmEnv(gym.Env):
         )
 
     def _measure_wrench(self) -> np.ndarray:
-        """The F/T reading the user side gets: the (filtered) sensor, gravity-compensated, plus
-        its bias (from the start value, a random walk, one step per reading) and its noise."""
-        reading = self.robot.ft_reading(self.data)
-        if self._kin is None:
-            wrench = tool_wrench(self.model, self.data, self.cols, reading)
-        else:  # the sensor's reading, turned into a wrench through the controller's own frames
-            reading = self.robot.raw_reading(self.data) if reading is None else reading
-            wrench = tool_wrench(self.model, self.data, self.cols, reading, self._controller_kinematics()[1])
-        if self._random_readings:
-            if self._noise_i >= NOISE_BLOCK:
-                self._refill_noise()
-            row = self._noise_block[self._noise_i]
-            self._noise_i += 1
-            self.robot.ft_bias = self.robot.ft_bias + row[6:12]
-            wrench = wrench + row[0:6] + self.robot.ft_bias
-            self._jitter = int(row[12])
-        elif self._start_bias:
-            wrench = wrench + self.robot.ft_bias
-        return wrench
+        """The F/T reading the user side gets (:meth:`~dualarm_gym.robot.RobotSide.measure_wrench`),
+        through the controller's own frames where it has its own kinematic model."""
+        frames = None if self._kin is None else self._controller_kinematics()[1]
+        return self.robot.measure_wrench(self.data, self.np_random, frames)
 
     def _observation_numpy(self) -> np.ndarray:
         """The observation at the current (fresh) state, entry by entry as
         :data:`dualarm_gym.layout.OBSERVATION`; also caches the relative state."""
         d = self.data
-        self._rel = rel = relative_state(*self._controller_kinematics(), self.cols, self.mode)
+        self._rel = rel = self._relative_state()
         tgt = self._target
         assert tgt is not None
         phase = self.task.phase(self.time)
@@ -603,33 +544,8 @@ class DualArmEnv(gym.Env):
         return np.clip(obs, self.obs_layout.low, self.obs_layout.high).astype(np.float32)
 
     def _info(self, out: np.ndarray, diverged: bool) -> dict[str, Any]:
-        """The step's ``info`` from its outputs (:data:`~dualarm_gym.layout.STEP_OUTPUTS`); a
-        diverged step reports zeros for what it could not measure."""
-        o = out.tolist()
-        if diverged:
-            return {
-                "normal_force": 0.0,
-                "desired_force": o[_OUT_DESIRED],
-                "force_error": 0.0,
-                "contact_normal_force": 0.0,
-                "in_contact": False,
-                "rel_pos_error": np.zeros(3),
-                "time": self.time,
-                "diverged": True,
-            }
-        info = {
-            "normal_force": o[_OUT_NORMAL],
-            "desired_force": o[_OUT_DESIRED],
-            "force_error": o[_OUT_DESIRED] - o[_OUT_NORMAL],
-            "contact_normal_force": o[_OUT_CONTACT],
-            "in_contact": o[_OUT_CONTACT] < -0.1,
-            "rel_pos_error": np.array(o[_OUT_REL_ERR]),
-            "time": self.time,
-            "diverged": False,
-        }
-        for key, i in _OUT_REWARD_TERMS:
-            info[key] = o[i]
-        return info
+        """The step's ``info`` from its outputs (:func:`dualarm_gym.envs.step_info.step_info`)."""
+        return step_info(out, diverged, self.time)
 
     # -- rendering -------------------------------------------------------------------------
     def render(self):
@@ -637,7 +553,7 @@ class DualArmEnv(gym.Env):
             raise StateError("the environment is closed; make a new one")
         if self.render_mode == "rgb_array":
             if self._renderer is None:
-                self._renderer = _make_renderer(self.model, self.config.width, self.config.height)
+                self._renderer = make_renderer(self.model, self.config.width, self.config.height)
             self._renderer.update_scene(self.data, camera=self._camera)
             return self._renderer.render()
         if self.render_mode == "human":
@@ -655,70 +571,10 @@ class DualArmEnv(gym.Env):
     def close(self):
         if self._native is not None:
             self._native.close()
-        self._closed = True  # render() now says so instead of opening a new GL context
+        self._closed = True  # render() then says so instead of opening another GL context
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
-
-
-_OFFSCREEN_ADVICE = (
-    'render offscreen with render_mode="rgb_array" and MUJOCO_GL=egl (MUJOCO_GL=osmesa where there is no GPU)'
-)
-
-
-def human_render_problem() -> str | None:
-    """Why ``render_mode="human"`` cannot open MuJoCo's viewer in this process, or ``None``.
-
-    Checked before any call into GLFW, which exits the interpreter where it finds no display.
-    """
-    gl = os.environ.get("MUJOCO_GL", "").lower()
-    if sys.platform not in ("darwin", "win32") and not (
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-    ):
-        why = (
-            'render_mode="human" needs a display, and this process has none '
-            "(DISPLAY and WAYLAND_DISPLAY are unset)"
-        )
-        fix = "run it in a desktop session (or under xvfb-run, or ssh -X)"
-    elif gl in ("egl", "osmesa"):
-        why = f'render_mode="human" opens a window through GLFW, but MUJOCO_GL={gl} selects headless OpenGL'
-        fix = "unset MUJOCO_GL (or set MUJOCO_GL=glfw)"
-    else:
-        return None
-    return (
-        f"{why}. To watch, {fix}; to record, {_OFFSCREEN_ADVICE}. Gymnasium's check_env tries "
-        "every render mode: pass it skip_render_check=True on a headless machine."
-    )
-
-
-def _make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
-    """An offscreen renderer of ``width`` x ``height`` [px]; the model's framebuffer grows to fit."""
-    vis = model.vis.global_
-    vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
-    try:
-        return mujoco.Renderer(model, height, width)
-    except _gl_errors() as exc:
-        gl = os.environ.get("MUJOCO_GL") or "unset: MuJoCo's default, GLFW, which needs a display"
-        raise RenderError(
-            f"cannot create an OpenGL context for offscreen rendering (MUJOCO_GL={gl}): "
-            f"{type(exc).__name__}: {str(exc).rstrip('.')}. Set MUJOCO_GL=egl (a GPU with EGL drivers), "
-            "MUJOCO_GL=osmesa (software, needs libOSMesa) or MUJOCO_GL=glfw (needs a display) "
-            f"before importing mujoco; valid choices: {list(GL_BACKENDS)}."
-        ) from exc
-
-
-GL_BACKENDS = ("egl", "glfw", "osmesa")  # MuJoCo's choices for MUJOCO_GL
-
-
-def _gl_errors() -> tuple[type[BaseException], ...]:
-    """What creating MuJoCo's OpenGL context raises where the backend cannot work: MuJoCo's and
-    Python's errors, and PyOpenGL's (EGL and OSMesa are reached through PyOpenGL, which raises
-    its own ``NullFunctionError`` where their library is missing)."""
-    errors: tuple[type[BaseException], ...] = (mujoco.FatalError, RuntimeError, ImportError, OSError)
-    gl_error = getattr(sys.modules.get("OpenGL.error"), "Error", None)
-    if isinstance(gl_error, type) and issubclass(gl_error, BaseException):
-        errors += (gl_error,)
-    return errors

@@ -34,19 +34,11 @@ from gymnasium.vector.utils import batch_space
 
 from dualarm_gym import layout, native
 from dualarm_gym.envs.dual_arm_env import DIVERGED_REWARD, DualArmEnv
+from dualarm_gym.envs.step_info import INFO_KEYS, REWARD_TERM_KEYS
+from dualarm_gym.envs.step_info import step_infos as batch_infos
 from dualarm_gym.errors import ConfigError, InvalidAction, StateError, choice_error
 
-_NORMAL = layout.OUT["normal_force"].start
-_DESIRED = layout.OUT["desired_force"].start
-_CONTACT = layout.OUT["contact_normal_force"].start
-_REL_ERR = layout.OUT["rel_pos_error"]
 _REWARD = layout.OUT["reward"].start
-_REWARD_TERMS = tuple((f"reward_{t}", layout.OUT[f"reward_{t}"].start) for t in layout.REWARD_TERMS)
-# the keys of DualArmEnv._info, in its order, then the reward terms
-_INFO_KEYS = ("normal_force", "desired_force", "force_error", "contact_normal_force", "in_contact",
-              "rel_pos_error", "time", "diverged")  # fmt: skip
-_ALL_KEYS = tuple((key, f"_{key}") for key in _INFO_KEYS + tuple(key for key, _ in _REWARD_TERMS))
-_PLAIN_COLUMNS = [_NORMAL, _DESIRED, _CONTACT, *(j for _, j in _REWARD_TERMS)]
 
 
 def usable_cpus() -> int:
@@ -339,39 +331,24 @@ class DualArmVectorEnv(VectorEnv):
         infos: dict[str, Any] = {}
         if not mask.any():
             return infos
-        out, n = self._out, self.num_envs
+        values = batch_infos(self._out, self._diverged, self._times)
         ok = mask & ~self._diverged
         if ok.all():  # the usual case, every env stepped and none diverged: no entry to blank out
-            cols = out[:, _PLAIN_COLUMNS].T.copy()  # one copy; each key gets its own row
-            masks = np.ones((len(_INFO_KEYS) + len(_REWARD_TERMS), n), dtype=bool)
-            normal, desired, contact = cols[0], cols[1], cols[2]
-            values = [normal, desired, desired - normal, contact, contact < -0.1,
-                      out[:, _REL_ERR].copy(), self._times.copy(), np.zeros(n, dtype=bool),
-                      *cols[3:]]  # fmt: skip
-            for (key, mask_key), value, m in zip(_ALL_KEYS, values, masks, strict=True):
-                infos[key] = value
-                infos[mask_key] = m
+            for key in INFO_KEYS + REWARD_TERM_KEYS:
+                infos[key] = values[key]
+                infos[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
             return infos
 
-        def put(key: str, values: np.ndarray, where: np.ndarray) -> None:
-            shaped = where.reshape(-1, *([1] * (values.ndim - 1)))
-            infos[key] = np.where(shaped, values, np.zeros((), values.dtype))
+        def put(key: str, where: np.ndarray) -> None:
+            shaped = where.reshape(-1, *([1] * (values[key].ndim - 1)))
+            infos[key] = np.where(shaped, values[key], np.zeros((), values[key].dtype))
             infos[f"_{key}"] = where.copy()
 
-        normal = np.where(ok, out[:, _NORMAL], 0.0)
-        desired = out[:, _DESIRED]
-        contact = np.where(ok, out[:, _CONTACT], 0.0)
-        put("normal_force", normal, mask)
-        put("desired_force", desired, mask)
-        put("force_error", desired - normal, mask)
-        put("contact_normal_force", contact, mask)
-        put("in_contact", contact < -0.1, mask)
-        put("rel_pos_error", np.where(ok[:, None], out[:, _REL_ERR], 0.0), mask)
-        put("time", self._times, mask)
-        put("diverged", self._diverged & mask, mask)
+        for key in INFO_KEYS:
+            put(key, mask)
         if ok.any():
-            for key, j in _REWARD_TERMS:
-                put(key, out[:, j], ok)
+            for key in REWARD_TERM_KEYS:
+                put(key, ok)
         return infos
 
     @property

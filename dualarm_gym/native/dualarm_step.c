@@ -1,5 +1,5 @@
 /* The compiled step of dualarm_gym's environments: the same equations as the numpy reference
- * (dualarm_gym/control.py, tasks/__init__.py, envs/dual_arm_env.py), with no Python call inside
+ * (dualarm_gym/controller.py, robot.py, tasks.py, envs/dual_arm_env.py), with no Python call inside
  * an environment step. This is the product; the numpy code is its plainly written test oracle.
  *
  * One environment step: read the residual-gain action, advance the task's target, run
@@ -9,7 +9,7 @@
  * The context struct is declared once, in DAG_FIELDS; Python builds its ctypes mirror from the
  * field table that dag_field() exports, so the two layouts cannot drift apart.
  *
- * Built by dualarm_gym/native/__init__.py against the installed MuJoCo's own headers and library.
+ * Built by dualarm_gym/native/library.py against the installed MuJoCo's own headers and library.
  * No -ffast-math: IEEE arithmetic, so runs are reproducible.
  */
 #include <math.h>
@@ -63,7 +63,7 @@
   X(I, int, n_obs, 1)                                                                          \
   X(I, int, obs_off, DAG_NOBS_ENTRIES) /* start of each observation entry (layout.py) */         \
   X(I, int, noise_len, 1)      /* rows of `noise`; 0: no random parts in a reading */          \
-  /* the robot side (config.RobotConfig; control.Robot is the numpy reference) */              \
+  /* the robot side (robot.RobotConfig; robot.RobotSide is the numpy reference) */             \
   X(I, int, delay, 1)          /* command delay [control cycles] */                            \
   X(I, int, fric_on, 1)        /* the Stribeck term of the joint friction */                   \
   X(I, int, arm_site, 2)       /* each arm's tool-centre-point site */                         \
@@ -212,7 +212,7 @@ void dag_free(dag_ctx* c) {
 
 /* ---- small helpers (row-major 3x3) ---- */
 
-/* 0.5 vee(D R^T - R D^T): the orientation error taking r to r_des (control.rotation_error) */
+/* 0.5 vee(D R^T - R D^T): the orientation error taking r to r_des (controller.rotation_error) */
 static void rotation_error(double res[3], const double r_des[9], const double r[9]) {
   double m[9];
   for (int i = 0; i < 3; i++)
@@ -225,7 +225,7 @@ static void rotation_error(double res[3], const double r_des[9], const double r[
 
 static double clamp(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
 
-/* ---- the task's target at time t (tasks.target_at) ---- */
+/* ---- the task's target at time t (tasks.Task.target) ---- */
 void dag_target(dag_ctx* c, double t) {
   double w = c->omega[0], a = c->amplitude[0], phi = c->phase_lag[0];
   double dz = a * (cos(w * t) - cos(w * t - phi));
@@ -261,7 +261,7 @@ static const mjData* controller_kinematics(dag_ctx* c, const mjModel** m, int wi
   return dk;
 }
 
-/* ---- the tool wrench from its F/T sensor (control.tool_wrench), plus bias and noise ---- */
+/* ---- the tool wrench from its F/T sensor (controller.tool_wrench), plus bias and noise ---- */
 void dag_measure_wrench(dag_ctx* c, int with_noise) {
   const mjData* d = c->d[0]; /* the sensor's reading */
   const mjModel* mk;
@@ -301,7 +301,7 @@ void dag_measure_wrench(dag_ctx* c, int with_noise) {
   }
 }
 
-/* ---- the relative Jacobian and pose (control.relative_state) ---- */
+/* ---- the relative Jacobian and pose (kinematics.relative_state) ---- */
 void dag_relative_state(dag_ctx* c) {
   const mjModel* m;
   const mjData* d = controller_kinematics(c, &m, 1);
@@ -352,7 +352,7 @@ void dag_relative_state(dag_ctx* c) {
   }
 }
 
-/* ---- eq. (14) (control.dual_arm_torque), into c->tau; needs dag_relative_state first ---- */
+/* ---- eq. (14) (controller.RelativeController.torque), into c->tau; needs dag_relative_state first ---- */
 void dag_torque(dag_ctx* c) {
   const mjModel* m = c->m[0];
   mjData* d = c->d[0];
@@ -376,7 +376,7 @@ void dag_torque(dag_ctx* c) {
     }
   mju_cholFactor(chol, 6, 1e-10);
 
-  /* the action's effects (control.Residual): gain factors and shifts of the target */
+  /* the action's effects (controller.Residual): gain factors and shifts of the target */
   const double* eff = c->effect;
   const double* offset = eff + EFF_POSE_OFFSET;
   double err[6], accel[6], wcmd[6];
@@ -467,9 +467,9 @@ void dag_torque(dag_ctx* c) {
   for (int i = 0; i < c->n[0]; i++) c->tau[i] = tau_full[c->dofs[i]];
 }
 
-/* ---- the robot side (control.Robot): held user torque plus compensation, every physics step ---- */
+/* ---- the robot side (robot.RobotSide): held user torque plus compensation, every physics step ---- */
 
-/* f_dynamics of the robot's own model minus the true one, at this state (Robot._model_bias) */
+/* f_dynamics of the robot's own model minus the true one, at this state (RobotSide._model_bias) */
 static void model_bias_error(dag_ctx* c) {
   const mjModel* m2 = c->m_dyn[0];
   mjData* d2 = c->d_dyn[0];
@@ -485,7 +485,7 @@ static void model_bias_error(dag_ctx* c) {
 }
 
 /* the KRC's Cartesian damping per arm at its TCP as a joint-space matrix J^T D J,
-   D = diag(2 xi sqrt(k Lambda_ii)) (Robot._cartesian_damping_matrices), into c->damp_mat */
+   D = diag(2 xi sqrt(k Lambda_ii)) (RobotSide._cartesian_damping_matrices), into c->damp_mat */
 static void cartesian_damping_matrices(dag_ctx* c) {
   const mjModel* m = c->m[0];
   mjData* d = c->d[0];
@@ -539,7 +539,7 @@ static void robot_cycle_terms(dag_ctx* c) {
   if (c->m_dyn[0]) model_bias_error(c);
 }
 
-/* the Stribeck drop of the joint friction in motion (control.Robot._stribeck), into extra */
+/* the Stribeck drop of the joint friction in motion (robot.RobotSide._stribeck), into extra */
 static void stribeck(dag_ctx* c, double* extra) {
   const mjData* d = c->d[0];
   for (int arm = 0; arm < 2; arm++)
@@ -550,7 +550,7 @@ static void stribeck(dag_ctx* c, double* extra) {
     }
 }
 
-/* a new user torque at a control tick (control.Robot.command) */
+/* a new user torque at a control tick (robot.RobotSide.command) */
 static void robot_command(dag_ctx* c) {
   int n = c->n[0], delay = c->delay[0];
   robot_cycle_terms(c);
@@ -596,7 +596,7 @@ static void robot_side(dag_ctx* c, int substep) {
   for (int i = 0; i < n; i++) d->ctrl[c->actuators[i]] = t[i];
 }
 
-/* after a physics step: the F/T sensor's low-pass filter takes in MuJoCo's reading (Robot.sense) */
+/* after a physics step: the F/T sensor's low-pass filter takes in MuJoCo's reading (RobotSide.sense) */
 static void sense(dag_ctx* c) {
   if (c->ft_alpha[0] <= 0) return;
   const double* sd = c->d[0]->sensordata;
@@ -641,7 +641,7 @@ static void observe(dag_ctx* c) {
   }
 }
 
-/* total force [N, world] of the stylus tip on the task's surfaces (tasks.surface_contact_force) */
+/* total force [N, world] of the stylus tip on the task's surfaces (tasks.Task.contact_force) */
 static void contact_force(dag_ctx* c, double total[3]) {
   const mjModel* m = c->m[0];
   const mjData* d = c->d[0];
@@ -716,7 +716,7 @@ void dag_reset(dag_ctx* c) {
     c->ft_state[i] = sd[c->force_adr[0] + i];
     c->ft_state[3 + i] = sd[c->torque_adr[0] + i];
   }
-  robot_cycle_terms(c); /* at the start state, as Robot.reset */
+  robot_cycle_terms(c); /* at the start state, as RobotSide.reset */
   dag_target(c, 0.0);
   dag_measure_wrench(c, 1);
   dag_relative_state(c);

@@ -4,7 +4,7 @@
 # Residual PPO on the randomised FRI robot (issue "residual RL that earns its place"): the
 # strongest analytic preset (`tuned`) as the base layer, the KUKA LWR's FRI robot side, every
 # randomised condition drawn from its training part (split: train); the held-out part is what
-# `python -m dualarm_gym.heldout` scores on. Same PPO as ppo_fast.yml (batched envs, staggered
+# `python -m dualarm_gym.experiments.heldout` scores on. Same PPO as ppo_fast.yml (batched envs, staggered
 # starts); `--env-kwargs '{"action_mode": "impedance"}'` (or "delta_pose") trains the other
 # action spaces with everything else equal.
 

@@ -43,7 +43,9 @@ def summary(scene: str = "table") -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="dualarm-info", description="Load the robot and print its kinematic summary."
+    )
     parser.add_argument("--scene", default="table", choices=sorted(SCENES))
     args = parser.parse_args(argv)
     print(summary(args.scene))

@@ -5,18 +5,19 @@ Every controller runs the same held-out episodes of the randomised FRI robot (``
 training saw; docs/conditions.md), on the table and the cabinet, with ``J_R`` and ``J'_R``:
 
 * the fixed controllers: the analytic ``paper`` and ``tuned`` presets, and the best constant
-  residual on the tuned preset (CMA-ES on the training conditions, :func:`dualarm_gym.baselines.search`);
+  residual on the tuned preset (CMA-ES on the training conditions,
+  :func:`dualarm_gym.experiments.baselines.search`);
 * the per-condition oracle: the best constant residual searched on each held-out episode itself
-  (:func:`dualarm_gym.baselines.oracle`), the most any fixed gain can do there;
+  (:func:`dualarm_gym.experiments.baselines.oracle`), the most any fixed gain can do there;
 * the learned policies on the tuned preset, trained on the training conditions
   (``train/hyperparams/heldout.yml``): the gains residual, the VICES-style impedance action and
   the delta-pose action (:data:`dualarm_gym.layout.ACTION_MODES`).
 
-    python -m dualarm_gym.heldout            # = dualarm-eval --heldout; results/heldout/
+    python -m dualarm_gym.experiments.heldout   # = dualarm-eval --heldout; results/heldout/
 
 The controllers come from :data:`HELDOUT_DIR` (``agents/pretrained/heldout``: the policies, with
 their model cards, and ``baselines/``: the constant residuals and the oracles); ``--dir`` points
-elsewhere. Episodes are files of the unified evaluation (:func:`dualarm_gym.evaluate.run_all`:
+elsewhere. Episodes are files of the unified evaluation (:func:`dualarm_gym.evaluation.runner.run_all`:
 resumable, fingerprinted), one per controller and seed, the seeds shared by every row.
 
 Per task and Jacobian the report gives each row's metrics (mean and 95 % t-interval over seeds)
@@ -39,23 +40,16 @@ from typing import Any
 
 import numpy as np
 
-from dualarm_gym import stats
+from dualarm_gym.conditions import CONDITION_PRESETS, CONDITIONS, Conditions
+from dualarm_gym.console import int_at_least
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.evaluate import (
-    SETTLE_RULES,
-    SETTLE_SECONDS,
-    Contender,
-    _agent_settings,
-    _gap_closed,
-    _reduction,
-    _run,
-    _summary,
-    int_at_least,
-    load_metrics,
-    run_all,
-    write_results,
-)
-from dualarm_gym.files import atomic_write_json, atomic_write_text, json_text
+from dualarm_gym.evaluation import stats
+from dualarm_gym.evaluation.metrics import SETTLE_RULES, SETTLE_SECONDS, gap_closed, metric_summary, reduction
+from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
+from dualarm_gym.evaluation.runner import Contender, agent_settings, load_metrics, run_all, run_contender
+from dualarm_gym.evaluation.store import write_results
+from dualarm_gym.experiments import cards
+from dualarm_gym.storage import atomic_write_json, atomic_write_text, json_text
 
 TASK_IDS = {"table": "DualArmTable-v0", "cabinet": "DualArmCabinet-v0"}
 JACOBIANS = ("JR", "JR_prime")
@@ -80,6 +74,7 @@ ROWS: dict[str, tuple[str, str]] = {
     "impedance": ("VICES-style PPO (impedance)", "learned"),
     "delta_pose": ("delta-pose PPO", "learned"),
 }
+LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
 FOLDER_SUFFIX = {"residual": "", "impedance": "_impedance", "delta_pose": "_delta_pose"}
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
@@ -118,8 +113,6 @@ def source(directory: Path, task: str, jacobian: str, row: str, diagnostic: str 
 def diagnostic_conditions(name: str) -> dict[str, tuple[float, float]]:
     """The ``conditions`` mapping of diagnostic ``name`` (:data:`DIAGNOSTICS`): the ``"all"``
     preset's ranges with the diagnostic's replaced."""
-    from dualarm_gym.conditions import CONDITION_PRESETS, CONDITIONS
-
     if name not in DIAGNOSTICS:
         raise DualArmError(f"unknown diagnostic {name!r}; valid choices: {sorted(DIAGNOSTICS)}")
     preset = CONDITION_PRESETS["all"]
@@ -128,8 +121,6 @@ def diagnostic_conditions(name: str) -> dict[str, tuple[float, float]]:
 
 
 def _same_conditions(a: Any, b: Any) -> bool:
-    from dualarm_gym.conditions import Conditions
-
     return Conditions.parse(a) == Conditions.parse(b)
 
 
@@ -164,7 +155,7 @@ def contenders(
                     if not path.exists():
                         missing.append(f"{task} {jac} {label}: {path} not found")
                         continue
-                    found_id, found = _agent_settings(path)
+                    found_id, found = agent_settings(path)
                     if row == "oracle" and found.get("split") != env["split"]:
                         missing.append(
                             f"{task} {jac} {label}: {path} was searched on split {found.get('split')}"
@@ -217,7 +208,7 @@ def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resample
     best = min(fixed, key=lambda r: means[r])
     base = rows[best]
     out: dict[str, Any] = {
-        "summaries": {r: _summary(eps, SUMMARY_METRICS) for r, eps in rows.items()},
+        "summaries": {r: metric_summary(eps, SUMMARY_METRICS) for r, eps in rows.items()},
         "best_fixed": best,
         "against_best_fixed": {},
     }
@@ -225,7 +216,7 @@ def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resample
         if r == best:
             continue
         red = stats.bootstrap_ci(
-            _reduction, [_series(base, "force_rmse"), _series(eps, "force_rmse")], n_resamples
+            reduction, [_series(base, "force_rmse"), _series(eps, "force_rmse")], n_resamples
         )
         entry: dict[str, Any] = {"force_rmse_reduction": {"estimate": red[0], "ci95": [red[1], red[2]]}}
         worse = []
@@ -246,7 +237,7 @@ def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resample
         for r, eps in rows.items():
             if r in ("paper", "tuned"):
                 continue
-            g = stats.bootstrap_ci(_gap_closed, [prime, jr, _series(eps, "force_rmse")], n_resamples)
+            g = stats.bootstrap_ci(gap_closed, [prime, jr, _series(eps, "force_rmse")], n_resamples)
             out["gap_closed"][r] = {"estimate": g[0], "ci95": [g[1], g[2]]}
     return out
 
@@ -287,7 +278,7 @@ def heldout(
     conditions they draw (``"train"``: the training conditions, to tell a policy's extrapolation
     from what it learned; the oracle is then left out); ``diagnostic``: a name of
     :data:`DIAGNOSTICS`, the same episodes with some conditions held at zero. ``out_dir`` is a
-    results folder of kind ``"heldout"`` (:func:`dualarm_gym.evaluate.results_folder`: a folder
+    results folder of kind ``"heldout"`` (:func:`dualarm_gym.evaluation.store.results_folder`: a folder
     of other files is refused)."""
     out_dir = Path(out_dir)
     directory = Path(directory) if directory is not None else _heldout_dir()
@@ -334,16 +325,6 @@ def heldout(
     return report
 
 
-def _ci(stat: dict[str, Any], scale: float = 1.0, digits: int = 2) -> str:
-    lo, hi = stat["ci95"]
-    return f"{stat['mean'] * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
-
-
-def _pct(stat: dict[str, Any]) -> str:
-    lo, hi = stat["ci95"]
-    return f"{stat['estimate']:+.1%} [{lo:+.1%}, {hi:+.1%}]".replace("%", " %")
-
-
 def _budget_text(b: dict[str, Any]) -> str:
     if "env_steps_per_condition" in b:
         return f"{b['env_steps_per_condition'] / 1e3:.0f}k per condition"
@@ -358,10 +339,6 @@ def _budget_text(b: dict[str, Any]) -> str:
 def _diverged(summary: dict[str, Any]) -> str:
     n = summary["diverged"]
     return f" ({n} diverged, left out of its means)" if n else ""
-
-
-def _jname(jac: str) -> str:
-    return "J'_R" if jac == "JR_prime" else "J_R"
 
 
 def _diagnostic_text(report: dict[str, Any]) -> str:
@@ -398,9 +375,10 @@ def format_report(report: dict[str, Any]) -> str:
         for r, s in case["summaries"].items():
             budget = _budget_text(case["budgets"].get(r, {}))
             lines.append(
-                f"| {task} | {_jname(jac)} | {ROWS[r][0]}{_diverged(s)} | {_ci(s['force_rmse'])} | "
-                f"{_ci(s['reading_rmse'])} | {_ci(s['sensor_offset'])} | {s['out_of_contact']['mean']:.1%} | "
-                f"{_ci(s['err_x'], 1e3, 1)} | {_ci(s['err_z'], 1e3, 1)} | {budget} |"
+                f"| {task} | {jacobian_name(jac)} | {ROWS[r][0]}{_diverged(s)} | "
+                f"{ci_text(s['force_rmse'])} | {ci_text(s['reading_rmse'])} | "
+                f"{ci_text(s['sensor_offset'])} | {s['out_of_contact']['mean']:.1%} | "
+                f"{ci_text(s['err_x'], 1e3, 1)} | {ci_text(s['err_z'], 1e3, 1)} | {budget} |"
             )
     lines += [
         "",
@@ -418,16 +396,17 @@ def format_report(report: dict[str, Any]) -> str:
             target = "-" if "target_met" not in c else ("**met**" if c["target_met"] else "not met")
             errors = f"{c['err_x_change']['mean'] * 1e3:+.1f} / {c['err_z_change']['mean'] * 1e3:+.1f}"
             lines.append(
-                f"| {task} | {_jname(jac)} | {ROWS[case['best_fixed']][0]} | {ROWS[r][0]} | {_pct(change)} | "
+                f"| {task} | {jacobian_name(jac)} | {ROWS[case['best_fixed']][0]} | {ROWS[r][0]} | "
+                f"{change_text(change)} | "
                 f"{c['out_of_contact_change']['mean'] * 100:+.1f} | {errors} | {target} | "
-                f"{'-' if gap is None else _pct(gap)} |"
+                f"{'-' if gap is None else change_text(gap)} |"
             )
     if report["missing"]:
         lines += ["", "Not in this table (no file): " + "; ".join(report["missing"])]
     return "\n".join(lines) + "\n"
 
 
-def build_parser(prog: str = "python -m dualarm_gym.heldout") -> argparse.ArgumentParser:
+def build_parser(prog: str = "python -m dualarm_gym.experiments.heldout") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     p.add_argument(
         "--out", help="results folder, resumable (default results/heldout, or results/heldout_<diagnostic>)"
@@ -489,136 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-# -- model cards of the learned rows -------------------------------------------------------------
-
-CARD_FILE = "README.md"
-VIDEO_FILE = "replay.mp4"  # the first held-out seed, beside the card
-METRICS_FILE = "heldout_metrics.json"  # the card's numbers, per seed (tests reproduce them)
-# How closely a card's numbers reproduce on another CPU, from scripts/cross_cpu_drift.py (the
-# measured values in docs/testing.md, "Recorded data on any CPU"): an episode that keeps contact
-# reproduces per seed to CARD_RTOL (largest drift measured 4.6e-4); one out of contact for at least
-# BOUNCING of its samples bounces off the surface, and each impact amplifies the last bits, so its
-# numbers are chaotic (force RMSE moved by up to a factor 1.6 between the variations measured)
-CARD_RTOL = 5e-3
-BOUNCING = 0.1
-
-
-def reproducibility_note(per_seed: dict[str, dict[str, float]]) -> str:
-    """The card's sentence on how its numbers reproduce on another CPU."""
-    bouncing = sum(e["out_of_contact"] >= BOUNCING for e in per_seed.values())
-    return (
-        f"Reproducibility: per seed, an episode that keeps contact reproduces to {CARD_RTOL:.1%} "
-        f"on another CPU; one out of contact for {BOUNCING:.0%} of its samples or more bounces off "
-        f"the surface and is chaotic, its numbers varying between CPUs ({bouncing} of the "
-        f"{len(per_seed)} here; the means move accordingly: docs/testing.md, \"Recorded data on any CPU\")."
-    )
-
-
-def _card(
-    case_key: str, row: str, case: dict[str, Any], report: dict[str, Any], folder: Path, video: str
-) -> str:
-    task, jac = case_key.split()
-    meta = json.loads((folder / "agent.json").read_text())
-    config = json.loads((folder / "config.json").read_text()) if (folder / "config.json").is_file() else {}
-    s = case["summaries"][row]
-    best = case["best_fixed"]
-    cmp = case["against_best_fixed"].get(row, {})
-    red = cmp.get("force_rmse_reduction")
-    gap = case.get("gap_closed", {}).get(row)
-    budget = case["budgets"].get(row, {})
-    env_id = meta["env_id"]
-    mode = meta["env_kwargs"].get("action_mode", "gains")
-    n = len(report["seeds"])
-    command = (
-        f"dualarm-train {env_id} --hyperparams train/hyperparams/heldout.yml --jacobian {jac}"
-        + (f' --env-kwargs \'{{"action_mode": "{mode}"}}\'' if mode != "gains" else "")
-        + f" --seed {meta.get('seed', 0)} --run-dir runs/{folder.name}"
-    )
-    lines = [
-        "---",
-        "library_name: stable-baselines3",
-        f"tags: [{env_id}, deep-reinforcement-learning, reinforcement-learning, stable-baselines3, "
-        "residual-rl]",
-        "model-index:",
-        "- name: PPO",
-        "  results:",
-        "  - task: {type: reinforcement-learning, name: reinforcement-learning}",
-        f"    dataset: {{name: {env_id} held-out conditions, type: {env_id}}}",
-        "    metrics:",
-        f"    - {{type: force_rmse_N, value: '{_ci(s['force_rmse'])}', "
-        f"name: force RMSE on {n} held-out seeds}}",
-        "---",
-        "",
-        f"# {ROWS[row][0]} on {env_id}, {_jname(jac)}",
-        "",
-        f"A PPO policy (stable-baselines3 {meta.get('stable_baselines3', '?')}) acting on top of the "
-        f"analytic `tuned` controller of dualarm_gym through the `{mode}` action "
-        "space, trained on the randomised FRI robot's training conditions and scored on held-out conditions "
-        "(the outer parts of every condition's range; docs/conditions.md).",
-        "",
-        "## Usage",
-        "",
-        "```python",
-        "import gymnasium as gym",
-        "from dualarm_gym import agents",
-        "",
-        f'agent = agents.load(agents.PRETRAINED_DIR / "heldout" / "{folder.name}")',
-        'env = gym.make(agent.env_id, **{**agent.env_kwargs, "split": "heldout"})',
-        "obs, info = env.reset(seed=1000)",
-        "action, _ = agent.predict(obs, deterministic=True)",
-        "```",
-        "",
-        "## Training",
-        "",
-        f"- env: `{env_id}`, kwargs `{json.dumps(meta['env_kwargs'], sort_keys=True)}`",
-        f"- command: `{command}`",
-        f"- budget: {meta['num_timesteps']} env steps"
-        + (
-            f", {budget['wall_seconds']:.0f} s wall time on 2 CPU cores shared with other jobs"
-            if "wall_seconds" in budget
-            else ""
-        )
-        + f", seed {meta.get('seed', 0)}",
-        f"- hyperparameters: `{Path(config.get('hyperparams_file', 'train/hyperparams/heldout.yml')).name}` "
-        "(in `dualarm_gym/train/hyperparams/`)",
-        "",
-        f"## Held-out evaluation ({n} seeds {report['seeds'][0]}-{report['seeds'][-1]}, mean [95 % CI])",
-        "",
-        "| controller | force RMSE (N) | F/T reading RMSE (N) | out of contact | \\|e_x\\| (mm) | "
-        "\\|e_z\\| (mm) |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in dict.fromkeys([row, best, "tuned", "oracle"]):
-        if r in case["summaries"]:
-            t = case["summaries"][r]
-            lines.append(
-                f"| {ROWS[r][0]}{' (this policy)' if r == row else ''} | {_ci(t['force_rmse'])} | "
-                f"{_ci(t['reading_rmse'])} | {t['out_of_contact']['mean']:.1%} | {_ci(t['err_x'], 1e3, 1)} | "
-                f"{_ci(t['err_z'], 1e3, 1)} |"
-            )
-    lines.append("")
-    if red is not None:
-        verdict = "met" if cmp.get("target_met") else "not met"
-        lines.append(
-            f"Force RMSE against the best fixed controller ({ROWS[best][0]}): "
-            f"{_pct({'estimate': -red['estimate'], 'ci95': [-red['ci95'][1], -red['ci95'][0]]})}; "
-            f"target (≥ 25 % lower, no more contact loss, no larger x/z error): {verdict}."
-        )
-    if gap is not None:
-        lines.append(f"Share of the tuned J'_R-to-J_R force-RMSE gap closed: {_pct(gap)}.")
-    names = ("force_rmse", "out_of_contact")
-    lines += [
-        "",
-        reproducibility_note({str(e["seed"]): {m: e[m] for m in names} for e in case["per_seed"][row]}),
-        "",
-        "Reproduce: `dualarm-eval --heldout` (results/heldout/table.md); the per-seed values are in "
-        f"`{METRICS_FILE}` beside this card.",
-        "",
-        f"Replay video (held-out seed {report['seeds'][0]}): `{video}` beside this card, made by "
-        "`python -m dualarm_gym.heldout --video`.",
-        "",
-    ]
-    return "\n".join(lines)
+# -- the learned rows' model cards and replays ------------------------------------------------
 
 
 def write_model_cards(report: dict[str, Any]) -> list[Path]:
@@ -633,11 +483,12 @@ def write_model_cards(report: dict[str, Any]) -> list[Path]:
             if path is None or ROWS[row][1] != "learned":
                 continue
             folder = Path(path)
-            atomic_write_text(folder / CARD_FILE, _card(key, row, case, report, folder, VIDEO_FILE))
+            text = cards.card_text(key, row, case, report, folder, cards.VIDEO_FILE, LABELS)
+            atomic_write_text(folder / cards.CARD_FILE, text)
             names = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
             per_seed = {str(e["seed"]): {m: e[m] for m in names} for e in case["per_seed"][row]}
-            atomic_write_json(folder / METRICS_FILE, {"env": report["env"], "per_seed": per_seed})
-            written.append(folder / CARD_FILE)
+            atomic_write_json(folder / cards.METRICS_FILE, {"env": report["env"], "per_seed": per_seed})
+            written.append(folder / cards.CARD_FILE)
     return written
 
 
@@ -651,8 +502,8 @@ def record_videos(report: dict[str, Any]) -> list[Path]:
             meta = json.loads((Path(path) / "agent.json").read_text())
             kwargs = {**meta["env_kwargs"], "split": "heldout"}
             c = Contender(f"video_{Path(path).name}", row, row, meta["env_id"], kwargs, path)
-            target = Path(path) / VIDEO_FILE
-            _run(c, report["seeds"][0], video=target)
+            target = Path(path) / cards.VIDEO_FILE
+            run_contender(c, report["seeds"][0], video=target)
             out.append(target)
     return out
 

@@ -1,4 +1,4 @@
-"""On-disk layout of a saved agent, and atomic file writes.
+"""The files of a saved agent: their names, and writing them.
 
 A saved agent is a folder holding three files: ``model.zip`` (the SB3 model), ``vecnormalize.pkl``
 (its VecNormalize statistics) and ``agent.json`` (env id, env kwargs and training metadata). Every
@@ -16,9 +16,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from dualarm_gym.files import atomic_write_bytes, atomic_write_json, atomic_write_text
-
-__all__ = ["atomic_write_bytes", "atomic_write_json", "atomic_write_text", "write_agent_files"]
+from dualarm_gym.storage import atomic_write_bytes, atomic_write_json
 
 MODEL_FILE = "model.zip"
 VECNORM_FILE = "vecnormalize.pkl"

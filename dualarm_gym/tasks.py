@@ -20,14 +20,54 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 
 import mujoco
 import numpy as np
 
-from dualarm_gym.config import RewardWeights
-from dualarm_gym.control import Target
-from dualarm_gym.errors import choice_error
+from dualarm_gym.controller import Target
+from dualarm_gym.errors import ConfigError, check_number, choice_error
 from dualarm_gym.model import arm_index, other_arm
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the reward's terms (each weighted term is reported in ``info``).
+
+    Attributes:
+        force: weight of ``-min((F_err / |F_des|)², 4)`` [-].
+        motion: weight of ``-min((‖(e_x, e_z)‖ / 0.02 m)², 4)`` [-].
+        action: weight of ``-‖a‖²`` [-].
+    """
+
+    force: float = 1.0
+    motion: float = 1.0
+    action: float = 0.01
+
+    def __post_init__(self):
+        # each weighs a penalty: a negative weight would reward the error it stands for
+        for field in dataclasses.fields(self):
+            value = check_number(f"reward_weights.{field.name}", getattr(self, field.name), 0.0)
+            object.__setattr__(self, field.name, value)
+
+    @classmethod
+    def parse(cls, value: RewardWeights | Mapping[str, float] | None) -> RewardWeights:
+        """A :class:`RewardWeights`, or a mapping of some of its names to numbers."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        names = [f.name for f in dataclasses.fields(cls)]
+        if not isinstance(value, Mapping):
+            example = {"force": 1.0, "motion": 1.0, "action": 0.01}
+            raise ConfigError(f"reward_weights must be given by name, e.g. {example}, got {value!r}")
+        unknown = set(value) - set(names)
+        if unknown:
+            raise ConfigError(f"unknown reward_weights {sorted(unknown)}; valid names: {names}")
+        return cls(**value)
+
+    def as_tuple(self) -> tuple[float, ...]:
+        return tuple(getattr(self, f.name) for f in dataclasses.fields(self))
 
 
 @dataclasses.dataclass
@@ -166,7 +206,7 @@ class Task:
         """The reward and its weighted terms (keys ``reward_<term>``, each reported in ``info``).
 
         Args:
-            weights: the :class:`~dualarm_gym.config.RewardWeights`.
+            weights: the :class:`RewardWeights`.
             force_error: desired minus measured force along ``y_R`` [N].
             rel_pos_error: (3,) relative position error [m] (S2 coordinates).
             action: the clipped action.

@@ -28,16 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from dualarm_gym import stats
-from dualarm_gym.evaluate import (
-    SETTLE_RULES,
-    SETTLE_SECONDS,
-    Contender,
-    load_metrics,
-    run_all,
-    write_results,
-)
-from dualarm_gym.files import json_text
+from dualarm_gym.evaluation import stats
+from dualarm_gym.evaluation.metrics import SETTLE_RULES, SETTLE_SECONDS
+from dualarm_gym.evaluation.runner import Contender, load_metrics, run_all
+from dualarm_gym.evaluation.store import write_results
+from dualarm_gym.storage import json_text
 
 # (label, robot setting, control rate [Hz])
 ROWS: tuple[tuple[str, Any, int], ...] = (
@@ -158,7 +153,8 @@ def run(
 ) -> dict[str, Any]:
     """Run (or resume) the ablation into ``out_dir`` and write ``ablation.md`` / ``ablation.json``
     (``rows``: indices into :data:`ROWS`, default all). ``out_dir`` is a results folder of kind
-    ``"ablation"`` (:func:`dualarm_gym.evaluate.results_folder`: a folder of other files is refused)."""
+    ``"ablation"`` (:func:`dualarm_gym.evaluation.store.results_folder`: a folder of other files is
+    refused)."""
     out_dir = Path(out_dir)
     cases = contenders(duration, rows)
     run_all(out_dir, [c for *_, c in cases], seeds, workers, progress, kind="ablation")

@@ -1,7 +1,6 @@
 """Atomic file writes: a reader, or a job killed mid-write, never sees half a file. And
-:func:`say`, a note to the user that cannot fail a job whose output is gone; :func:`folder_lock`,
-one writer at a time for a results folder; :func:`claim_results_folder`, a results folder's
-manifest, so that an evaluation never overwrites a file that it did not write."""
+:func:`folder_lock`, one writer at a time for a results folder; :func:`claim_results_folder`, a
+results folder's manifest, so that an evaluation never overwrites a file that it did not write."""
 
 from __future__ import annotations
 
@@ -11,12 +10,13 @@ import os
 import re
 import socket
 import sys
+import threading
 from collections.abc import Collection, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
-from dualarm_gym.errors import CorruptFile, DualArmError, StateError
+from dualarm_gym.errors import CorruptFile, DualArmError, FolderInUse, StateError
 
 # ``.<name>.<token>.tmp`` beside ``<name>``: the temporary file of a write to ``<name>`` (the token
 # is random hex; tempfile.mkstemp's letters, digits and underscores are matched too)
@@ -70,25 +70,6 @@ def atomic_write_json(path: Path, obj: Any) -> None:
     atomic_write_text(path, json_text(obj))
 
 
-def say(text: str, stream: TextIO | None = None) -> None:
-    """Print ``text`` (to stdout by default) where a closed or broken stream is no error.
-
-    ``dualarm-train ... | tee log`` and a Ctrl-C that ends ``tee`` too leave the job writing into a
-    closed pipe; a job that is saving its work must not die of telling so. After one failed write
-    the stream is pointed at ``os.devnull``, so that later prints and the flush at exit do not fail.
-    """
-    stream = sys.stdout if stream is None else stream
-    try:
-        print(text, file=stream, flush=True)
-    except (OSError, ValueError):  # EPIPE, EIO (a hung-up terminal), or a closed file object
-        try:
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, stream.fileno())
-            os.close(devnull)
-        except (OSError, ValueError):
-            pass
-
-
 try:
     import fcntl
 except ImportError:  # Windows: no advisory locks here (results are still checked when read)
@@ -111,10 +92,6 @@ def folder_lock(folder: Path, name: str, what: str) -> Iterator[None]:
         name: the lock file's name in it.
         what: what holds the folder, for the message (``"evaluation"``).
     """
-    import threading
-
-    from dualarm_gym.errors import FolderInUse
-
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)

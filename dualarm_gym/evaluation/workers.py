@@ -22,7 +22,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from dualarm_gym.files import say
+from dualarm_gym.console import say
 
 WATCH_SECONDS = 0.5  # how often a worker checks that its parent is still there [s]
 

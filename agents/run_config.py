@@ -1,0 +1,405 @@
+"""A training run's settings: the PPO hyperparameters of a YAML file, the env and the schedule.
+
+:func:`make_config` reads the hyperparameters of an env id from a YAML file keyed by env id
+(:data:`DEFAULT_HYPERPARAMS`: ``train/hyperparams/ppo.yml``), applies the caller's overrides and
+checks every value where it enters (:class:`PPOSettings`, :class:`RunConfig`). Nothing here
+needs stable-baselines3 or torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import numbers
+import sys
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import dualarm_gym  # noqa: F401  (registers the env ids that check_env_kwargs makes)
+from dualarm_gym.envs import ENV_IDS
+from dualarm_gym.envs.vector import default_threads
+from dualarm_gym.errors import DualArmError
+
+# The hyperparameter files ship as package data of dualarm_gym.train, found from this file's
+# place rather than by importing that package (the agents never import the scripts above them):
+# agents/ and train/ are siblings in the checkout, as dualarm_gym/agents and dualarm_gym/train
+# are in an installed wheel (pyproject.toml's package-dir).
+DEFAULT_HYPERPARAMS = Path(__file__).resolve().parent.parent / "train" / "hyperparams" / "ppo.yml"
+ENV_KWARG_OPTIONS = ("jacobian", "control_hz", "gains", "episode_seconds")
+VEC_ENVS = ("batch", "subproc", "dummy")
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOSettings:
+    """PPO hyperparameters and the training schedule, as given in ``dualarm_gym/train/hyperparams/ppo.yml``.
+
+    Every field is required there (the YAML is the one place defaults live).
+
+    Attributes:
+        n_timesteps: default total env steps of a run (``--timesteps`` overrides it).
+        n_steps: env steps per env per rollout; batch_size: minibatch size; n_epochs: passes
+            over each rollout.
+        learning_rate, gamma, gae_lambda, clip_range, ent_coef, vf_coef, max_grad_norm: PPO's.
+        net_arch: hidden layer sizes of the (separate) policy and value MLPs.
+        activation: ``"tanh"`` or ``"relu"``.
+        log_std_init: initial log standard deviation of the Gaussian policy, in action units.
+        norm_obs, norm_reward, clip_obs: VecNormalize's settings (its gamma is PPO's).
+        checkpoint_every: env steps between checkpoints; keep_checkpoints: how many to keep.
+        eval_every: env steps between evaluations; n_eval_episodes: episodes per evaluation.
+        n_envs: default number of parallel envs (``--n-envs`` overrides it).
+        stagger_starts: spread the batched envs over the episode at the start of a session
+            (:class:`~dualarm_gym.agents.vec_env.BatchedVecEnv`'s ``stagger``; batched env only).
+        torch_threads: torch threads for PPO's updates (the policy is built on one thread
+            whatever this says, so that a seed gives one initial policy on any machine).
+    """
+
+    n_timesteps: int
+    n_steps: int
+    batch_size: int
+    n_epochs: int
+    learning_rate: float
+    gamma: float
+    gae_lambda: float
+    clip_range: float
+    ent_coef: float
+    vf_coef: float
+    max_grad_norm: float
+    net_arch: tuple[int, ...]
+    activation: str
+    log_std_init: float
+    norm_obs: bool
+    norm_reward: bool
+    clip_obs: float
+    checkpoint_every: int
+    keep_checkpoints: int
+    eval_every: int
+    n_eval_episodes: int
+    n_envs: int
+    torch_threads: int
+    stagger_starts: bool
+
+    def __post_init__(self):
+        # Each field checked and stored as a plain Python value (numpy scalars are accepted; a
+        # string where a number or a bool belongs, as YAML gives for "false" or 3e-4, is an error).
+        checked: dict[str, Any] = {}
+        for name in ("n_timesteps", "n_steps", "n_epochs", "checkpoint_every", "keep_checkpoints",
+                     "eval_every", "n_eval_episodes", "n_envs", "torch_threads"):  # fmt: skip
+            checked[name] = _int_value(name, getattr(self, name), 1)
+        checked["batch_size"] = _int_value("batch_size", self.batch_size, 2)  # SB3 needs more than 1
+        for name, low, open_low in (("learning_rate", 0, True), ("clip_range", 0, True),
+                                    ("vf_coef", 0, True), ("max_grad_norm", 0, True),
+                                    ("clip_obs", 0, True), ("ent_coef", 0, False),
+                                    ("log_std_init", None, False)):  # fmt: skip
+            checked[name] = _float_value(name, getattr(self, name), low, open_low)
+        for name in ("gamma", "gae_lambda"):
+            checked[name] = _float_value(name, getattr(self, name), 0, True, high=1)
+        for name in ("norm_obs", "norm_reward", "stagger_starts"):
+            checked[name] = _bool_value(name, getattr(self, name))
+        arch = self.net_arch
+        if (
+            isinstance(arch, (str, bytes))
+            or not isinstance(arch, Sequence)
+            or not arch
+            or not all(isinstance(n, numbers.Integral) and not isinstance(n, (bool, np.bool_)) and n > 0
+                       for n in arch)
+        ):  # fmt: skip
+            shown = list(arch) if isinstance(arch, Sequence) and not isinstance(arch, str) else arch
+            raise DualArmError(f"net_arch must be a list of positive ints, got {shown!r}")
+        checked["net_arch"] = tuple(int(n) for n in arch)
+        if self.activation not in _ACTIVATIONS:
+            raise DualArmError(
+                f"unknown activation {self.activation!r}; valid choices: {sorted(_ACTIVATIONS)}"
+            )
+        checked["activation"] = str(self.activation)
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_dict(
+        cls, values: dict[str, Any], source: str = "hyperparameters", legacy: dict[str, Any] | None = None
+    ) -> PPOSettings:
+        """Settings from a YAML entry; ``legacy`` fills keys that older run folders did not record."""
+        values = {**(legacy or {}), **values}
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(values) - set(names))
+        missing = [n for n in names if n not in values]
+        if unknown:
+            raise DualArmError(f"{source}: unknown hyperparameter(s) {unknown}; valid ones: {names}")
+        if missing:
+            raise DualArmError(f"{source}: missing hyperparameter(s) {missing}")
+        try:
+            return cls(**values)
+        except DualArmError as e:
+            raise DualArmError(f"{source}: {e}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["net_arch"] = list(self.net_arch)
+        return out
+
+
+def _int_value(name: str, value: Any, low: int) -> int:
+    """``value`` as an int >= ``low`` (numpy integers too; not a bool, a float or a string)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or value < low:
+        allowed = "a positive int" if low == 1 else f"an int >= {low}"
+        raise DualArmError(f"{name} must be {allowed}, got {value!r}")
+    return int(value)
+
+
+def _float_value(name: str, value: Any, low=None, open_low: bool = False, high=None) -> float:
+    """``value`` as a finite float (numpy numbers too), above ``low`` (``open_low``: strictly) and
+    at most ``high``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        # PyYAML reads YAML 1.1, where 3e-4 is text and only 3.0e-4 a number
+        hint = " (text: write a number without quotes, with a dot in e-notation: 3.0e-4, not 3e-4)"
+        raise DualArmError(
+            f"{name} must be a finite number, got {value!r}{hint if isinstance(value, str) else ''}"
+        )
+    number = float(value)
+    if low is not None and (number <= low if open_low else number < low):
+        bound = f"> {low}" if high is None else f"in ({low}, {high}]"
+        raise DualArmError(f"{name} must be {bound if open_low else f'>= {low}'}, got {number!r}")
+    if high is not None and number > high:
+        raise DualArmError(f"{name} must be in ({low}, {high}], got {number!r}")
+    return number
+
+
+def _bool_value(name: str, value: Any) -> bool:
+    """``value`` as a bool (numpy's too); a string such as ``"false"`` is an error, not true."""
+    if not isinstance(value, (bool, np.bool_)):
+        kind = " (a string: write true or false without quotes)" if isinstance(value, str) else ""
+        raise DualArmError(f"{name} must be true or false, got {value!r}{kind}")
+    return bool(value)
+
+
+def _plain(value: Any) -> Any:
+    """A numpy scalar as the Python number it holds (for config.json); anything else as is."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
+_ACTIVATIONS = ("tanh", "relu")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """Everything a training run depends on.
+
+    Attributes:
+        env_id: registered env id.
+        env_kwargs: the env's keyword arguments (``gym.make(env_id, **env_kwargs)``).
+        seed: seed of PPO, the training envs (``seed + rank``) and the evaluation env.
+        total_timesteps: env steps to train for, in all.
+        n_envs: parallel envs.
+        ppo: PPO hyperparameters and schedule.
+        hyperparams_file: where ``ppo`` came from.
+        vec_env: how the envs run (:data:`VEC_ENVS`): ``"batch"`` (the batched native vector
+            env, all envs in one call on native threads), ``"subproc"`` (SB3's
+            ``SubprocVecEnv``, one process per env) or ``"dummy"`` (SB3's ``DummyVecEnv``, one
+            after another in this process).
+        n_threads: the batched env's native threads (``None``: the usable cores). :func:`make_config`,
+            :func:`train` and :func:`resume` cap it at the usable cores and ``n_envs``
+            (:func:`usable_threads`), so that ``config.json`` records the threads a run used.
+    """
+
+    env_id: str
+    env_kwargs: dict[str, Any]
+    seed: int
+    total_timesteps: int
+    n_envs: int
+    ppo: PPOSettings
+    hyperparams_file: str
+    vec_env: str = "batch"
+    n_threads: int | None = None
+
+    def __post_init__(self):
+        if self.vec_env not in VEC_ENVS:
+            raise DualArmError(f"unknown vec_env {self.vec_env!r}; valid choices: {sorted(VEC_ENVS)}")
+        if self.ppo.stagger_starts and self.vec_env != "batch":
+            raise DualArmError(
+                f"stagger_starts needs vec_env 'batch' (it steps envs one by one), got {self.vec_env!r}"
+            )
+        if self.n_threads is not None and (
+            isinstance(self.n_threads, bool) or not isinstance(self.n_threads, int) or self.n_threads < 1
+        ):
+            raise DualArmError(f"n_threads must be an int >= 1, got {self.n_threads!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "env_id": self.env_id,
+            "env_kwargs": dict(self.env_kwargs),
+            "seed": self.seed,
+            "total_timesteps": self.total_timesteps,
+            "n_envs": self.n_envs,
+            "ppo": self.ppo.to_dict(),
+            "hyperparams_file": self.hyperparams_file,
+            "vec_env": self.vec_env,
+            "n_threads": self.n_threads,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunConfig:
+        n_envs = int(d["n_envs"])
+        # run folders from before the batched env: what they ran on, one torch thread
+        legacy = {"n_envs": n_envs, "torch_threads": 1, "stagger_starts": False}
+        return cls(
+            env_id=d["env_id"],
+            env_kwargs=dict(d["env_kwargs"]),
+            seed=int(d["seed"]),
+            total_timesteps=int(d["total_timesteps"]),
+            n_envs=n_envs,
+            ppo=PPOSettings.from_dict(d["ppo"], source="config.json", legacy=legacy),
+            hyperparams_file=d["hyperparams_file"],
+            vec_env=d.get("vec_env", "subproc" if n_envs > 1 else "dummy"),
+            n_threads=d.get("n_threads"),
+        )
+
+
+def check_env_id(env_id: str) -> str:
+    """``env_id`` if it is one of this package's envs, else an error with the close matches."""
+    if env_id in ENV_IDS:
+        return env_id
+    close = difflib.get_close_matches(str(env_id), list(ENV_IDS), n=3, cutoff=0.5)
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+    raise DualArmError(f"unknown env id {env_id!r}{hint} Valid ids: {sorted(ENV_IDS)}")
+
+
+def load_hyperparams(
+    env_id: str, path: str | Path = DEFAULT_HYPERPARAMS
+) -> tuple[PPOSettings, dict[str, Any]]:
+    """``(ppo settings, default env kwargs)`` of ``env_id`` from a YAML file keyed by env id."""
+    path = Path(path)
+    expected = "expected a YAML file keyed by env id"
+    try:
+        table = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise DualArmError(
+            f"cannot read hyperparameters {str(path)!r}: not UTF-8 text ({e}); {expected}"
+        ) from None
+    except (OSError, yaml.YAMLError) as e:
+        raise DualArmError(f"cannot read hyperparameters {str(path)!r}: {e}; {expected}") from e
+    if not isinstance(table, dict) or env_id not in table:
+        keys = sorted(table) if isinstance(table, dict) else []
+        raise DualArmError(f"{str(path)!r} has no hyperparameters for {env_id!r}; it has: {keys}")
+    if not isinstance(table[env_id], dict):
+        raise DualArmError(
+            f"{str(path)!r}: {env_id} must be a mapping of hyperparameters, got {table[env_id]!r}"
+        )
+    entry = dict(table[env_id])
+    env_kwargs = entry.pop("env_kwargs", None)
+    if not isinstance(env_kwargs, dict):
+        raise DualArmError(f"{str(path)!r}: {env_id} needs an env_kwargs mapping, got {env_kwargs!r}")
+    return PPOSettings.from_dict(entry, source=f"{path.name}[{env_id}]"), env_kwargs
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """Build the env once, so that a bad kwarg fails here and not in a worker process."""
+    try:
+        env = gym.make(env_id, **env_kwargs)
+    except TypeError as e:  # an unknown keyword
+        raise DualArmError(f"bad env kwargs for {env_id}: {e}") from e
+    env.close()
+
+
+def make_config(
+    env_id: str,
+    *,
+    jacobian: str | None = None,
+    control_hz: float | None = None,
+    gains: str | None = None,
+    episode_seconds: float | None = None,
+    seed: int = 0,
+    timesteps: int | None = None,
+    n_envs: int | None = None,
+    hyperparams: str | Path = DEFAULT_HYPERPARAMS,
+    vec_env: str = "batch",
+    n_threads: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+) -> RunConfig:
+    """A checked run config: the YAML's hyperparameters and env kwargs, with the given overrides.
+
+    Args:
+        env_id: ``"DualArmTable-v0"`` or ``"DualArmCabinet-v0"``.
+        jacobian, control_hz, gains, episode_seconds: env kwargs overriding the YAML's
+            (``None``: keep the YAML's).
+        seed: run seed.
+        timesteps: total env steps (``None``: the YAML's ``n_timesteps``); must be > 0.
+        n_envs: parallel envs, >= 1 (``None``: the YAML's ``n_envs``).
+        hyperparams: the YAML file.
+        vec_env: ``"batch"``, ``"subproc"`` or ``"dummy"`` (:attr:`RunConfig.vec_env`).
+        n_threads: the batched env's native threads (``None``: the usable cores); more than the
+            usable cores or ``n_envs`` is capped with a warning (:func:`usable_threads`).
+        env_kwargs: further env kwargs over the YAML's (e.g. ``{"action_mode": "impedance"}``),
+            applied before the named overrides above.
+    """
+    env_id = check_env_id(env_id)
+    timesteps = None if timesteps is None else _int_value("timesteps", timesteps, 1)
+    n_envs = None if n_envs is None else _int_value("n_envs", n_envs, 1)
+    seed = _int_value("seed", seed, 0)
+    ppo, yaml_kwargs = load_hyperparams(env_id, hyperparams)
+    env_kwargs = {**yaml_kwargs, **{k: _plain(v) for k, v in (env_kwargs or {}).items()}}
+    overrides = dict(jacobian=jacobian, control_hz=control_hz, gains=gains, episode_seconds=episode_seconds)
+    overrides = {k: _plain(v) for k, v in overrides.items()}  # config.json holds plain numbers
+    env_kwargs = {**env_kwargs, **{k: v for k, v in overrides.items() if v is not None}}
+    check_env_kwargs(env_id, env_kwargs)
+    config = RunConfig(
+        env_id=env_id,
+        env_kwargs=env_kwargs,
+        seed=seed,
+        total_timesteps=timesteps if timesteps is not None else ppo.n_timesteps,
+        n_envs=n_envs if n_envs is not None else ppo.n_envs,
+        ppo=ppo,
+        hyperparams_file=str(Path(hyperparams).resolve()),
+        vec_env=vec_env,
+        n_threads=n_threads,
+    )
+    check_batch(config)
+    return usable_threads(config)
+
+
+def usable_threads(config: RunConfig) -> RunConfig:
+    """``config`` with ``n_threads`` at most the usable cores (``os.sched_getaffinity``, else
+    ``os.cpu_count()``) and ``n_envs``; a ``UserWarning`` names the requested and the used
+    number. A thread beyond the envs has nothing to step, one beyond the cores waits for one."""
+    if config.n_threads is None:
+        return config
+    cores = default_threads(sys.maxsize)  # the usable cores
+    used = min(config.n_threads, config.n_envs, cores)
+    if used == config.n_threads:
+        return config
+    limits = [f"n_envs={config.n_envs}"] if config.n_envs < config.n_threads else []
+    limits += [f"the usable CPUs ({cores})"] if cores < config.n_threads else []
+    warnings.warn(
+        f"n_threads={config.n_threads} exceeds {' and '.join(limits)}; using n_threads={used}",
+        UserWarning,
+        stacklevel=3,
+    )
+    return dataclasses.replace(config, n_threads=used)
+
+
+def with_overrides(
+    config: RunConfig, *, timesteps: int | None = None, n_envs: int | None = None
+) -> RunConfig:
+    """``config`` with a new total of env steps and number of parallel envs (``None``: as it
+    has them), checked as :func:`make_config` checks them (a resumed run's settings)."""
+    if timesteps is not None:
+        config = dataclasses.replace(config, total_timesteps=_int_value("timesteps", timesteps, 1))
+    if n_envs is not None:
+        config = dataclasses.replace(config, n_envs=_int_value("n_envs", n_envs, 1))
+    check_batch(config)
+    return config
+
+
+def check_batch(config: RunConfig) -> None:
+    """An error where PPO's minibatch is larger than a rollout (``n_steps * n_envs``)."""
+    rollout = config.ppo.n_steps * config.n_envs
+    if config.ppo.batch_size > rollout:
+        raise DualArmError(
+            f"batch_size {config.ppo.batch_size} exceeds the rollout size n_steps * n_envs = {rollout}"
+        )

@@ -1,0 +1,85 @@
+"""The step's ``info`` made from the step outputs (:data:`dualarm_gym.layout.STEP_OUTPUTS`),
+defined once (:func:`_info`) for one env (:class:`~dualarm_gym.envs.DualArmEnv`, Python numbers)
+and for a batch of them (:class:`~dualarm_gym.envs.DualArmVectorEnv`, arrays)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from dualarm_gym import layout
+
+_NORMAL = layout.OUT["normal_force"].start
+_DESIRED = layout.OUT["desired_force"].start
+_CONTACT = layout.OUT["contact_normal_force"].start
+_REL_ERR = layout.OUT["rel_pos_error"]
+REWARD_TERM_KEYS = tuple(f"reward_{t}" for t in layout.REWARD_TERMS)
+_REWARD_TERM_COLUMNS = tuple(layout.OUT[key].start for key in REWARD_TERM_KEYS)
+# every step's keys, in their order; the reward terms follow where the step did not diverge
+INFO_KEYS = ("normal_force", "desired_force", "force_error", "contact_normal_force", "in_contact",
+             "rel_pos_error", "time", "diverged")  # fmt: skip
+
+
+def _info(column: Callable[[Any], Any], measured: Callable[[Any], Any], time: Any, diverged: Any) -> dict:
+    """The ``info`` values, the same for one step or many: ``column(i)`` reads output ``i`` (an
+    index or a slice); ``measured(x)`` keeps ``x`` where the step did not diverge and zeroes it
+    where it did (a diverged step reports zeros for what it could not measure)."""
+    normal = measured(column(_NORMAL))
+    desired = column(_DESIRED)
+    contact = measured(column(_CONTACT))
+    return {
+        "normal_force": normal,
+        "desired_force": desired,
+        "force_error": measured(desired - normal),
+        "contact_normal_force": contact,
+        "in_contact": contact < layout.IN_CONTACT_FORCE,
+        "rel_pos_error": measured(column(_REL_ERR)),
+        "time": time,
+        "diverged": diverged,
+        **{key: column(j) for key, j in zip(REWARD_TERM_KEYS, _REWARD_TERM_COLUMNS, strict=True)},
+    }
+
+
+def step_info(out: np.ndarray, diverged: bool, time: float) -> dict[str, Any]:
+    """One step's ``info``: Python numbers, ``rel_pos_error`` a (3,) array; a diverged step has
+    no ``reward_*`` entries.
+
+    Args:
+        out: (N_OUT,) the step's outputs.
+        diverged: whether the step diverged.
+        time: the time after the step [s].
+    """
+    o = out.tolist()
+
+    def column(i):
+        return np.array(o[i]) if isinstance(i, slice) else o[i]
+
+    def measured(x):
+        return x if not diverged else (np.zeros(np.shape(x)) if isinstance(x, np.ndarray) else 0.0)
+
+    info = _info(column, measured, time, diverged)
+    if diverged:
+        for key in REWARD_TERM_KEYS:
+            del info[key]
+    return info
+
+
+def step_infos(out: np.ndarray, diverged: np.ndarray, times: np.ndarray) -> dict[str, np.ndarray]:
+    """The ``info`` values of ``k`` steps, each key a (k, ...) array (the reward terms too).
+
+    Args:
+        out: (k, N_OUT) the steps' outputs.
+        diverged: (k,) bool, which steps diverged.
+        times: (k,) the time after each step [s].
+    """
+    ok = ~diverged
+
+    def column(i):
+        return out[:, i].copy()
+
+    def measured(x):
+        return np.where(ok.reshape(-1, *([1] * (x.ndim - 1))), x, 0.0)
+
+    return _info(column, measured, np.array(times, dtype=float), np.array(diverged, dtype=bool))

@@ -1,0 +1,219 @@
+"""The paper's comparison of ``J_R`` and ``J'_R`` (``dualarm-eval`` without ``--agent``): the
+analytic controllers (zero residual) for each task × Jacobian × control rate × gain preset × seed.
+
+Its episodes are files of the evaluation's results folder (:mod:`dualarm_gym.evaluation.store`:
+resumable, fingerprinted). Then it writes
+
+* ``summary.csv`` / ``summary.json`` / ``summary.md``: per case, mean and 5-95 % range of the
+  normal force, force RMSE, fraction of time out of contact, mean absolute relative position error
+  per axis (mean and 95 % confidence interval over seeds);
+* ``comparison.csv`` (and in ``summary.json``): per task, rate and preset, the ``J_R - J'_R``
+  difference in force RMSE and in relative position error, paired by seed, with a 95 % CI;
+* ``fig_force_<task>_<gains>_<hz>hz.png`` and ``fig_error_...png`` in the style of the paper's
+  Figs. 3/6 and 4/7 (``J_R`` beside ``J'_R``); with ``--video``, an MP4 of one episode per case.
+
+Its metrics keep the samples at ``time >= settle_seconds``
+(:data:`dualarm_gym.evaluation.metrics.SETTLE_RULES`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import itertools
+import json
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+from dualarm_gym.controller import GAIN_PRESETS, JacobianMode
+from dualarm_gym.envs import ENV_IDS
+from dualarm_gym.errors import DualArmError
+from dualarm_gym.evaluation import stats
+from dualarm_gym.evaluation.metrics import (
+    SETTLE_RULES,
+    SETTLE_SECONDS,
+    SWEEP_METRICS,
+    check_duration,
+    check_settle_seconds,
+)
+from dualarm_gym.evaluation.report import csv_text, format_tables, jacobian_name
+from dualarm_gym.evaluation.runner import Contender, contender_settings, load_metrics, run_all, run_contender
+from dualarm_gym.evaluation.store import LOCK_FILE, fingerprint, read_episode, results_folder, write_results
+from dualarm_gym.storage import claim_results_folder
+from dualarm_gym.tasks import TASKS
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    task: str
+    jacobian: str
+    control_hz: int
+    gains: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.task}_{self.gains}_{self.jacobian}_{self.control_hz}hz"
+
+    def contender(self, duration: float) -> Contender:
+        env_id = next(i for i, task in ENV_IDS.items() if task == self.task)
+        kwargs = dict(jacobian=self.jacobian, control_hz=self.control_hz, gains=self.gains)
+        return Contender(self.name, self.name, "analytic", env_id, {**kwargs, "episode_seconds": duration})
+
+
+def evaluate(
+    out_dir: Path,
+    tasks=("table", "cabinet", "mobile_table"),
+    jacobians=("JR", "JR_prime"),
+    rates=(125, 1000),
+    gains=("paper", "tuned"),
+    seeds=(0, 1, 2),
+    duration: float = 30.0,
+    workers: int | None = None,
+    video: bool = False,
+    progress: bool = True,
+    settle_seconds: float = SETTLE_SECONDS,
+    ray_address: str | None = None,
+) -> dict:
+    """Run (or resume) the J_R/J'_R evaluation and write its tables and plots; returns the summary.
+
+    ``out_dir`` is a results folder of kind ``"eval"``
+    (:func:`~dualarm_gym.evaluation.store.results_folder`: a folder of other
+    files is refused). ``ray_address``: run the episodes as Ray tasks
+    (:func:`~dualarm_gym.evaluation.runner.run_all`); ``None``:
+    worker processes.
+    """
+    for name, values, allowed in (
+        ("task", tasks, TASKS),
+        ("jacobian", jacobians, [m.value for m in JacobianMode]),
+        ("gains preset", gains, GAIN_PRESETS),
+    ):
+        for v in values:
+            if v not in allowed:
+                raise DualArmError(f"unknown {name} {v!r}; valid choices: {sorted(allowed)}")
+    duration = check_duration(duration)
+    settle_seconds = check_settle_seconds(settle_seconds, duration)  # numpy's too; JSON needs plain
+    cases = [Case(t, j, int(r), g) for t, g, r, j in itertools.product(tasks, gains, rates, jacobians)]
+    contenders = [c.contender(duration) for c in cases]
+    with results_folder(out_dir, "eval") as out_dir:
+        keys = {c.name: fingerprint(contender_settings(c)) for c in contenders}
+        config = {
+            "tasks": list(tasks),
+            "jacobians": list(jacobians),
+            "rates": [int(r) for r in rates],
+            "gains": list(gains),
+            "seeds": [int(s) for s in seeds],
+            "duration": duration,
+            "settle_seconds": settle_seconds,
+            "fingerprints": keys,
+            "command": sys.argv,
+        }
+        write_results(out_dir, "eval", {"config.json": json.dumps(config, indent=2)})
+        run_all(out_dir, contenders, seeds, workers, progress, ray_address, kind="eval")
+        summary = summarize(out_dir, cases, seeds, duration, settle_seconds, keys)
+        plot(out_dir, cases, seeds[0])
+        if video:
+            videos = {case.name: f"video_{case.name}.mp4" for case in cases}
+            claim_results_folder(out_dir, "eval", list(videos.values()), (LOCK_FILE,))
+            for case, c in zip(cases, contenders, strict=True):
+                run_contender(c, seeds[0], video=out_dir / videos[case.name])
+    return summary
+
+
+def summarize(
+    out_dir: Path,
+    cases,
+    seeds,
+    duration: float,
+    settle_seconds: float = SETTLE_SECONDS,
+    keys: Mapping[str, str] | None = None,
+) -> dict:
+    """Summarise the stored episodes of ``cases`` on ``seeds`` and write the J_R/J'_R tables into
+    the results folder ``out_dir`` (kind ``"eval"``); returns the summary. ``keys``: each
+    contender's fingerprint by name (default: the one
+    :func:`~dualarm_gym.evaluation.runner.run_all` gives it now)."""
+    per_case = {}
+    for case in cases:
+        c = case.contender(duration)
+        key = None if keys is None else keys.get(c.name)
+        eps = []
+        for seed in seeds:
+            m = load_metrics(out_dir, c, seed, settle_seconds, SETTLE_RULES["sweep"], key)
+            eps.append({k: m[k] for k in (*SWEEP_METRICS, "diverged")})
+        row = {
+            "case": case.name,
+            **dataclasses.asdict(case),
+            "seeds": len(seeds),
+            "diverged": int(sum(e["diverged"] for e in eps)),
+        }
+        for k in SWEEP_METRICS:
+            mean, lo, hi = stats.mean_ci([e[k] for e in eps])
+            row[k], row[k + "_ci_lo"], row[k + "_ci_hi"] = mean, lo, hi
+        row["per_seed"] = eps
+        per_case[case.name] = row
+
+    comparison = []
+    for task, gains, hz in sorted({(c.task, c.gains, c.control_hz) for c in cases}):
+        a = per_case.get(Case(task, "JR", hz, gains).name)
+        b = per_case.get(Case(task, "JR_prime", hz, gains).name)
+        if a is None or b is None:
+            continue
+        row = {"task": task, "gains": gains, "control_hz": hz}
+        for k in ("force_rmse", "out_of_contact", "err_x", "err_y", "err_z"):
+            diffs = [ea[k] - eb[k] for ea, eb in zip(a["per_seed"], b["per_seed"], strict=True)]
+            mean, lo, hi = stats.mean_ci(diffs)
+            row[f"d_{k}"], row[f"d_{k}_ci_lo"], row[f"d_{k}_ci_hi"] = mean, lo, hi
+        comparison.append(row)
+
+    flat = [{k: v for k, v in r.items() if k != "per_seed"} for r in per_case.values()]
+    text = format_tables(flat, comparison)
+    tables = {"summary.csv": csv_text(flat), "comparison.csv": csv_text(comparison)}
+    contents = {name: t for name, t in tables.items() if t is not None}
+    contents["summary.json"] = json.dumps(
+        {"cases": list(per_case.values()), "comparison": comparison}, indent=2
+    )
+    contents["summary.md"] = text
+    write_results(out_dir, "eval", contents)
+    print(text)
+    return {"cases": per_case, "comparison": comparison}
+
+
+def plot(out_dir: Path, cases, seed: int) -> None:
+    """Figures in the style of the paper's Figs. 3/6 (force) and 4/7 (relative position error)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = sorted({(c.task, c.gains, c.control_hz) for c in cases})
+    figures: dict[str, bytes] = {}
+    for task, gains, hz in groups:
+        pair = [c for c in cases if (c.task, c.gains, c.control_hz) == (task, gains, hz)]
+        pair.sort(key=lambda c: c.jacobian)
+        logs = {
+            c.jacobian: read_episode(Path(out_dir) / "episodes" / f"{c.name}_s{seed}.npz", None, c.name, seed)
+            for c in pair
+        }
+        for kind in ("force", "error"):
+            fig, axes = plt.subplots(1, len(pair), figsize=(6 * len(pair), 3.6), sharey=True, squeeze=False)
+            for ax, c, letter in zip(axes[0], pair, "AB"[: len(pair)], strict=True):
+                log = logs[c.jacobian]["log"]
+                if kind == "force":
+                    ax.plot(log[:, 0], log[:, 1], lw=0.8, label="F/T reading $y_R$")
+                    ax.plot(log[:, 0], log[:, 3], lw=0.8, alpha=0.8, label="contact force (MuJoCo)")
+                    ax.plot(log[:, 0], log[:, 2], "k--", lw=0.8, label="desired")
+                    ax.set_ylabel("force [N]")
+                else:
+                    for i, axis in enumerate("xyz"):
+                        ax.plot(log[:, 0], log[:, 5 + i], lw=0.8, label=f"${axis}_R$")
+                    ax.set_ylabel("relative position error [m]")
+                ax.set_title(f"{letter}: {jacobian_name(c.jacobian)}  ({task}, {gains} gains, {hz} Hz)")
+                ax.set_xlabel("time [s]")
+                ax.grid(alpha=0.3)
+                ax.legend(loc="best", fontsize=8)
+            fig.tight_layout()
+            buffer = io.BytesIO()
+            fig.savefig(buffer, format="png", dpi=110)
+            plt.close(fig)
+            figures[f"fig_{kind}_{task}_{gains}_{hz}hz.png"] = buffer.getvalue()
+    write_results(out_dir, "eval", figures)
