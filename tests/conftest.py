@@ -36,3 +36,36 @@ def pytest_make_collect_report(collector):
 def pytest_runtest_makereport(item, call):
     outcome = yield
     _fail_missing_extra(outcome.get_result())
+
+
+def _hyperparams_file(folder, name: str, episode_seconds: float, **ppo):
+    """The shipped PPO YAML's ``DualArmTable-v0`` entry with ``ppo`` changed and shorter episodes,
+    written to ``folder/name``."""
+    yaml = pytest.importorskip("yaml")
+    from dualarm_gym.agents import run_config
+
+    table = yaml.safe_load(run_config.DEFAULT_HYPERPARAMS.read_text())
+    entry = table["DualArmTable-v0"]
+    entry.update(ppo)
+    entry["env_kwargs"]["episode_seconds"] = episode_seconds
+    path = folder / name
+    path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))
+    return path
+
+
+@pytest.fixture
+def fast_hyperparams(tmp_path):
+    """The shipped YAML with a tiny rollout and schedule, so a run takes seconds."""
+    return _hyperparams_file(
+        tmp_path, "ppo_fast.yml", 1, n_steps=256, batch_size=128, n_epochs=2, checkpoint_every=512,
+        eval_every=512, n_eval_episodes=1, keep_checkpoints=2,
+    )  # fmt: skip
+
+
+@pytest.fixture
+def tiny_hyperparams(tmp_path):
+    """Seconds per trial: 64-step rollouts of 2 envs, 0.5 s episodes, a checkpoint every 256 steps."""
+    return _hyperparams_file(
+        tmp_path, "ppo_tiny.yml", 0.5, n_steps=64, batch_size=64, n_epochs=1, checkpoint_every=256,
+        keep_checkpoints=2, eval_every=10**6, n_eval_episodes=1, n_envs=2,
+    )  # fmt: skip

@@ -14,7 +14,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-import yaml
 
 pytest.importorskip("stable_baselines3")
 
@@ -39,19 +38,6 @@ def _usable_cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:
         return os.cpu_count() or 1
-
-
-@pytest.fixture
-def fast_hyperparams(tmp_path) -> Path:
-    """The shipped YAML with a tiny rollout and schedule, so a run takes seconds."""
-    table = yaml.safe_load(training.DEFAULT_HYPERPARAMS.read_text())
-    entry = table["DualArmTable-v0"]
-    entry.update(n_steps=256, batch_size=128, n_epochs=2, checkpoint_every=512, eval_every=512)
-    entry.update(n_eval_episodes=1, keep_checkpoints=2)
-    entry["env_kwargs"]["episode_seconds"] = 1
-    path = tmp_path / "ppo_fast.yml"
-    path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))
-    return path
 
 
 @pytest.fixture

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 # no usage report from the tests' Ray instances (the machines reach no outside network anyway)
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
@@ -34,19 +33,6 @@ def local_ray():
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
-
-
-@pytest.fixture
-def tiny_hyperparams(tmp_path) -> Path:
-    """Seconds per trial: 64-step rollouts of 2 envs, 0.5 s episodes, a checkpoint every 256 steps."""
-    table = yaml.safe_load(training.DEFAULT_HYPERPARAMS.read_text())
-    entry = table["DualArmTable-v0"]
-    entry.update(n_steps=64, batch_size=64, n_epochs=1, checkpoint_every=256, keep_checkpoints=2)
-    entry.update(eval_every=10**6, n_eval_episodes=1, n_envs=2)
-    entry["env_kwargs"]["episode_seconds"] = 0.5
-    path = tmp_path / "ppo_tiny.yml"
-    path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))
-    return path
 
 
 def test_ray_evaluation_equals_the_local_one(tmp_path, local_ray):

@@ -364,23 +364,6 @@ def test_a_write_that_fails_half_way_leaves_the_old_file_whole(tmp_path, monkeyp
 # -- D3: a sweep given a larger budget ------------------------------------------------------
 
 
-@pytest.fixture
-def tiny_hyperparams(tmp_path) -> Path:
-    """Seconds per run: 64-step rollouts of 2 envs (128 steps each), 0.5 s episodes."""
-    yaml = pytest.importorskip("yaml")
-    pytest.importorskip("stable_baselines3")
-    from dualarm_gym.agents import training
-
-    table = yaml.safe_load(training.DEFAULT_HYPERPARAMS.read_text())
-    entry = table["DualArmTable-v0"]
-    entry.update(n_steps=64, batch_size=64, n_epochs=1, checkpoint_every=256, keep_checkpoints=2)
-    entry.update(eval_every=10**6, n_eval_episodes=1, n_envs=2)
-    entry["env_kwargs"]["episode_seconds"] = 0.5
-    path = tmp_path / "ppo_tiny.yml"
-    path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))
-    return path
-
-
 def test_a_finished_trial_given_a_larger_budget_trains_on_to_it(tmp_path, tiny_hyperparams):
     from dualarm_gym.agents import sweep, training
 

@@ -27,19 +27,6 @@ from dualarm_gym.train import train as train_cli  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture
-def fast_hyperparams(tmp_path) -> Path:
-    """The shipped YAML with a tiny rollout and schedule, so a run takes seconds."""
-    table = yaml.safe_load(training.DEFAULT_HYPERPARAMS.read_text())
-    entry = table["DualArmTable-v0"]
-    entry.update(n_steps=256, batch_size=128, n_epochs=2, checkpoint_every=512, eval_every=512)
-    entry.update(n_eval_episodes=1, keep_checkpoints=2)
-    entry["env_kwargs"]["episode_seconds"] = 1
-    path = tmp_path / "ppo_fast.yml"
-    path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))
-    return path
-
-
 def _train(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "-m", "dualarm_gym.train.train", *args, "--no-progress"]
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
