@@ -101,6 +101,11 @@ class EnvConfig:
         if self.null_space not in NULL_SPACES:
             raise choice_error("null_space", self.null_space, NULL_SPACES)
         set_(self, "robot", RobotConfig.parse(self.robot))
+        if self.robot.ft_tare_seconds >= self.episode_seconds:
+            raise ConfigError(
+                f"robot.ft_tare_seconds must be shorter than the episode ({self.episode_seconds} s), "
+                f"got {self.robot.ft_tare_seconds!r}"
+            )
         set_(self, "conditions", Conditions.parse(plain_name(self.conditions)))
         set_(self, "split", plain_name(self.split))
         if self.split is not None and not self.conditions.enabled:

@@ -65,6 +65,10 @@ class RobotConfig:
         model_error: relative error bound of the link and tool masses in the robot's own
             dynamics model ``f_dynamics`` (gravity and Coriolis compensation), drawn per episode.
         com_error: bound of the centre-of-mass offset of each link in that model [m].
+        ft_tare_seconds: the F/T tare [s]: the readings of the control cycles that start within
+            this time of the episode's start are averaged, and that average is subtracted from
+            every reading (docs/fri.md, "F/T tare"); 0: no tare. Shorter than the episode
+            (checked by the env, which knows its length).
     """
 
     cartesian_damping: float = 0.0
@@ -76,6 +80,7 @@ class RobotConfig:
     friction_scale: float = 0.0
     model_error: float = 0.0
     com_error: float = 0.0
+    ft_tare_seconds: float = 0.0
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -97,6 +102,7 @@ class RobotConfig:
         set_(self, "friction_scale", check_number("robot.friction_scale", self.friction_scale, 0.0))
         set_(self, "model_error", check_number("robot.model_error", self.model_error, 0.0, 0.5))
         set_(self, "com_error", check_number("robot.com_error", self.com_error, 0.0, 0.1))
+        set_(self, "ft_tare_seconds", check_number("robot.ft_tare_seconds", self.ft_tare_seconds, 0.0))
 
     @property
     def ideal(self) -> bool:
@@ -126,6 +132,9 @@ ROBOT_PRESETS: dict[str, RobotConfig] = {
         com_error=0.01,
     ),
 }
+# "fri" with the F/T tare of a real workflow: the reading zeroed over its first 6 cycles (48 ms), in free
+# space at every task's start (docs/fri.md, "F/T tare": the earliest first contact is at 56 ms).
+ROBOT_PRESETS["fri_tare"] = dataclasses.replace(ROBOT_PRESETS["fri"], ft_tare_seconds=0.048)
 
 
 # Joint friction of the LWR 4+ as seen at the link under the KRC's torque control, per joint
@@ -238,6 +247,8 @@ class RobotSide:
         self.noise_block = np.zeros((NOISE_BLOCK, layout.NOISE_COLUMNS))
         self.random_readings = force_noise > 0 or config.ft_drift > 0 or config.jitter_ms > 0
         self.start_bias = start_bias  # added to every reading
+        # the tare averages the readings of the control cycles that start within its window
+        self.tare_readings = math.ceil(config.ft_tare_seconds / self.reading_dt - 1e-9)
         self.reset(None)
 
     def reset(
@@ -282,6 +293,8 @@ class RobotSide:
         self.bias_error = np.zeros(n)
         self.noise_i = NOISE_BLOCK  # used up: the first reading draws a fresh block
         self.jitter = 0
+        self.tare_sum = np.zeros(6)  # the tare's sum of readings, and how many
+        self.tare_count = 0
         drawn: dict[str, np.ndarray] = {}
         if self.model_dyn is not None and rng is not None:
             nb = len(self.model_bodies)
@@ -321,6 +334,7 @@ class RobotSide:
             "ft_bias0": self.ft_bias,
             # the start bias is added to every reading, noise or not
             "bias_on": int(self.start_bias and not self.random_readings),
+            "tare_n": self.tare_readings,
         }
 
     def refill_noise(self, rng: np.random.Generator, context: Any = None) -> None:
@@ -346,7 +360,8 @@ class RobotSide:
     ) -> np.ndarray:
         """The F/T reading the user side gets (:func:`~dualarm_gym.controller.tool_wrench`): the
         (filtered) sensor, gravity-compensated, plus its bias (from the start value, a random
-        walk, one step per reading) and its noise; sets the next command's :attr:`jitter`.
+        walk, one step per reading) and its noise, less the tare (the average of the readings
+        in the tare window so far); sets the next command's :attr:`jitter`.
 
         Args:
             frames: the controller's own kinematic model's data at ``data``'s joint positions (a
@@ -368,6 +383,14 @@ class RobotSide:
             self.jitter = int(row[12])
         elif self.start_bias:
             wrench = wrench + self.ft_bias
+        if self.tare_readings > 0:
+            # A real tare is taken at rest before the task: within the window the user side gets
+            # the reading less the running average (about zero, so it holds its start), after it
+            # the reading less the window's average.
+            if self.tare_count < self.tare_readings:
+                self.tare_sum = self.tare_sum + wrench
+                self.tare_count += 1
+            wrench = wrench - self.tare_sum / self.tare_count
         return wrench
 
     def command(self, data: mujoco.MjData, tau_user: np.ndarray, jitter_steps: int = 0) -> None:

@@ -54,7 +54,8 @@ def test_presets_and_settings():
     fri = RobotConfig.parse("fri")
     assert not fri.ideal and fri.delay_cycles == 1 and fri.cartesian_damping == 0.7
     assert RobotConfig.parse({"delay_cycles": 1}) == RobotConfig(delay_cycles=1)
-    with pytest.raises(dualarm_gym.DualArmError, match=r"unknown robot 'kuka'.*\['fri', 'ideal'\]"):
+    valid = r"\['fri', 'fri_tare', 'ideal'\]"
+    with pytest.raises(dualarm_gym.DualArmError, match=r"unknown robot 'kuka'.*" + valid):
         gym.make("DualArmTable-v0", robot="kuka")
     with pytest.raises(dualarm_gym.DualArmError, match=r"unknown robot settings \['latency'\]"):
         gym.make("DualArmTable-v0", robot={"latency": 1})

@@ -76,6 +76,7 @@
   X(D, double, fric_vs, 1)     /* Stribeck velocity [rad/s] */                                 \
   X(D, double, ft_bias0, 6)    /* the F/T bias at the start (a randomised condition), S2 */    \
   X(I, int, bias_on, 1)        /* add the bias to readings that have no random parts */        \
+  X(I, int, tare_n, 1)         /* readings the F/T tare averages; 0: no tare */                \
   X(I, int, force_feedforward, 1)                                                              \
   X(I, int, inertia_shaping, 1)                                                                \
   X(I, int, null_ki_any, 1)                                                                    \
@@ -125,6 +126,8 @@
   X(I, int, jitter, 1)         /* physics steps the next command comes late */                 \
   X(D, double, ft_state, 6)    /* the F/T filter's state: force, torque (sensor frame) */      \
   X(D, double, ft_bias, 6)     /* the F/T bias (a random walk), S2 coordinates */              \
+  X(I, int, tare_count, 1)     /* readings the tare has taken in so far */                     \
+  X(D, double, tare_sum, 6)    /* their sum, S2 coordinates */                                 \
   X(D, double, damp_mat, 98)   /* per arm the 7x7 J^T D J of this cycle */                     \
   X(D, double, bias_err, DAG_MAXN) /* the robot model's bias error of this cycle */            \
   X(D, double, wrench, 6)      /* measured tool wrench, S2 coordinates */                      \
@@ -298,6 +301,16 @@ void dag_measure_wrench(dag_ctx* c, int with_noise) {
     c->noise_i[0]++;
   } else if (with_noise && c->bias_on[0]) {
     for (int i = 0; i < 6; i++) c->wrench[i] += c->ft_bias[i];
+  }
+  if (with_noise && c->tare_n[0] > 0) {
+    /* the tare (RobotSide.measure_wrench): less the running average within its window, less
+       the window's average after it */
+    int taking = c->tare_count[0] < c->tare_n[0];
+    if (taking) c->tare_count[0]++;
+    for (int i = 0; i < 6; i++) {
+      if (taking) c->tare_sum[i] += c->wrench[i];
+      c->wrench[i] -= c->tare_sum[i] / c->tare_count[0];
+    }
   }
 }
 
@@ -711,6 +724,8 @@ void dag_reset(dag_ctx* c) {
   memcpy(c->ft_bias, c->ft_bias0, sizeof(c->ft_bias)); /* zero unless a condition drew one */
   c->switch_at[0] = 0;
   c->jitter[0] = 0;
+  c->tare_count[0] = 0;
+  memset(c->tare_sum, 0, sizeof(c->tare_sum));
   const double* sd = c->d[0]->sensordata;
   for (int i = 0; i < 3; i++) {
     c->ft_state[i] = sd[c->force_adr[0] + i];
