@@ -45,6 +45,9 @@ TESTS = (
     "tests/test_layout.py",
     "tests/test_tasks.py",
     "tests/test_fri.py",
+    # J_R is computed once (kinematics.relative_state), so its finite-difference tests hold it
+    "tests/test_kinematics.py",
+    "tests/test_mobile_kinematics.py",
 )
 # package folder in a copy of the checkout -> the top-level folder pyproject.toml maps it from
 MAPPED = {
