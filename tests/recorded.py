@@ -73,7 +73,7 @@ def card_metrics(name: str, seeds=CARD_SEEDS) -> dict[int, dict[str, float]]:
     """``{seed: {metric: value}}`` of the shipped held-out policy ``name`` on held-out ``seeds``,
     through the evaluation's own runner and metrics, as its card was made."""
     from dualarm_gym import agents
-    from dualarm_gym.evaluation.metrics import SETTLE_RULES, episode_metrics
+    from dualarm_gym.evaluation.metrics import episode_metrics
     from dualarm_gym.evaluation.runner import Contender, run_contender
 
     folder = agents.PRETRAINED_DIR / "heldout" / name
@@ -82,7 +82,7 @@ def card_metrics(name: str, seeds=CARD_SEEDS) -> dict[int, dict[str, float]]:
     out = {}
     for seed in seeds:
         ep = run_contender(c, seed)
-        m = episode_metrics(ep.log, ep.diverged, ep.episode_return, strict=SETTLE_RULES["agents"])
+        m = episode_metrics(ep.log, ep.diverged, ep.episode_return)
         out[seed] = {k: float(m[k]) for k in CARD_METRICS}
     return out
 

@@ -50,7 +50,7 @@ T975_4 = 2.776  # t_{0.975, 4}: the 95 % t-interval over 5 seeds
 
 
 def _log(force_error: float, err_x: float = 0.0, err_z: float = 0.0, out_of_contact: float = 0.0, n=100):
-    """A log of ``n`` samples, all after the force ramp (both settle rules keep every one), whose
+    """A log of ``n`` samples, all after the force ramp (the settle rule keeps every one), whose
     metrics are known: force RMSE ``|force_error|`` [N], mean ``|e_x|``, ``|e_z|`` [m], and the
     share ``out_of_contact`` (rounded to 1/n) of samples out of contact."""
     t = 1.5 + 0.008 * np.arange(n)
@@ -317,7 +317,7 @@ def _episodes(rmse, err_x=0.002, err_z=0.004, out_of_contact=0.0, diverged=()):
         if k in diverged:
             m = metrics.episode_metrics(np.zeros((0, 8)), diverged=True)
         else:
-            m = metrics.episode_metrics(_log(r, err_x, err_z, out_of_contact), False, strict=True)
+            m = metrics.episode_metrics(_log(r, err_x, err_z, out_of_contact), False)
         out.append({"seed": s, **m})
     return out
 

@@ -34,22 +34,20 @@ def test_episode_metrics_from_a_known_log():
     biased[:, 1] += 3.0  # a reading 3 N off the truth
     b = metrics.episode_metrics(biased, diverged=False)
     assert b["force_rmse"] == pytest.approx(2.0) and b["force_mean"] == pytest.approx(m["force_mean"])
-    assert b["reading_rmse"] == pytest.approx(np.sqrt(np.mean((force[t >= 1] + 3.0 + 20.0) ** 2)))
-    kept = t >= metrics.SETTLE_SECONDS
+    assert b["reading_rmse"] == pytest.approx(np.sqrt(np.mean((force[t > 1] + 3.0 + 20.0) ** 2)))
+    kept = t > metrics.SETTLE_SECONDS
     assert m["out_of_contact"] == pytest.approx(1 - (t[kept] < 2.5).mean())
     assert (m["err_x"], m["err_y"], m["err_z"]) == pytest.approx((0.01, 0.02, 0.03))
     assert np.isnan(metrics.episode_metrics(log, diverged=True)["force_rmse"])
 
 
-def test_the_two_settle_rules_differ_by_the_sample_at_the_settle_time():
+def test_the_sample_at_the_settle_time_is_left_out():
+    """One settle rule for every table: the samples after ``settle_seconds``, not at it."""
     t = np.array([0.992, 1.0, 1.008, 1.016])
     force = [-25.0, -30.0, -20.0, -20.0]
     log = np.column_stack([t, force, np.full(4, -20.0), force, np.zeros((4, 4))])
-    rules = metrics.SETTLE_RULES
-    at = metrics.episode_metrics(log, diverged=False, settle_seconds=1.0, strict=rules["sweep"])
-    after = metrics.episode_metrics(log, diverged=False, settle_seconds=1.0, strict=rules["agents"])
-    assert at["force_rmse"] == pytest.approx(np.sqrt(100 / 3)) and after["force_rmse"] == 0.0
-    assert at["force_mean"] == pytest.approx(-70 / 3) and after["force_mean"] == -20.0
+    after = metrics.episode_metrics(log, diverged=False, settle_seconds=1.0)
+    assert after["force_rmse"] == 0.0 and after["force_mean"] == -20.0
 
 
 def test_one_runner_for_every_agent_on_a_short_episode():

@@ -219,7 +219,7 @@ def test_shipped_residuals_beat_their_baseline_by_30_percent(jacobian, backend):
         episodes = [run_episode(agent, env, s) for s in seeds]
         env.close()
         assert not any(e.diverged for e in episodes)
-        return [episode_metrics(e.log, e.diverged, e.episode_return, strict=True) for e in episodes]
+        return [episode_metrics(e.log, e.diverged, e.episode_return) for e in episodes]
 
     base, learned = evaluate(AnalyticAgent(6)), evaluate(residual)
 

@@ -12,7 +12,6 @@ from dualarm_gym.evaluation.metrics import (
     LOG_COLUMNS,
     LOG_HZ,
     METRICS,
-    SETTLE_RULES,
     SETTLE_SECONDS,
     episode_metrics,
 )
@@ -26,7 +25,6 @@ __all__ = [
     "LOG_HZ",
     "METRICS",
     "RESULT_KINDS",
-    "SETTLE_RULES",
     "SETTLE_SECONDS",
     "Contender",
     "Episode",

@@ -2,11 +2,8 @@
 
 Metrics are computed from the time series each episode logs at :data:`LOG_HZ` (every step at
 125 Hz, every 8th at 1 kHz), leaving out the first ``settle_seconds`` (the desired force ramps in
-over the first second); a diverged episode has nan metrics and is counted apart. The two tables
-draw that line one sample apart, each as it always has, so that their published numbers stand:
-the J_R/J'_R tables keep the samples at ``time >= settle_seconds`` (the sample at exactly 1 s
-included), the agent table those at ``time > settle_seconds`` (:data:`SETTLE_RULES`). One rule for
-both would change printed digits of one of them (checked: several force RMSEs move by 0.01 N).
+over the first second): every table keeps the samples at ``time > settle_seconds``. A diverged
+episode has nan metrics and is counted apart.
 """
 
 from __future__ import annotations
@@ -51,7 +48,6 @@ SWEEP_METRICS = tuple(
     m for m in METRICS if m not in ("episode_return", "sensor_offset")
 )  # the J_R/J'_R tables' columns
 AGENT_METRICS = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z", "episode_return")
-SETTLE_RULES = {"sweep": False, "agents": True}  # strict: keep time > settle_seconds, else >=
 
 
 def episode_metrics(
@@ -59,14 +55,13 @@ def episode_metrics(
     diverged: bool,
     episode_return: float = float("nan"),
     settle_seconds: float = SETTLE_SECONDS,
-    strict: bool = False,
 ) -> dict[str, float]:
     """The :data:`METRICS` of one episode from its log (:attr:`dualarm_gym.evaluation.runner.Episode.log`).
 
-    Taken over the logged samples at ``time >= settle_seconds`` (``time > settle_seconds`` when
-    ``strict``; see :data:`SETTLE_RULES`). Forces are scored on what the surface really feels,
-    MuJoCo's contact force along ``y_R`` (``contact_normal_force``), not on the F/T reading the
-    controller tracks (filtered, biased and noisy on a real robot): its mean and 5th / 95th
+    Taken over the logged samples at ``time > settle_seconds``. Forces are scored on what the
+    surface really feels, MuJoCo's contact force along ``y_R`` (``contact_normal_force``), not on
+    the F/T reading the controller tracks (filtered, biased and noisy on a real robot): its mean
+    and 5th / 95th
     percentiles [N] and the force RMSE ``sqrt(mean((contact_force - desired_force)²))`` [N]; beside
     them the F/T reading's RMSE against the desired force, ``reading_rmse`` [N]; the fraction of
     samples out of contact [-]; mean ``|rel_pos_error|`` per axis [m]; the episode return; and
@@ -76,7 +71,7 @@ def episode_metrics(
     A diverged episode, or one with no sample after ``settle_seconds``, has nan metrics;
     ``diverged`` is 1.0 for a diverged episode (0.0 otherwise).
     """
-    keep = log[:, 0] > settle_seconds if strict else log[:, 0] >= settle_seconds
+    keep = log[:, 0] > settle_seconds
     if diverged or not keep.any():
         return {**dict.fromkeys(METRICS, float("nan")), "diverged": float(diverged)}
     reading, desired, force = log[keep, 1], log[keep, 2], log[keep, 3]

@@ -315,7 +315,6 @@ def load_metrics(
     c: Contender,
     seed: int,
     settle_seconds: float = SETTLE_SECONDS,
-    strict: bool = False,
     key: str | None = None,
 ) -> dict:
     """The metrics of a stored episode (:func:`episode_metrics`), with its seed, steps and friction.
@@ -337,5 +336,5 @@ def load_metrics(
         ) from None
     except CorruptFile as e:
         raise CorruptFile(f"{e}; {again}") from None
-    m = episode_metrics(ep["log"], ep["diverged"], ep["episode_return"], settle_seconds, strict)
+    m = episode_metrics(ep["log"], ep["diverged"], ep["episode_return"], settle_seconds)
     return {"seed": int(seed), **m, "steps": ep["steps"], "friction": ep["friction"]}

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from dualarm_gym.evaluation import stats
-from dualarm_gym.evaluation.metrics import SETTLE_RULES, SETTLE_SECONDS
+from dualarm_gym.evaluation.metrics import SETTLE_SECONDS
 from dualarm_gym.evaluation.runner import Contender, load_metrics, run_all
 from dualarm_gym.evaluation.store import write_results
 from dualarm_gym.storage import json_text
@@ -167,7 +167,7 @@ def run(
             for j, task, proj, jac, c in cases:
                 if j == i and proj == projector:
                     per[f"{task}_{jac}"] = [
-                        load_metrics(out_dir, c, s, settle_seconds, SETTLE_RULES["sweep"]) for s in seeds
+                        load_metrics(out_dir, c, s, settle_seconds) for s in seeds
                     ]
             rows.append(
                 {

@@ -7,7 +7,7 @@ force-RMSE reduction against the analytic controller with its Jacobian and, for 
 ``JR_prime``, the share of the JR_prime-vs-JR force-RMSE gap it closes, with paired bootstrap
 intervals over seeds. It writes ``table.md``, ``summary.csv``, ``report.json`` (with per-seed
 values) and ``metrics.png`` (:func:`dualarm_gym.evaluation.report.write_report`). Its metrics keep
-the samples at ``time > settle_seconds`` (:data:`dualarm_gym.evaluation.metrics.SETTLE_RULES`).
+the samples at ``time > settle_seconds``, as every table does.
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation import stats
 from dualarm_gym.evaluation.metrics import (
     LOG_HZ,
-    SETTLE_RULES,
     SETTLE_SECONDS,
     check_duration,
     check_settle_seconds,
@@ -182,9 +181,8 @@ def evaluate_agents(
     settle_seconds = check_settle_seconds(settle_seconds, min(map(_episode_seconds, contenders)))
     with results_folder(out_dir, "agent_eval") as out_dir:
         keys = run_all(out_dir, contenders, seeds, workers, progress, ray_address, kind="agent_eval")
-        strict = SETTLE_RULES["agents"]
         episodes = {
-            c.name: [load_metrics(out_dir, c, s, settle_seconds, strict, keys[c.name]) for s in seeds]
+            c.name: [load_metrics(out_dir, c, s, settle_seconds, keys[c.name]) for s in seeds]
             for c in contenders
         }
     report = {
@@ -197,7 +195,7 @@ def evaluate_agents(
         ],
         "seeds": seeds,
         "settle_seconds": settle_seconds,
-        "metric_samples": f"logged at {LOG_HZ:g} Hz, time {'>' if strict else '>='} settle_seconds",
+        "metric_samples": f"logged at {LOG_HZ:g} Hz, time > settle_seconds",
         "target": f"force RMSE >= {TARGET_FORCE_REDUCTION:.0%} below the same-Jacobian analytic baseline "
         "with mean |e_x| and |e_z| no larger than the baseline's",
         "agents": [

@@ -34,7 +34,7 @@ import numpy as np
 
 from dualarm_gym.agents.constant import ConstantAgent, load_constant
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.evaluation.metrics import SETTLE_RULES, episode_metrics
+from dualarm_gym.evaluation.metrics import episode_metrics
 from dualarm_gym.evaluation.runner import run_episode
 from dualarm_gym.storage import atomic_write_bytes, atomic_write_json
 
@@ -45,7 +45,7 @@ def episode_score(env, action: np.ndarray, seed: int) -> tuple[dict[str, float],
     """One episode of the constant ``action``: its return and force RMSE on MuJoCo's contact
     force (after the 1 s force ramp), and the env steps it took."""
     ep = run_episode(ConstantAgent(action), env, seed)
-    m = episode_metrics(ep.log, ep.diverged, ep.episode_return, strict=SETTLE_RULES["agents"])
+    m = episode_metrics(ep.log, ep.diverged, ep.episode_return)
     return {"return": ep.episode_return, "force_rmse": m["force_rmse"], "diverged": ep.diverged}, ep.steps
 
 

@@ -12,8 +12,7 @@ resumable, fingerprinted). Then it writes
 * ``fig_force_<task>_<gains>_<hz>hz.png`` and ``fig_error_...png`` in the style of the paper's
   Figs. 3/6 and 4/7 (``J_R`` beside ``J'_R``); with ``--video``, an MP4 of one episode per case.
 
-Its metrics keep the samples at ``time >= settle_seconds``
-(:data:`dualarm_gym.evaluation.metrics.SETTLE_RULES`).
+Its metrics keep the samples at ``time > settle_seconds``, as every table does.
 """
 
 from __future__ import annotations
@@ -31,7 +30,6 @@ from dualarm_gym.envs import ENV_IDS
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation import stats
 from dualarm_gym.evaluation.metrics import (
-    SETTLE_RULES,
     SETTLE_SECONDS,
     SWEEP_METRICS,
     check_duration,
@@ -138,7 +136,7 @@ def summarize(
         key = None if keys is None else keys.get(c.name)
         eps = []
         for seed in seeds:
-            m = load_metrics(out_dir, c, seed, settle_seconds, SETTLE_RULES["sweep"], key)
+            m = load_metrics(out_dir, c, seed, settle_seconds, key)
             eps.append({k: m[k] for k in (*SWEEP_METRICS, "diverged")})
         row = {
             "case": case.name,

@@ -44,7 +44,7 @@ from dualarm_gym.conditions import CONDITION_PRESETS, CONDITIONS, Conditions
 from dualarm_gym.console import int_at_least
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation import stats
-from dualarm_gym.evaluation.metrics import SETTLE_RULES, SETTLE_SECONDS, gap_closed, metric_summary, reduction
+from dualarm_gym.evaluation.metrics import SETTLE_SECONDS, gap_closed, metric_summary, reduction
 from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
 from dualarm_gym.evaluation.runner import Contender, agent_settings, load_metrics, run_all, run_contender
 from dualarm_gym.evaluation.store import write_results
@@ -291,9 +291,8 @@ def heldout(
     env = {**(HELDOUT_ENV if env is None else env), "split": split}
     rows, missing = contenders(directory, tasks, env, diagnostic)
     keys = run_all(out_dir, rows, seeds, workers, progress, kind="heldout")
-    strict = SETTLE_RULES["agents"]
     metrics = {
-        c.name: [load_metrics(out_dir, c, s, SETTLE_SECONDS, strict, keys[c.name]) for s in seeds]
+        c.name: [load_metrics(out_dir, c, s, SETTLE_SECONDS, keys[c.name]) for s in seeds]
         for c in rows
     }
     report: dict[str, Any] = {
