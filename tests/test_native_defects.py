@@ -5,7 +5,6 @@ Whatever builds uses a temporary ``$DUALARM_GYM_CACHE_DIR`` and a temporary dire
 so the user's cache and ``/tmp/dualarm_gym-<uid>`` are neither read nor written.
 """
 
-import ctypes.util
 import dataclasses
 import gc
 import os
@@ -227,23 +226,3 @@ def test_bad_gains_are_a_config_error_that_names_what_is_allowed(gains, message)
 
 
 # -- rendering -----------------------------------------------------------------------------------
-@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="libOSMesa is installed here")
-@pytest.mark.skipif(sys.platform in ("darwin", "win32"), reason="MUJOCO_GL=osmesa is a Linux setting")
-def test_offscreen_rendering_with_osmesa_but_no_libosmesa_is_a_render_error():
-    result = _run(
-        """
-        import gymnasium as gym, dualarm_gym
-        from dualarm_gym.errors import RenderError
-        env = gym.make("DualArmTable-v0", render_mode="rgb_array", width=64, height=48, backend="numpy")
-        env.reset(seed=0)
-        try:
-            env.render()
-            print("rendered")
-        except RenderError as exc:
-            print("RenderError:", exc)
-        """,
-        {"MUJOCO_GL": "osmesa"},
-    )
-    assert result.returncode == 0, result.stderr
-    assert "RenderError:" in result.stdout and "MUJOCO_GL=osmesa" in result.stdout
-    assert "'egl', 'glfw', 'osmesa'" in result.stdout

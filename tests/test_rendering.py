@@ -4,6 +4,7 @@ The headless cases run in a subprocess with no display: GLFW's failure ends a pr
 "ERROR: could not initialize GLFW"), which shows here as a non-zero exit code.
 """
 
+import ctypes.util
 import os
 import subprocess
 import sys
@@ -113,3 +114,23 @@ def test_close_twice_and_render_after_close():
     env.close()  # idempotent
     with pytest.raises(DualArmError, match="closed"):
         env.render()
+
+
+@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="libOSMesa is installed here")
+@pytest.mark.skipif(sys.platform in ("darwin", "win32"), reason="MUJOCO_GL=osmesa is a Linux setting")
+def test_offscreen_rendering_with_osmesa_but_no_libosmesa_is_a_render_error():
+    result = _run_headless(
+        """
+        env = gym.make("DualArmTable-v0", render_mode="rgb_array", width=64, height=48, backend="numpy")
+        env.reset(seed=0)
+        try:
+            env.render()
+            print("rendered")
+        except RenderError as exc:
+            print("RenderError:", exc)
+        """,
+        "osmesa",
+    )
+    assert result.returncode == 0, result.stderr
+    assert "RenderError:" in result.stdout and "MUJOCO_GL=osmesa" in result.stdout
+    assert "'egl', 'glfw', 'osmesa'" in result.stdout
