@@ -23,9 +23,9 @@ import numpy as np
 import yaml
 
 import dualarm_gym  # noqa: F401  (registers the env ids that check_env_kwargs makes)
-from dualarm_gym.envs import ENV_IDS
 from dualarm_gym.envs.vector import default_threads
 from dualarm_gym.errors import DualArmError
+from dualarm_gym.tasks import env_ids
 
 # The hyperparameter files ship as package data of dualarm_gym.train, found from this file's
 # place rather than by importing that package (the agents never import the scripts above them):
@@ -263,11 +263,12 @@ class RunConfig:
 
 def check_env_id(env_id: str) -> str:
     """``env_id`` if it is one of this package's envs, else an error with the close matches."""
-    if env_id in ENV_IDS:
+    ids = env_ids()
+    if env_id in ids:
         return env_id
-    close = difflib.get_close_matches(str(env_id), list(ENV_IDS), n=3, cutoff=0.5)
+    close = difflib.get_close_matches(str(env_id), list(ids), n=3, cutoff=0.5)
     hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
-    raise DualArmError(f"unknown env id {env_id!r}{hint} Valid ids: {sorted(ENV_IDS)}")
+    raise DualArmError(f"unknown env id {env_id!r}{hint} Valid ids: {sorted(ids)}")
 
 
 def load_hyperparams(

@@ -1,12 +1,13 @@
 """dualarm_gym: the modular relative Jacobian dual-arm controllers of Jamisola et al. in MuJoCo."""
 
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.model import SCENES, load_model
+from dualarm_gym.model import load_model
 
 __version__ = "0.1.0"
 
 from dualarm_gym.envs import register_envs  # noqa: E402
+from dualarm_gym.tasks import SCENES, TASKS, Task, register_task  # noqa: E402
 
 register_envs()
 
-__all__ = ["SCENES", "DualArmError", "load_model", "register_envs"]
+__all__ = ["SCENES", "TASKS", "DualArmError", "Task", "load_model", "register_envs", "register_task"]

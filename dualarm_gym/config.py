@@ -22,7 +22,7 @@ from dualarm_gym.errors import (
     plain_name,
     scalar,
 )
-from dualarm_gym.layout import ACTION_MODES, action_map
+from dualarm_gym.layout import ACTION_MODES, REWARD_FORCES, action_map
 from dualarm_gym.robot import RobotConfig
 from dualarm_gym.tasks import TASKS, RewardWeights
 
@@ -58,6 +58,7 @@ class EnvConfig:
     action_mode: str = "gains"
     target_scale: tuple[float, float] = (0.02, 0.05)
     force_target_scale: float = 0.25
+    reward_force: str = "reading"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -94,6 +95,8 @@ class EnvConfig:
         set_(self, "friction_range", (lo, hi))
         set_(self, "force_noise", check_number("force_noise", self.force_noise, 0.0))
         set_(self, "reward_weights", RewardWeights.parse(self.reward_weights))
+        if self.reward_force not in REWARD_FORCES:
+            raise choice_error("reward_force", self.reward_force, REWARD_FORCES)
         set_(self, "width", check_integer("width", self.width, 1))
         set_(self, "height", check_integer("height", self.height, 1))
         if self.backend not in BACKENDS:

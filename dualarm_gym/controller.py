@@ -29,8 +29,14 @@ import mujoco
 import numpy as np
 
 from dualarm_gym.errors import ConfigError, DualArmError, choice_error
+from dualarm_gym.force_adaptation import (
+    AdaptiveForceGains,
+    AdaptiveForceLaw,
+    AdaptiveImpedanceGains,
+    AdaptiveImpedanceLaw,
+)
 from dualarm_gym.kinematics import RelativeState, relative_state
-from dualarm_gym.layout import EFFECT
+from dualarm_gym.layout import EFFECT, FORCE_LAWS
 from dualarm_gym.model import ArmIndices
 
 
@@ -98,6 +104,15 @@ class Gains:
         null_ki: null-space integral rate [1/s]: ``F_N = kp (e + ki ∫e) - kd v``. It removes the
             steady tilt of the reference frame that the tool's reaction moment ``²p₃ × f`` (the
             very term that ``Ψ`` adds) would otherwise cause against the proportional hold.
+        force_law: the law along the force axis (:data:`dualarm_gym.layout.FORCE_LAWS`,
+            docs/adaptive.md): ``"pi"`` (``kf``, ``kf_i``, feedforward and ``kd_force`` above),
+            ``"adaptive"`` (Jung, Hsia & Bonitz's adaptive impedance, settings ``adaptive``; the
+            action's ``kf``, ``kd_force`` and ``kf_i`` factors scale its ``κ``, ``β`` and ``γ``)
+            or ``"indirect"`` (Seraji & Colbaugh's indirect adaptive law, settings ``indirect``;
+            the ``kf`` and ``kd_force`` factors scale its ``kp`` and ``kd``). Both adaptive laws
+            need ``inertia_shaping``.
+        adaptive: the :class:`~dualarm_gym.force_adaptation.AdaptiveImpedanceGains`.
+        indirect: the :class:`~dualarm_gym.force_adaptation.AdaptiveForceGains`.
     """
 
     kp: tuple[float, ...]
@@ -113,6 +128,9 @@ class Gains:
     null_ki: tuple[float, ...] = (0.0,) * 6
     base_kp: tuple[float, ...] = (400.0, 400.0, 100.0)
     base_kd: tuple[float, ...] = (400.0, 400.0, 60.0)
+    force_law: str = "pi"
+    adaptive: AdaptiveImpedanceGains = AdaptiveImpedanceGains()
+    indirect: AdaptiveForceGains = AdaptiveForceGains()
 
     def __post_init__(self):
         # each field is checked, then stored in its declared type (a list becomes a tuple, so a
@@ -148,6 +166,18 @@ class Gains:
             if not isinstance(given, (bool, np.bool_)):
                 raise ConfigError(f"Gains.{name} must be True or False, got {given!r}")
             set_(self, name, bool(given))
+        if self.force_law not in FORCE_LAWS:
+            raise choice_error("Gains.force_law", self.force_law, FORCE_LAWS)
+        for name, kind in (("adaptive", AdaptiveImpedanceGains), ("indirect", AdaptiveForceGains)):
+            given = getattr(self, name)
+            if isinstance(given, Mapping):
+                set_(self, name, _law_gains(kind, name, given))
+            elif not isinstance(given, kind):
+                raise ConfigError(
+                    f"Gains.{name} must be an {kind.__name__} or a mapping of its fields, got {given!r}"
+                )
+        if self.force_law != "pi" and not self.inertia_shaping:
+            raise ConfigError(f"Gains.force_law={self.force_law!r} needs inertia_shaping=True")
 
     # numpy forms of the tuples
     kp_array = property(lambda self: np.asarray(self.kp, dtype=float))
@@ -158,6 +188,14 @@ class Gains:
     base_kp_array = property(lambda self: np.asarray(self.base_kp, dtype=float))
     base_kd_array = property(lambda self: np.asarray(self.base_kd, dtype=float))
     null_ki_any = property(lambda self: any(self.null_ki), doc="Whether the null space integrates.")
+
+
+def _law_gains(kind, name: str, value: Mapping[str, Any]):
+    names = [f.name for f in dataclasses.fields(kind)]
+    unknown = [key for key in value if key not in names]
+    if unknown:
+        raise ConfigError(f"unknown Gains.{name} fields {unknown}; valid names: {names}")
+    return kind(**value)
 
 
 GAIN_PRESETS: dict[str, Gains] = {
@@ -177,11 +215,16 @@ GAIN_PRESETS: dict[str, Gains] = {
         inertia_shaping=True,
     ),
 }
+# The tuned preset with the force axis under the adaptive impedance (Jung, Hsia & Bonitz 2004).
+GAIN_PRESETS["adaptive"] = dataclasses.replace(GAIN_PRESETS["tuned"], force_law="adaptive")
+# ... and under the indirect adaptive law (Seraji & Colbaugh 1997), for the comparison.
+GAIN_PRESETS["indirect"] = dataclasses.replace(GAIN_PRESETS["tuned"], force_law="indirect")
 
 
 def make_gains(value: str | Gains | Mapping[str, Any]) -> Gains:
-    """A gain preset by name (:data:`GAIN_PRESETS`: ``"paper"`` or ``"tuned"``), a :class:`Gains`
-    passed through, or a mapping of some of its fields, the others the ``"paper"`` preset's
+    """A gain preset by name (:data:`GAIN_PRESETS`: ``"paper"``, ``"tuned"``, ``"adaptive"`` or
+    ``"indirect"``),
+    a :class:`Gains` passed through, or a mapping of some of its fields, the others the ``"paper"`` preset's
     (``{"kf": 0.3}``).
 
     Raises:
@@ -354,9 +397,23 @@ class RelativeController:
         self.reset()
 
     def reset(self) -> None:
-        """Zero the force and null-space integrators (at the start of an episode)."""
+        """Zero the force and null-space integrators (at the start of an episode); the adaptive
+        force law starts anew at its first update."""
         self.integral = 0.0
         self.null_integral = np.zeros(6)
+        self.adaptive_impedance = AdaptiveImpedanceLaw(self.gains.adaptive, self.dt)
+        self.indirect_law = AdaptiveForceLaw(self.gains.indirect, self.dt)
+        self._x_prev = 0.0
+
+    def indirect_position(self, rel: RelativeState, target: Target) -> float:
+        """The indirect law's position [m]: the tool end-effector's world position along the
+        force axis's start direction (the reference end-effector's target orientation), where the
+        surface, fixed in the world, stays put while the reference arm gives way; its velocity is
+        the backward difference over one control period, as a robot's controller forms it."""
+        fa = self.cols.force_axis
+        p, r = rel.p_rel, rel.r_2
+        p_3 = [rel.p_2[i] + r[i, 0] * p[0] + r[i, 1] * p[1] + r[i, 2] * p[2] for i in range(3)]
+        return float(sum(target.r_null[i, fa] * p_3[i] for i in range(3)))
 
     def torque(
         self,
@@ -402,20 +459,34 @@ class RelativeController:
         force = target.force + res.force_offset  # the shifted set-point
         f_err = force - wrench[fa]
         kf, kf_i, kd_force = g.kf * res.kf, g.kf_i * res.kf_i, g.kd_force * res.kd_force
-        if kf_i > 0:
-            self.integral = float(
-                np.clip(self.integral + kf_i * f_err * self.dt, -g.integral_limit, g.integral_limit)
+        if g.force_law == "adaptive":
+            axis = self.adaptive_impedance.update(
+                twist[fa], wrench[fa], force, res.kf, res.kd_force, res.kf_i
             )
-        f_cmd = kf * f_err + self.integral + (force if g.force_feedforward else 0.0)
+            f_cmd, axis_accel = axis.force, axis.accel
+        elif g.force_law == "indirect":
+            law = self.indirect_law
+            x = self.indirect_position(rel, target)
+            v = (x - self._x_prev) / self.dt if law.started else 0.0
+            self._x_prev = x
+            axis = law.update(x, v, wrench[fa], force, res.kf, res.kd_force)
+            f_cmd, axis_accel = axis.force, axis.accel
+        else:
+            if kf_i > 0:
+                self.integral = float(
+                    np.clip(self.integral + kf_i * f_err * self.dt, -g.integral_limit, g.integral_limit)
+                )
+            f_cmd = kf * f_err + self.integral + (force if g.force_feedforward else 0.0)
+            axis_accel = -kd_force * twist[fa]
 
         accel = kp * err + kd * derr
         if g.inertia_shaping:
-            accel[fa] = -kd_force * twist[fa]
+            accel[fa] = axis_accel
             wrench_cmd = np.linalg.solve(lam_inv, accel)  # Λ_R a
             wrench_cmd[fa] += f_cmd
         else:
             wrench_cmd = accel
-            wrench_cmd[fa] = f_cmd - kd_force * twist[fa]
+            wrench_cmd[fa] = f_cmd + axis_accel
 
         # Null space: hold the reference end-effector's world pose; [J_A 0]ᵀ F_N is the transpose
         # of the reference site's world Jacobian (zero outside the reference chain).

@@ -27,6 +27,7 @@ import numpy as np
 
 import dualarm_gym
 from dualarm_gym.errors import DualArmError
+from dualarm_gym.tasks import env_ids
 
 METADATA_KEY = "dualarm_gym"
 
@@ -92,8 +93,8 @@ def export_minari(
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise DualArmError("seeds must name at least one episode, got none")
-    if env_id not in dualarm_gym.envs.ENV_IDS:
-        raise DualArmError(f"unknown env id {env_id!r}; valid choices: {sorted(dualarm_gym.envs.ENV_IDS)}")
+    if env_id not in env_ids():
+        raise DualArmError(f"unknown env id {env_id!r}; valid choices: {sorted(env_ids())}")
     env_kwargs = dict(env_kwargs or {})
     try:
         json.dumps(env_kwargs)

@@ -26,6 +26,18 @@ MAX_SURFACES = 8  # surfaces a task's stylus may touch
 # random-walk steps (6), command jitter in physics steps (1)
 NOISE_COLUMNS = 13
 MAX_DELAY_CYCLES = 4  # robot.delay_cycles: the length of the compiled step's command queue
+# The kinds of relative trajectory a task declares (``Task.trajectory``); both backends dispatch on
+# it (``Task.z_offset`` and ``dag_target`` in ``dualarm_step.c``):
+#   eq15: z_R follows eq. (15), ``z_R,0 + A (cos ωt - cos(ωt - φ))``; the other axes hold;
+#   hold: every relative axis holds its start value (force regulation on a still surface).
+TRAJECTORIES: tuple[str, ...] = ("eq15", "hold")
+# The laws along the force axis (``Gains.force_law``; both backends dispatch on it): the PI law,
+# the adaptive impedance of Jung, Hsia & Bonitz 2004, the indirect adaptive law of Seraji &
+# Colbaugh 1997 (:mod:`dualarm_gym.force_adaptation`).
+FORCE_LAWS: tuple[str, ...] = ("pi", "adaptive", "indirect")
+# The force the reward's force term scores (``reward_force``): the F/T reading, what a robot senses,
+# or MuJoCo's contact force, a privileged signal for training in simulation.
+REWARD_FORCES: tuple[str, ...] = ("reading", "contact")
 # a step is in contact where the stylus's normal contact force (MuJoCo's, along y_R) is below
 # this [N]: a press of more than 0.1 N (``info["in_contact"]``)
 IN_CONTACT_FORCE = -0.1
@@ -246,6 +258,8 @@ def c_header() -> str:
         f"#define DAG_NEFFECT {N_EFFECTS}",
     ]
     lines += [f"#define DAG_{name} {i}" for i, name in enumerate(STATUS)]
+    lines += [f"#define TRAJ_{name.upper()} {i}" for i, name in enumerate(TRAJECTORIES)]
+    lines += [f"#define FORCE_LAW_{name.upper()} {i}" for i, name in enumerate(FORCE_LAWS)]
     lines += [f"#define OBS_{e.name.upper()} {i} /* {e.doc} */" for i, e in enumerate(OBSERVATION)]
     lines += [f"#define OUT_{name.upper()} {OUT[name].start}" for name, _ in STEP_OUTPUTS]
     lines += [f"#define W_{name.upper()} {i}" for i, name in enumerate(REWARD_TERMS)]

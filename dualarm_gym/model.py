@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import weakref
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -11,11 +12,6 @@ import numpy as np
 from dualarm_gym.envs_assets import ASSETS_DIR
 from dualarm_gym.errors import DualArmError, choice_error
 
-SCENES = {
-    "table": "scene_table.xml",
-    "cabinet": "scene_cabinet.xml",
-    "mobile_table": "scene_mobile_table.xml",
-}
 ARMS = ("left", "right")
 N_ARM_JOINTS = 7
 # a mobile base's joints under each arm, in their dof order: <arm>_base_x, _y (slides along world
@@ -24,19 +20,35 @@ BASE_JOINT_SUFFIXES = ("x", "y", "yaw")
 _MOBILE_BASE_SCENE = "mobile_table"
 
 
+def scene_path(scene: str) -> Path:
+    """The MJCF file of ``scene``: ``envs_assets/scene_<scene>.xml`` for a name, or the path itself
+    for a path ending in ``.xml``."""
+    if not isinstance(scene, str) or not scene:
+        raise DualArmError(f"a scene is a name or an .xml path, got {scene!r}")
+    if scene.endswith(".xml"):
+        path = Path(scene).expanduser()
+        if not path.is_file():
+            raise DualArmError(f"no scene file at {str(path)!r}")
+        return path
+    path = ASSETS_DIR / f"scene_{scene}.xml"
+    if not path.is_file():
+        shipped = sorted(p.stem.removeprefix("scene_") for p in ASSETS_DIR.glob("scene_*.xml"))
+        raise choice_error("scene", scene, shipped)
+    return path
+
+
 def load_model(scene: str = "table") -> mujoco.MjModel:
     """Compile the dual-arm robot in one of its scenes.
 
     Args:
-        scene: ``"table"`` (experiment I), ``"cabinet"`` (experiment II) or ``"mobile_table"``
-            (experiment I's table with each arm's base on a holonomic mobile platform, eq. 4).
+        scene: ``"table"`` (experiment I), ``"cabinet"`` (experiment II), ``"mobile_table"``
+            (experiment I's table with each arm's base on a holonomic mobile platform, eq. 4), any
+            other ``envs_assets/scene_<name>.xml``, or a path to an MJCF file.
 
     Returns:
         The compiled ``mujoco.MjModel``.
     """
-    if scene not in SCENES:
-        raise choice_error("scene", scene, SCENES)
-    return mujoco.MjModel.from_xml_path(str(ASSETS_DIR / SCENES[scene]))
+    return mujoco.MjModel.from_xml_path(str(scene_path(scene)))
 
 
 @dataclasses.dataclass(frozen=True)

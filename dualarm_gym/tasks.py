@@ -14,6 +14,11 @@
 
 Start configurations (rad) were found by inverse kinematics on our model and are reached exactly;
 the stylus starts 1 mm from its surface (approaching).
+
+A task is data: one :class:`Task` entry in :data:`TASKS` (or :func:`register_task`) and one scene
+file. Its trajectory is one of the kinds of :data:`dualarm_gym.layout.TRAJECTORIES`, on which both
+backends dispatch; the scenes (:data:`SCENES`) and the Gymnasium ids (:func:`env_ids`) follow from
+the table.
 """
 
 from __future__ import annotations
@@ -22,12 +27,14 @@ import dataclasses
 import math
 from collections.abc import Mapping
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 
+from dualarm_gym import layout
 from dualarm_gym.controller import Target
 from dualarm_gym.errors import ConfigError, check_number, choice_error
-from dualarm_gym.model import arm_index, other_arm
+from dualarm_gym.model import ARMS, arm_index, other_arm, scene_path
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,12 +96,19 @@ class Task:
     The hooks: :meth:`initialize_episode` (start state), :meth:`target` (what the controller
     tracks at time t), :meth:`phase` (the observation's trajectory phase), :meth:`reward` (the
     reward and its named terms) and :meth:`contact_force` / :meth:`in_contact` (the contact
-    metric, from MuJoCo's own contacts). The compiled step computes the same from the same
-    parameters (``dualarm_step.c``: ``dag_target``, ``score``, ``contact_force``).
+    metric, from MuJoCo's own contacts). They are the numpy reference; the compiled step computes
+    the same from the same fields (``dualarm_step.c``: ``dag_target``, which dispatches on
+    :attr:`trajectory`, ``score``, ``contact_force``), which reach it through
+    :meth:`dualarm_gym.step_spec.StepSpec.context_fields`.
 
     Attributes:
         name: task name.
-        scene: model scene for :func:`dualarm_gym.load_model`.
+        scene: the scene :func:`dualarm_gym.load_model` compiles: ``"<name>"`` for
+            ``envs_assets/scene_<name>.xml``, or a path to an MJCF file that includes the robot.
+        env_id: the Gymnasium id registered for the task (``None``: none; ``gym.make`` of
+            ``DualArmEnv`` with ``task=name`` still works).
+        trajectory: the kind of relative trajectory, a name of
+            :data:`dualarm_gym.layout.TRAJECTORIES` (``"eq15"`` or ``"hold"``).
         reference: reference arm (its end-effector is S2).
         q_reference, q_tool: (7,) start joint positions [rad] of the reference and tool arms.
         force: desired normal force along ``y_R`` [N] (negative presses).
@@ -123,6 +137,32 @@ class Task:
     grasp: str | None = None
     force_ramp: float = 1.0
     motion_scale: float = 0.02
+    env_id: str | None = None
+    trajectory: str = "eq15"
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError(f"a task's name must be a non-empty string, got {self.name!r}")
+        if self.reference not in ARMS:
+            raise choice_error(f"task {self.name!r}: reference", self.reference, ARMS)
+        if self.trajectory not in layout.TRAJECTORIES:
+            raise choice_error(f"task {self.name!r}: trajectory", self.trajectory, layout.TRAJECTORIES)
+        for name in ("q_reference", "q_tool"):
+            value = getattr(self, name)
+            if len(value) != 7 or not all(math.isfinite(float(v)) for v in value):
+                raise ConfigError(
+                    f"task {self.name!r}: {name} must be 7 finite joint angles [rad], got {value!r}"
+                )
+        for name in ("force", "amplitude", "omega", "phase_lag", "null_amplitude"):
+            check_number(f"task {self.name!r}: {name}", getattr(self, name))
+        for name in ("duration", "force_ramp"):
+            check_number(f"task {self.name!r}: {name}", getattr(self, name), 0.0)
+        if not self.motion_scale > 0:
+            raise ConfigError(f"task {self.name!r}: motion_scale must be > 0 [m], got {self.motion_scale!r}")
+        if len(self.surfaces) > layout.MAX_SURFACES:
+            raise ConfigError(
+                f"task {self.name!r}: at most {layout.MAX_SURFACES} surfaces, got {len(self.surfaces)}"
+            )
 
     @property
     def tool(self) -> str:
@@ -171,7 +211,10 @@ class Task:
         )
 
     def z_offset(self, t: float) -> tuple[float, float]:
-        """Eq. (15) and its time derivative: ``A (cos ωt - cos(ωt - φ))`` [m], [m/s]."""
+        """The relative target's shift along ``z_R`` and its time derivative [m], [m/s]: for
+        ``"eq15"``, ``A (cos ωt - cos(ωt - φ))``; for ``"hold"``, zero."""
+        if self.trajectory == "hold":
+            return 0.0, 0.0
         a, w, phi = self.amplitude, self.omega, self.phase_lag
         return (
             a * (math.cos(w * t) - math.cos(w * t - phi)),
@@ -264,6 +307,7 @@ TASKS: dict[str, Task] = {
         q_tool=(-1.0352, -1.3458, 1.1048, 1.3698, -0.1611, -0.3065, -1.1738),
         force=-20.0,
         surfaces=("table_top",),
+        env_id="DualArmTable-v0",
     ),
     "cabinet": Task(
         name="cabinet",
@@ -275,16 +319,73 @@ TASKS: dict[str, Task] = {
         null_amplitude=0.10,
         surfaces=("door2_panel",),
         grasp="grasp",
+        env_id="DualArmCabinet-v0",
     ),
 }
 
 
 # Experiment I with each arm on its own holonomic mobile base, controlled through J_RT (eq. 4).
-TASKS["mobile_table"] = dataclasses.replace(TASKS["table"], name="mobile_table", scene="mobile_table")
+TASKS["mobile_table"] = dataclasses.replace(
+    TASKS["table"], name="mobile_table", scene="mobile_table", env_id="DualArmMobileTable-v0"
+)
+
+# The scenes the tasks run in (``dualarm-info --scene``): task name -> scene.
+SCENES: dict[str, str] = {name: task.scene for name, task in TASKS.items()}
 
 
 def get_task(name: str) -> Task:
-    """The task named ``name`` (``"table"``, ``"cabinet"`` or ``"mobile_table"``)."""
+    """The task named ``name`` (a key of :data:`TASKS`: ``"table"``, ``"cabinet"``,
+    ``"mobile_table"``, or one added by :func:`register_task`)."""
     if name not in TASKS:
         raise choice_error("task", name, TASKS)
     return TASKS[name]
+
+
+def env_ids() -> dict[str, str]:
+    """Gymnasium id -> task name, for every task of :data:`TASKS` that declares an id."""
+    return {task.env_id: name for name, task in TASKS.items() if task.env_id is not None}
+
+
+def register_task(task: Task, *, replace: bool = False) -> None:
+    """Add ``task`` to :data:`TASKS` (and register its :attr:`Task.env_id` with Gymnasium).
+
+    The scene must exist and hold the task's surfaces, tool tip and grasp (checked here by
+    compiling it), so that a wrong name fails now, not at the first ``reset``.
+
+    Args:
+        task: the :class:`Task`.
+        replace: allow a task of the same name (or id) to be replaced.
+    """
+    if not isinstance(task, Task):
+        raise ConfigError(f"register_task takes a Task, got {type(task).__name__}")
+    if not replace and task.name in TASKS:
+        raise ConfigError(f"a task named {task.name!r} exists; pass replace=True to replace it")
+    taken = env_ids()
+    if task.env_id is not None and not replace and task.env_id in taken:
+        raise ConfigError(f"the env id {task.env_id!r} is taken by task {taken[task.env_id]!r}")
+    model = mujoco.MjModel.from_xml_path(str(scene_path(task.scene)))
+    wanted = [(mujoco.mjtObj.mjOBJ_GEOM, name) for name in (*task.surfaces, f"{task.tool}_tip")]
+    if task.grasp is not None:
+        wanted.append((mujoco.mjtObj.mjOBJ_EQUALITY, task.grasp))
+    missing = [name for kind, name in wanted if mujoco.mj_name2id(model, kind, name) < 0]
+    if missing:
+        raise ConfigError(f"task {task.name!r}: the scene {task.scene!r} has no {missing}")
+    TASKS[task.name] = task
+    SCENES[task.name] = task.scene
+    if task.env_id is not None:
+        register_env_id(task.env_id, task.name, replace=True)
+
+
+def register_env_id(env_id: str, task: str, *, replace: bool = False) -> None:
+    """Register ``env_id`` with Gymnasium: ``gym.make`` builds a ``DualArmEnv`` of ``task``,
+    ``gym.make_vec`` the batched ``DualArmVectorEnv``."""
+    if env_id in gym.registry:
+        if not replace:
+            return
+        del gym.registry[env_id]
+    gym.register(
+        env_id,
+        entry_point="dualarm_gym.envs.dual_arm_env:DualArmEnv",
+        vector_entry_point="dualarm_gym.envs.vector:DualArmVectorEnv",
+        kwargs={"task": task},
+    )

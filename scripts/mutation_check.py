@@ -142,7 +142,7 @@ PHYSICS: dict[str, list[Edit]] = {
          '(("log2_kp", {3: 4, 4: 3}.get(i, i)),), "gain") for i in MOTION_AXES)'),
     ],
     "no divergence check": [
-        (ENV, "np.abs(d.qvel).max() < MAX_JOINT_SPEED", "True"),
+        (ENV, "np.abs(d.qvel).max() < self.step_spec.max_joint_speed", "True"),
         (C, "if (!(fabs(d->qvel[i]) < c->max_joint_speed[0])) diverged = 1;", "(void)i;"),
     ],
     "force ramp dropped": [
@@ -298,7 +298,7 @@ LAYERS: dict[str, Mutation] = {
         (HELDOUT, "best = min(fixed, key=lambda r: means[r])", "best = max(fixed, key=lambda r: means[r])"),
         marker=NOT_RECORDED),
     "best fixed row: the best constant residual left out": _layer(T_HELDOUT,
-        (HELDOUT, 'fixed = [r for r in ("paper", "tuned", "constant") if r in rows]', 'fixed = [r for r in ("paper", "tuned") if r in rows]'),
+        (HELDOUT, 'fixed = [r for r in rows if ROWS[r][1] == "fixed"]', 'fixed = [r for r in rows if ROWS[r][1] == "fixed" and "constant" not in r]'),
         marker=NOT_RECORDED),
     "held-out table on the training conditions": _layer(T_HELDOUT,
         (HELDOUT, '    split: str = "heldout",\n', '    split: str = "train",\n'),
@@ -386,6 +386,30 @@ LAYERS: dict[str, Mutation] = {
          "return ResidualPPOAgent(model, vec_normalize, env_id, {}, meta, path=str(path))")),
     "evaluation: a retrained policy not loaded anew": _layer(T_AGENTS,
         (EVAL, "    return _load_agent_of(path, digest.hexdigest())\n", '    return _load_agent_of(path, "")\n')),
+    # -- the step's description, the tasks as data, the force laws, the privileged reward
+    "step spec: a gain not given to the compiled step": _layer(("tests/test_step_spec.py",),
+        ("dualarm_gym/step_spec.py", '            "kf": g.kf,\n', "")),
+    "tasks: the hold trajectory runs eq. (15) (both backends)": _layer(("tests/test_task_registry.py",),
+        (TASKS, '        if self.trajectory == "hold":\n', "        if False:\n"),
+        (C, "  if (c->trajectory[0] == TRAJ_EQ15) {", "  if (1) {")),
+    "adaptive impedance: the adaptation's sign (both backends)": _layer(
+        ("tests/test_force_adaptation.py", "tests/test_force_laws.py"),
+        ("dualarm_gym/force_adaptation.py", "self.phi += g.rate * rate_factor * self.dt * err",
+         "self.phi -= g.rate * rate_factor * self.dt * err"),
+        (C, "c->aim_phi[0] += c->aim_rate[0]", "c->aim_phi[0] -= c->aim_rate[0]")),
+    "adaptive impedance: the measured force not compensated (both backends)": _layer(
+        ("tests/test_force_adaptation.py", "tests/test_force_laws.py"),
+        ("dualarm_gym/force_adaptation.py", "force = f_meas + (1.0 + g.force_gain * force_factor) * err",
+         "force = f_des + g.force_gain * force_factor * err * 0.0"),
+        (C, "*force = f_meas + (1.0 + c->aim_force_gain[0] * force_factor) * err;",
+         "*force = f_des + c->aim_force_gain[0] * force_factor * err * 0.0;")),
+    "privileged reward: the reading scored (both backends)": _layer(("tests/test_privileged.py",),
+        ("dualarm_gym/envs/dual_arm_env.py", 'scored = contact_normal if self.config.reward_force == "contact" else normal',
+         "scored = normal"),
+        (C, "(c->reward_contact[0] ? normal : c->wrench[fa])", "(c->wrench[fa])")),
+    "held-out: the oracle's room against the wrong row": _layer(T_HELDOUT,
+        ("dualarm_gym/experiments/heldout.py", "                    _series(base, \"force_rmse\"),\n                    _series(rows[oracle],",
+         "                    _series(rows[oracle], \"force_rmse\"),\n                    _series(base,")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS

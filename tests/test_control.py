@@ -208,7 +208,9 @@ def test_gains_presets_and_validation():
     assert C.make_gains("paper").kp[:3] == (200.0, 200.0, 200.0)
     assert C.make_gains("paper").kp[3:] == (100.0, 100.0, 100.0)
     assert C.make_gains("paper").kf == 0.2
-    with pytest.raises(DualArmError, match=r"unknown gains preset 'fast'.*\['paper', 'tuned'\]"):
+    with pytest.raises(
+        DualArmError, match=r"unknown gains preset 'fast'.*\['adaptive', 'indirect', 'paper', 'tuned'\]"
+    ):
         C.make_gains("fast")
     with pytest.raises(DualArmError, match="kp"):
         C.Gains(kp=(1.0,) * 5, kd=(0.0,) * 6, kf=0.1)

@@ -453,16 +453,22 @@ def test_the_heldout_table_reads_each_rows_verdict_change_and_gap_closed(tmp_pat
         _fake_policy(d / f"table_{jac}", jac, 59.0)
     rows, missing = heldout.contenders(d, ["table"])
     assert {(c.jacobian, c.kind) for c in rows} == {
-        (j, r) for j in heldout.JACOBIANS for r in ("paper", "tuned", "constant", "residual")
+        (j, r) for j in heldout.JACOBIANS for r in (*heldout.ANALYTIC, "constant", "residual")
     }
     rmse = {
         ("JR", "paper"): lambda c: 8.0 + c,
         ("JR", "tuned"): lambda c: 6.0 + c,
         ("JR", "constant"): lambda c: 7.0 + c,
+        ("JR", "tare"): lambda c: 6.5 + c,
+        ("JR", "adaptive"): lambda c: 7.5 + c,
+        ("JR", "indirect"): lambda c: 50.0 + c,
         ("JR", "residual"): lambda c: 0.6 * (6.0 + c),
         ("JR_prime", "paper"): lambda c: 12.0 + c,
         ("JR_prime", "tuned"): lambda c: 10.0 + c,
         ("JR_prime", "constant"): lambda c: 9.0 + c,
+        ("JR_prime", "tare"): lambda c: 9.5 + c,
+        ("JR_prime", "adaptive"): lambda c: 11.0 + c,
+        ("JR_prime", "indirect"): lambda c: 60.0 + c,
         ("JR_prime", "residual"): lambda c: 8.0 + c,
     }
     offset = dict(zip(AGENT_SEEDS, SPREAD, strict=True))
@@ -493,12 +499,12 @@ def test_the_heldout_table_reads_each_rows_verdict_change_and_gap_closed(tmp_pat
     assert table == heldout.format_report(report)
     assert (
         "| table | J_R | analytic tuned | residual PPO (gains) | -40.0 % [-40.0 %, -40.0 %] | +0.0 | "
-        "+0.0 / +0.0 | **met** | - |"
-    ) in table
+        "+0.0 / +0.0 | **met** | - | - |"
+    ) in table  # no oracle here: no share of its room
     # 8 N + c_s against 9 N + c_s: a constant difference, not a constant ratio, so an interval
     assert re.search(
         r"\| table \| J'_R \| best constant residual \| residual PPO \(gains\) \| "
-        r"-11\.1 % \[-\S+ %, -\S+ %\] \| \+0\.0 \| \+0\.0 / \+0\.0 \| not met \| "
+        r"-11\.1 % \[-\S+ %, -\S+ %\] \| \+0\.0 \| \+0\.0 / \+0\.0 \| not met \| - \| "
         r"\+50\.0 % \[\+50\.0 %, \+50\.0 %\] \|",
         table,
     )

@@ -53,12 +53,13 @@ def test_every_row_runs_the_same_heldout_episodes(rows, tmp_path):
     d, const, oracle = rows
     report = heldout.heldout(tmp_path / "out", d, SEEDS, ["table"], workers=1, n_resamples=200, env=ENV)
     case = report["cases"]["table JR"]
-    assert set(case["summaries"]) == {"paper", "tuned", "constant", "oracle", "impedance"}
+    analytic = {"paper", "tuned", "tare", "adaptive", "indirect"}
+    assert set(case["summaries"]) == analytic | {"constant", "oracle", "impedance"}
     assert any("residual PPO" in m for m in report["missing"])
     assert any(m.startswith("table JR_prime") for m in report["missing"])
     # each case holds its own Jacobian's episodes: J'_R differs, and its gap share is computed
     prime = report["cases"]["table JR_prime"]
-    assert set(prime["summaries"]) == {"paper", "tuned", "constant"} and "constant" in prime["gap_closed"]
+    assert set(prime["summaries"]) == analytic | {"constant"} and "constant" in prime["gap_closed"]
     jr_tuned = [e["force_rmse"] for e in case["per_seed"]["tuned"]]
     assert jr_tuned != [e["force_rmse"] for e in prime["per_seed"]["tuned"]]
     assert all(p is None or "JR_prime" not in p for p in case["sources"].values())
@@ -68,9 +69,14 @@ def test_every_row_runs_the_same_heldout_episodes(rows, tmp_path):
         assert per_seed["oracle"][s] == pytest.approx(oracle["force_rmse_by_seed"][str(s)], rel=1e-12)
         # and no fixed gain beats it on its own condition
         assert per_seed["oracle"][s] <= min(per_seed["tuned"][s], per_seed["constant"][s]) + 1e-12
-    fixed = {r: np.mean(list(per_seed[r].values())) for r in ("paper", "tuned", "constant")}
+    fixed = {r: np.mean(list(per_seed[r].values())) for r in (*analytic, "constant")}
     best = min(fixed, key=fixed.get)
     assert case["best_fixed"] == best
+    # each row's share of the oracle's room over the best fixed row, by hand
+    mean = {r: np.mean(list(v.values())) for r, v in per_seed.items()}
+    room = case["oracle_room"]["impedance"]["estimate"]
+    assert room == pytest.approx((mean[best] - mean["impedance"]) / (mean[best] - mean["oracle"]), rel=1e-9)
+    assert case["oracle_room"]["oracle"]["estimate"] == pytest.approx(1.0)
     got = case["against_best_fixed"]["impedance"]["force_rmse_reduction"]["estimate"]
     assert got == pytest.approx(1 - np.mean(list(per_seed["impedance"].values())) / fixed[best], rel=1e-12)
     assert (
@@ -174,7 +180,8 @@ def test_the_no_ft_offset_diagnostic_holds_the_offset_at_zero_and_keeps_every_ot
     )
     main = heldout.heldout(tmp_path / "out", d, SEEDS, ["table"], workers=1, n_resamples=200, env=ENV)
     case = report["cases"]["table JR"]
-    assert set(case["summaries"]) == {"paper", "tuned", "constant", "oracle", "impedance"}
+    analytic = {"paper", "tuned", "tare", "adaptive", "indirect"}
+    assert set(case["summaries"]) == analytic | {"constant", "oracle", "impedance"}
     for s, e in zip(SEEDS, case["per_seed"]["oracle"], strict=True):
         assert e["force_rmse"] == pytest.approx(oracle["force_rmse_by_seed"][str(s)], rel=1e-12)
     offset = case["summaries"]["tuned"]["sensor_offset"]["mean"]
@@ -211,8 +218,11 @@ def test_the_diagnostics_own_rows_load_and_were_made_on_its_training_conditions(
 
     folder = agents.PRETRAINED_DIR / "heldout" / "no_ft_offset"
     found, missing = heldout.contenders(folder, diagnostic="no_ft_offset")
-    assert missing == [] and len(found) == 2 * 2 * len(heldout.ROWS)
-    made = [c for c in found if c.kind not in ("paper", "tuned", "oracle")]
+    # the diagnostic was made before the rows on the best analytic row: those are all it lacks
+    later = [r for r in heldout.ROWS if "best analytic row" in heldout.ROWS[r][0]]
+    assert len(missing) == 2 * 2 * len(later) and all("best analytic row" in m for m in missing)
+    assert len(found) == 2 * 2 * (len(heldout.ROWS) - len(later))
+    made = [c for c in found if c.kind not in (*heldout.ANALYTIC, "oracle")]
     assert len(made) == 16 and all(c.label.endswith(heldout.MADE_ON_DIAGNOSTIC) for c in made)
     for c in made:
         if c.kind != "constant":

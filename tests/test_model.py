@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from dualarm_gym import load_model
-from dualarm_gym.model import SCENES
+from dualarm_gym.tasks import SCENES
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMITS_DEG = [170, 120, 170, 120, 170, 120, 170]
@@ -22,7 +22,7 @@ MASSES = [4.0, 4.0, 3.0, 2.7, 1.7, 1.8, 0.3]
 AXES = [(0, 0, 1), (0, -1, 0), (0, 0, 1), (0, 1, 0), (0, 0, 1), (0, -1, 0), (0, 0, 1)]
 
 
-@pytest.mark.parametrize("scene", sorted(SCENES))
+@pytest.mark.parametrize("scene", sorted(set(SCENES.values())))
 def test_scenes_compile_with_the_named_elements(scene):
     model = load_model(scene)
     for side in ("left", "right"):
@@ -103,7 +103,7 @@ def _build_wheel(out):
 def test_wheel_ships_the_data_under_dualarm_gym_only(tmp_path):
     wheel = _build_wheel(tmp_path)
     names = zipfile.ZipFile(wheel).namelist()
-    for xml in ["robot.xml", *SCENES.values()]:
+    for xml in ["robot.xml", *(f"scene_{scene}.xml" for scene in SCENES.values())]:
         assert f"dualarm_gym/envs_assets/{xml}" in names
     assert "dualarm_gym/py.typed" in names
     assert "dualarm_gym/native/dualarm_step.c" in names  # the compiled step's source

@@ -216,8 +216,12 @@ def test_gains_given_as_a_mapping_of_fields_replace_the_default_presets():
         ({"kp": (1.0, 2.0)}, r"Gains.kp must be 6 finite non-negative numbers, got \(1.0, 2.0\)"),
         ({"kp": ["a"] * 6}, r"Gains.kp must be 6 finite non-negative numbers, got \['a'"),
         ({"inertia_shaping": "yes"}, r"Gains.inertia_shaping must be True or False, got 'yes'"),
-        (["paper"], r"gains must be one of \['paper', 'tuned'\], a Gains or a mapping of its fields"),
-        ("fast", r"unknown gains preset 'fast'; valid choices: \['paper', 'tuned'\]"),
+        (
+            ["paper"],
+            r"gains must be one of \['adaptive', 'indirect', 'paper', 'tuned'\], a Gains or a mapping "
+            r"of its fields",
+        ),
+        ("fast", r"unknown gains preset 'fast'; valid choices: \['adaptive', 'indirect', 'paper', 'tuned'\]"),
     ],
 )
 def test_bad_gains_are_a_config_error_that_names_what_is_allowed(gains, message):

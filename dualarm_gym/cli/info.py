@@ -8,7 +8,8 @@ import mujoco
 import numpy as np
 
 from dualarm_gym import kinematics, native
-from dualarm_gym.model import ARMS, SCENES, arm_index, load_model
+from dualarm_gym.model import ARMS, arm_index, load_model
+from dualarm_gym.tasks import SCENES
 
 
 def summary(scene: str = "table") -> str:
@@ -46,7 +47,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="dualarm-info", description="Load the robot and print its kinematic summary."
     )
-    parser.add_argument("--scene", default="table", choices=sorted(SCENES))
+    parser.add_argument("--scene", default="table", choices=sorted(set(SCENES.values())))
     args = parser.parse_args(argv)
     print(summary(args.scene))
 

@@ -8,25 +8,16 @@ Gymnasium's own vector envs over ``gym.make``).
 
 from dualarm_gym.envs.dual_arm_env import DualArmEnv
 from dualarm_gym.envs.vector import DualArmVectorEnv
+from dualarm_gym.tasks import env_ids, register_env_id
 
-ENV_IDS = {
-    "DualArmTable-v0": "table",
-    "DualArmCabinet-v0": "cabinet",
-    "DualArmMobileTable-v0": "mobile_table",
-}
+# The ids of the shipped tasks (Gymnasium id -> task name), from the task table.
+ENV_IDS = env_ids()
 
 
 def register_envs() -> None:
-    import gymnasium as gym
-
-    for env_id, task in ENV_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(
-                env_id,
-                entry_point="dualarm_gym.envs.dual_arm_env:DualArmEnv",
-                vector_entry_point="dualarm_gym.envs.vector:DualArmVectorEnv",
-                kwargs={"task": task},
-            )
+    """Register the id of every task in :data:`dualarm_gym.tasks.TASKS` that declares one."""
+    for env_id, task in env_ids().items():
+        register_env_id(env_id, task)
 
 
 __all__ = ["DualArmEnv", "DualArmVectorEnv", "ENV_IDS", "register_envs"]

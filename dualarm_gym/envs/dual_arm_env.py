@@ -47,19 +47,17 @@ from dualarm_gym.controller import (
     RelativeController,
     Residual,
     Target,
-    make_gains,
     rotation_error,
-    substeps_per_control,
 )
 from dualarm_gym.envs.rendering import human_render_problem, make_camera, make_renderer
 from dualarm_gym.envs.step_info import step_info
-from dualarm_gym.errors import ConfigError, InvalidAction, RenderError, StateError
+from dualarm_gym.errors import InvalidAction, RenderError, StateError
 from dualarm_gym.kinematics import RelativeState, relative_state
-from dualarm_gym.model import ArmIndices, load_model
+from dualarm_gym.model import load_model
 from dualarm_gym.robot import RobotConfig, RobotSide, add_joint_friction
-from dualarm_gym.tasks import RewardWeights, Task, TaskState, get_task
+from dualarm_gym.step_spec import StepSpec
+from dualarm_gym.tasks import RewardWeights, TaskState, get_task
 
-MAX_JOINT_SPEED = 20.0  # [rad/s]: beyond this (≈ 6× the LWR's limits) the simulation has diverged
 DIVERGED_REWARD = -10.0
 _OUT_REWARD = layout.OUT["reward"].start  # index into the step outputs, resolved once
 _FALLBACK_WARNED = False
@@ -127,6 +125,9 @@ class DualArmEnv(gym.Env):
         target_scale: (position [m], rotation [rad]) shift of the relative target at ``a = ±1``.
         force_target_scale: force set-point shift at ``a = ±1``, as a fraction of the task's
             desired force [-].
+        reward_force: the force the reward's force term scores: ``"reading"`` (the F/T reading,
+            what the robot senses) or ``"contact"`` (MuJoCo's contact force, ``info``'s
+            ``contact_normal_force``: a privileged training signal; the observation is the same).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -153,6 +154,7 @@ class DualArmEnv(gym.Env):
         action_mode: str = "gains",
         target_scale: tuple[float, float] = (0.02, 0.05),
         force_target_scale: float = 0.25,
+        reward_force: str = "reading",
     ):
         self._config = config = EnvConfig(
             task=task,
@@ -175,22 +177,13 @@ class DualArmEnv(gym.Env):
             action_mode=action_mode,
             target_scale=target_scale,
             force_target_scale=force_target_scale,
+            reward_force=reward_force,
         )
-        self._task: Task = get_task(config.task)
-        self._mode = JacobianMode.parse(config.jacobian)
-        self._gains = make_gains(config.gains)
         self.render_mode = config.render_mode
-
-        self.model = load_model(self.task.scene)
+        self.model = load_model(get_task(config.task).scene)
         self.data = mujoco.MjData(self.model)
-        self._n_substeps = substeps_per_control(self.model, config.control_hz)
-        self._dt = self.n_substeps * self.model.opt.timestep
-        self._max_steps = int(round(config.episode_seconds / self.dt))
-        if self._max_steps < 1:
-            raise ConfigError(
-                f"episode_seconds={episode_seconds!r} is shorter than one control period ({self.dt} s)"
-            )
-        self.cols = ArmIndices(self.model, self.task.reference)
+        self.step_spec = spec = StepSpec.build(self.model, config)
+        self.cols = spec.cols
         self.controller = RelativeController(
             self.model, self.cols, self.gains, self.mode, self.dt, config.null_space
         )
@@ -216,7 +209,7 @@ class DualArmEnv(gym.Env):
         if rz is not None and rz.calibrates:
             model_kin = copy.deepcopy(self.model)
             self._kin = (model_kin, mujoco.MjData(model_kin))
-        self.obs_layout = layout.ObservationLayout(self.cols.n)
+        self.obs_layout = spec.obs_layout
         self._friction_geoms = [self.model.geom(f"{self.task.tool}_tip").id] + [
             self.model.geom(name).id for name in self.task.surfaces
         ]
@@ -227,9 +220,8 @@ class DualArmEnv(gym.Env):
         )
         self.relative_jacobian_joints = joints(self.model, self.task.reference)
 
-        self._action_map = config.action_map(self.task.force)  # (N_EFFECTS, n_action)
-        n_action = self._action_map.shape[1]
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(n_action,), dtype=np.float32)
+        self._action_map = spec.action_map  # (N_EFFECTS, n_action)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(spec.n_action,), dtype=np.float32)
         self.observation_space = spaces.Box(self.obs_layout.low, self.obs_layout.high, dtype=np.float32)
 
         self._state: TaskState | None = None
@@ -250,21 +242,7 @@ class DualArmEnv(gym.Env):
         if backend == "numpy":
             return None
         try:
-            return native.NativeStep(
-                self.model,
-                self.data,
-                self.cols,
-                self.gains,
-                self.mode is JacobianMode.JR,
-                self.task,
-                self.obs_layout,
-                self.config,
-                self.n_substeps,
-                self.max_steps,
-                MAX_JOINT_SPEED,
-                self.robot,
-                self._kin,
-            )
+            return native.NativeStep(self.model, self.data, self.step_spec, self.robot, self._kin)
         except native.NativeUnavailable as exc:
             if backend == "native":
                 raise
@@ -273,18 +251,20 @@ class DualArmEnv(gym.Env):
 
     # -- settings, fixed at construction (the compiled step holds a copy of them) ---------------
     config = property(lambda self: self._config, doc="The :class:`~dualarm_gym.config.EnvConfig`.")
-    task = property(lambda self: self._task, doc="The :class:`~dualarm_gym.tasks.Task`.")
-    gains = property(lambda self: self._gains, doc="The :class:`~dualarm_gym.controller.Gains`.")
-    mode = property(lambda self: self._mode, doc="The :class:`~dualarm_gym.controller.JacobianMode`.")
+    task = property(lambda self: self.step_spec.task, doc="The :class:`~dualarm_gym.tasks.Task`.")
+    gains = property(lambda self: self.step_spec.gains, doc="The :class:`~dualarm_gym.controller.Gains`.")
+    mode = property(
+        lambda self: self.step_spec.mode, doc="The :class:`~dualarm_gym.controller.JacobianMode`."
+    )
     residual_scale = property(
         lambda self: self._config.residual_scale, doc="k in the ``2 ** (k a)`` factors."
     )
     reward_weights = property(lambda self: self._config.reward_weights, doc="The reward's weights.")
     force_noise = property(lambda self: self._config.force_noise, doc="F/T force noise std [N].")
     friction_range = property(lambda self: self._config.friction_range, doc="Contact friction range [-].")
-    n_substeps = property(lambda self: self._n_substeps, doc="Physics steps per env step.")
-    dt = property(lambda self: self._dt, doc="Control period [s].")
-    max_steps = property(lambda self: self._max_steps, doc="Env steps per episode.")
+    n_substeps = property(lambda self: self.step_spec.n_substeps, doc="Physics steps per env step.")
+    dt = property(lambda self: self.step_spec.dt, doc="Control period [s].")
+    max_steps = property(lambda self: self.step_spec.max_steps, doc="Env steps per episode.")
     control_hz = property(lambda self: self._config.control_hz, doc="Control rate [Hz].")
     backend = property(
         lambda self: "numpy" if self._native is None else "native",
@@ -454,7 +434,9 @@ class DualArmEnv(gym.Env):
         self._step_count += 1
         self._fresh = False
         # NaN fails every comparison, so this also catches a non-finite state
-        diverged = diverged or not (np.abs(d.qvel).max() < MAX_JOINT_SPEED and np.all(np.isfinite(d.qpos)))
+        diverged = diverged or not (
+            np.abs(d.qvel).max() < self.step_spec.max_joint_speed and np.all(np.isfinite(d.qpos))
+        )
         if diverged:
             out[layout.OUT["desired_force"]] = self._target.force
             return DIVERGED_REWARD, True, out
@@ -475,7 +457,8 @@ class DualArmEnv(gym.Env):
         assert self._rel is not None  # made by _observation_numpy
         rel_err = self._target.p_rel - self._rel.p_rel
         normal = float(self._wrench[self.cols.force_axis])
-        reward, terms = self.task.reward(self.reward_weights, self._target.force - normal, rel_err, action)
+        scored = contact_normal if self.config.reward_force == "contact" else normal
+        reward, terms = self.task.reward(self.reward_weights, self._target.force - scored, rel_err, action)
         for name, value in terms.items():
             out[layout.OUT[name]] = value
         out[layout.OUT["reward"]] = reward

@@ -23,9 +23,10 @@ from pathlib import Path
 from dualarm_gym import layout, tasks
 from dualarm_gym.config import EnvConfig
 from dualarm_gym.envs import ENV_IDS
-from dualarm_gym.envs.dual_arm_env import DIVERGED_REWARD, MAX_JOINT_SPEED, DualArmEnv
+from dualarm_gym.envs.dual_arm_env import DIVERGED_REWARD, DualArmEnv
 from dualarm_gym.errors import choice_error
 from dualarm_gym.model import load_model
+from dualarm_gym.step_spec import MAX_JOINT_SPEED
 from dualarm_gym.tasks import RewardWeights
 
 # What changed in each version of every id (a new entry with each new version).

@@ -4,14 +4,20 @@ Every controller runs the same held-out episodes of the randomised FRI robot (``
 ``conditions="all"``, ``split="heldout"``: the outer parts of every condition's range, which no
 training saw; docs/conditions.md), on the table and the cabinet, with ``J_R`` and ``J'_R``:
 
-* the fixed controllers: the analytic ``paper`` and ``tuned`` presets, and the best constant
-  residual on the tuned preset (CMA-ES on the training conditions,
-  :func:`dualarm_gym.experiments.baselines.search`);
-* the per-condition oracle: the best constant residual searched on each held-out episode itself
-  (:func:`dualarm_gym.experiments.baselines.oracle`), the most any fixed gain can do there;
-* the learned policies on the tuned preset, trained on the training conditions
-  (``train/hyperparams/heldout.yml``): the gains residual, the VICES-style impedance action and
-  the delta-pose action (:data:`dualarm_gym.layout.ACTION_MODES`).
+* the fixed controllers: the analytic ``paper`` and ``tuned`` presets; the tuned preset on the
+  tared F/T sensor (``robot="fri_tare"``); the classical adaptive force laws on it (the adaptive
+  impedance of Jung, Hsia & Bonitz and the indirect law of Seraji & Colbaugh, docs/adaptive.md);
+  the best constant residual (CMA-ES on the training conditions,
+  :func:`dualarm_gym.experiments.baselines.search`) on the tuned preset and on each case's best
+  analytic row (picked on the training conditions, ``scripts/heldout_best_analytic.sh``);
+* the per-condition oracles: the best constant residual searched on each held-out episode itself
+  (:func:`dualarm_gym.experiments.baselines.oracle`), the most any fixed gain can do there, on the
+  same two bases;
+* the learned policies, trained on the training conditions (``train/hyperparams/heldout.yml``):
+  on the tuned preset the gains residual, the VICES-style impedance action and the delta-pose
+  action (:data:`dualarm_gym.layout.ACTION_MODES`); on each case's best analytic row the gains
+  residual rewarded on the F/T reading and on MuJoCo's contact force (``reward_force="contact"``,
+  a privileged signal the policy does not observe; ``scripts/heldout_best_learned.sh``).
 
     python -m dualarm_gym.experiments.heldout   # = dualarm-eval --heldout; results/heldout/
 
@@ -21,8 +27,9 @@ elsewhere. Episodes are files of the unified evaluation (:func:`dualarm_gym.eval
 resumable, fingerprinted), one per controller and seed, the seeds shared by every row.
 
 Per task and Jacobian the report gives each row's metrics (mean and 95 % t-interval over seeds)
-and, for each learned row, its force-RMSE reduction against the best fixed controller (the lowest
-mean force RMSE of paper, tuned and constant), with a paired bootstrap interval, the change of
+and, for each row, its force-RMSE reduction against the best fixed controller (the lowest mean
+force RMSE of the fixed rows), with a paired bootstrap interval, its share of the room the
+strongest oracle shows over that row (``oracle_room``), the change of
 contact loss and of the x/z errors, and whether it meets the target (a reduction of at least
 :data:`TARGET_REDUCTION` with no more contact loss and no larger x or z error); the oracle's
 reduction says how much room any fixed gain had; for ``J'_R``, the share of the tuned
@@ -63,19 +70,45 @@ HELDOUT_ENV: dict[str, Any] = {
     "conditions": "all",
     "split": "heldout",
 }
-NOT_EPISODE = ("reward_weights",)  # env kwargs that change the reward only, not what happens
+NOT_EPISODE = ("reward_weights", "reward_force")  # env kwargs that change the reward only, not what happens
 # row -> (label, kind); the learned rows' folders are <task>_<jacobian><suffix>
 ROWS: dict[str, tuple[str, str]] = {
     "paper": ("analytic paper", "fixed"),
     "tuned": ("analytic tuned", "fixed"),
+    "tare": ("analytic tuned, F/T tared", "fixed"),
+    "adaptive": ("adaptive impedance (Jung et al. 2004), tared", "fixed"),
+    "indirect": ("indirect adaptive (Seraji & Colbaugh 1997), tared", "fixed"),
     "constant": ("best constant residual", "fixed"),
+    "constant_best": ("best constant residual on the best analytic row", "fixed"),
     "oracle": ("per-condition oracle", "oracle"),
+    "oracle_best": ("per-condition oracle on the best analytic row", "oracle"),
     "residual": ("residual PPO (gains)", "learned"),
     "impedance": ("VICES-style PPO (impedance)", "learned"),
     "delta_pose": ("delta-pose PPO", "learned"),
+    "residual_best": ("residual PPO on the best analytic row", "learned"),
+    "residual_best_privileged": ("residual PPO on the best analytic row, contact-force reward", "learned"),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
-FOLDER_SUFFIX = {"residual": "", "impedance": "_impedance", "delta_pose": "_delta_pose"}
+# The analytic rows' controllers, as env kwargs over the episodes' (the robot side's F/T tare is
+# the controller's, not the episode's: robot "fri_tare" is "fri" with the tare); a constant
+# residual, an oracle or a policy may be made on any of them but "paper".
+ANALYTIC: dict[str, dict[str, str]] = {
+    "paper": {"gains": "paper"},
+    "tuned": {},
+    "tare": {"robot": "fri_tare"},
+    "adaptive": {"robot": "fri_tare", "gains": "adaptive"},
+    "indirect": {"robot": "fri_tare", "gains": "indirect"},
+}
+BASE_KEYS = ("robot", "gains")  # the env kwargs that say which analytic controller a row is made on
+# rows whose files carry a suffix (baselines/<row>_<task>_<jacobian><suffix>.json)
+FILE_SUFFIX = {"constant_best": "_best", "oracle_best": "_best"}
+FOLDER_SUFFIX = {
+    "residual": "",
+    "impedance": "_impedance",
+    "delta_pose": "_delta_pose",
+    "residual_best": "_best",
+    "residual_best_privileged": "_best_privileged",
+}
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
 # Diagnostics: the held-out episodes with some conditions held at (about) zero, each range shrunk
@@ -101,12 +134,15 @@ def _heldout_dir() -> Path:
 def source(directory: Path, task: str, jacobian: str, row: str, diagnostic: str | None = None) -> Path | None:
     """Where row ``row`` of ``task`` x ``jacobian`` comes from (``None``: an analytic row); a
     diagnostic's oracle is its own file (``oracle_<task>_<jacobian>_<diagnostic>.json``)."""
-    if row in ("paper", "tuned"):
+    if row in ANALYTIC:
         return None
-    if row == "oracle" and diagnostic is not None:
-        return directory / "baselines" / f"oracle_{task}_{jacobian}_{diagnostic}.json"
-    if row in ("constant", "oracle"):
-        return directory / "baselines" / f"{row}_{task}_{jacobian}.json"
+    kind = row.split("_")[0]
+    if kind == "oracle" and diagnostic is not None:
+        return (
+            directory / "baselines" / f"oracle_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}_{diagnostic}.json"
+        )
+    if kind in ("constant", "oracle"):
+        return directory / "baselines" / f"{kind}_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}.json"
     return directory / f"{task}_{jacobian}{FOLDER_SUFFIX[row]}"
 
 
@@ -148,15 +184,13 @@ def contenders(
         for jac in JACOBIANS:
             for row, (label, _) in ROWS.items():
                 path = source(directory, task, jac, row, diagnostic)
-                kwargs = {**env, "jacobian": jac}
-                if row == "paper":
-                    kwargs["gains"] = "paper"
+                kwargs = {**env, "jacobian": jac, **ANALYTIC.get(row, {})}
                 if path is not None:
                     if not path.exists():
                         missing.append(f"{task} {jac} {label}: {path} not found")
                         continue
                     found_id, found = agent_settings(path)
-                    if row == "oracle" and found.get("split") != env["split"]:
+                    if ROWS[row][1] == "oracle" and found.get("split") != env["split"]:
                         missing.append(
                             f"{task} {jac} {label}: {path} was searched on split {found.get('split')}"
                         )
@@ -164,7 +198,7 @@ def contenders(
                     made_on_diagnostic = override is not None and _same_conditions(
                         found.get("conditions"), override
                     )
-                    if row == "oracle" and override is not None and not made_on_diagnostic:
+                    if ROWS[row][1] == "oracle" and override is not None and not made_on_diagnostic:
                         missing.append(
                             f"{task} {jac} {label}: {path} was not searched on the conditions of "
                             f"diagnostic {diagnostic}"
@@ -172,12 +206,17 @@ def contenders(
                         continue
                     if made_on_diagnostic:  # checked; the rest as any row's
                         found["conditions"] = env["conditions"]
-                        if row != "oracle":
+                        if ROWS[row][1] != "oracle":
                             label = f"{label}{MADE_ON_DIAGNOSTIC}"
                     found = {**found, "split": env["split"]}  # trained on "train", scored on env's
                     mode = found.pop("action_mode", "gains")
                     for key in NOT_EPISODE:
                         found.pop(key, None)
+                    base = {key: found.get(key, env[key]) for key in BASE_KEYS}
+                    if base in [
+                        {**{k: env[k] for k in BASE_KEYS}, **a} for r, a in ANALYTIC.items() if r != "paper"
+                    ]:
+                        kwargs.update(base)  # made on the tared or adaptive controller: scored on it
                     if found_id != env_id or found != kwargs:
                         raise DualArmError(
                             f"{path} was made for {found_id} {found}, not for the episodes "
@@ -203,15 +242,29 @@ SUMMARY_METRICS = ("force_rmse", "reading_rmse", "sensor_offset", "out_of_contac
 
 def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resamples: int) -> dict[str, Any]:
     """The comparisons of one task x Jacobian: rows by key -> per-seed metrics (the same seeds)."""
-    fixed = [r for r in ("paper", "tuned", "constant") if r in rows]
-    means = {r: float(np.nanmean(_series(rows[r], "force_rmse"))) for r in fixed}
+    fixed = [r for r in rows if ROWS[r][1] == "fixed"]
+    means = {r: float(np.nanmean(_series(rows[r], "force_rmse"))) for r in rows}
     best = min(fixed, key=lambda r: means[r])
     base = rows[best]
     out: dict[str, Any] = {
         "summaries": {r: metric_summary(eps, SUMMARY_METRICS) for r, eps in rows.items()},
         "best_fixed": best,
         "against_best_fixed": {},
+        "oracle_room": {},
     }
+    oracles = [r for r in rows if ROWS[r][1] == "oracle"]
+    if oracles:  # each row's share of the room the strongest oracle shows over the best fixed row
+        oracle = min(oracles, key=lambda r: means[r])
+        out["oracle"] = oracle
+        for r, eps in rows.items():
+            if r != best:
+                series = [
+                    _series(base, "force_rmse"),
+                    _series(rows[oracle], "force_rmse"),
+                    _series(eps, "force_rmse"),
+                ]
+                g = stats.bootstrap_ci(gap_closed, series, n_resamples)
+                out["oracle_room"][r] = {"estimate": g[0], "ci95": [g[1], g[2]]}
     for r, eps in rows.items():
         if r == best:
             continue
@@ -292,16 +345,16 @@ def heldout(
     rows, missing = contenders(directory, tasks, env, diagnostic)
     keys = run_all(out_dir, rows, seeds, workers, progress, kind="heldout")
     metrics = {
-        c.name: [load_metrics(out_dir, c, s, SETTLE_SECONDS, keys[c.name]) for s in seeds]
-        for c in rows
+        c.name: [load_metrics(out_dir, c, s, SETTLE_SECONDS, keys[c.name]) for s in seeds] for c in rows
     }
     report: dict[str, Any] = {
         "seeds": seeds,
         "env": env,
         "diagnostic": diagnostic,
         "diagnostic_conditions": None if diagnostic is None else DIAGNOSTICS[diagnostic],
-        "target": f"force RMSE >= {TARGET_REDUCTION:.0%} below the best fixed controller (paper, tuned, best "
-        "constant residual), with no more contact loss and no larger mean |e_x| or |e_z|",
+        "target": f"force RMSE >= {TARGET_REDUCTION:.0%} below the best fixed controller (paper, tuned, "
+        "tared, adaptive, indirect, best constant residuals), with no more contact loss and no larger "
+        "mean |e_x| or |e_z|",
         "missing": missing,
         "cases": {},
     }
@@ -309,7 +362,7 @@ def heldout(
         for jac in JACOBIANS:
             mine = [c for c in rows if c.env_id == TASK_IDS[task] and c.jacobian == jac]
             here = {c.kind: metrics[c.name] for c in mine}
-            if not any(r in here for r in ("paper", "tuned", "constant")):
+            if not any(ROWS[r][1] == "fixed" for r in here):
                 continue
             tuned_jr = None
             if jac == "JR_prime":
@@ -383,8 +436,8 @@ def format_report(report: dict[str, Any]) -> str:
         "",
         "| task | Jacobian | best fixed | controller | force RMSE change vs best fixed [95 % CI] | "
         "Δ out of contact (pp) | Δ \\|e_x\\| / Δ \\|e_z\\| (mm) | target (≥ 25 % lower, no worse) | "
-        "J'_R gap closed [95 % CI] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "share of the oracle's room [95 % CI] | J'_R gap closed [95 % CI] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, case in report["cases"].items():
         task, jac = key.split()
@@ -392,13 +445,14 @@ def format_report(report: dict[str, Any]) -> str:
             red = c["force_rmse_reduction"]
             change = {"estimate": -red["estimate"], "ci95": [-red["ci95"][1], -red["ci95"][0]]}
             gap = case.get("gap_closed", {}).get(r)
+            room = case.get("oracle_room", {}).get(r)
             target = "-" if "target_met" not in c else ("**met**" if c["target_met"] else "not met")
             errors = f"{c['err_x_change']['mean'] * 1e3:+.1f} / {c['err_z_change']['mean'] * 1e3:+.1f}"
             lines.append(
                 f"| {task} | {jacobian_name(jac)} | {ROWS[case['best_fixed']][0]} | {ROWS[r][0]} | "
                 f"{change_text(change)} | "
                 f"{c['out_of_contact_change']['mean'] * 100:+.1f} | {errors} | {target} | "
-                f"{'-' if gap is None else change_text(gap)} |"
+                f"{'-' if room is None else change_text(room)} | {'-' if gap is None else change_text(gap)} |"
             )
     if report["missing"]:
         lines += ["", "Not in this table (no file): " + "; ".join(report["missing"])]

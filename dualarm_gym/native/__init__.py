@@ -39,13 +39,8 @@ class NativeStep:
 
     Args:
         model, data: the env's model and data (``data`` must stay the same object).
-        cols: the env's :class:`dualarm_gym.model.ArmIndices`.
-        gains: the :class:`dualarm_gym.controller.Gains`.
-        jacobian_r: ``True`` for ``J_R``, ``False`` for ``J'_R``.
-        task: the :class:`dualarm_gym.tasks.Task`.
-        obs_layout: the env's :class:`dualarm_gym.layout.ObservationLayout`.
-        config: the env's :class:`dualarm_gym.config.EnvConfig`.
-        n_substeps, max_steps, max_joint_speed: as the env's.
+        spec: the env's :class:`dualarm_gym.step_spec.StepSpec`; its
+            :meth:`~dualarm_gym.step_spec.StepSpec.context_fields` are set by name.
         robot: the env's :class:`dualarm_gym.robot.RobotSide`: its settings
             (:meth:`~dualarm_gym.robot.RobotSide.context_fields`, set again at each of its resets
             through :meth:`set_fields`), its own dynamics model, and its sensor-noise block, which
@@ -54,18 +49,11 @@ class NativeStep:
             error, :mod:`dualarm_gym.conditions`), or ``None``: the physics model's.
     """
 
-    def __init__(self, model, data, cols, gains, jacobian_r, task, obs_layout, config, n_substeps,
-                 max_steps, max_joint_speed, robot, kinematics=None):  # fmt: skip
+    def __init__(self, model, data, spec, robot, kinematics=None):
         self.ptr = 0  # nothing to free until dag_init has run
         lib = load()
         if not hasattr(model, "_address") or not hasattr(data, "_address"):
             raise NativeUnavailable(f"mujoco {mujoco.__version__} does not expose its structs' addresses")
-        if cols.n > layout.MAX_COLUMNS:
-            raise DualArmError(
-                f"the compiled step handles at most {layout.MAX_COLUMNS} columns, got {cols.n}"
-            )
-        if len(task.surfaces) > layout.MAX_SURFACES:
-            raise DualArmError(f"the compiled step handles at most {layout.MAX_SURFACES} surfaces")
         self._lib = lib
         # what the C context points into
         noise = robot.noise_block if robot.random_readings else None
@@ -73,89 +61,49 @@ class NativeStep:
         c = self.ctx = getattr(lib, "Context")()  # noqa: B009
         self.ptr = ctypes.addressof(c)
         c.m[0], c.d[0] = model._address, data._address
-        c.n[0], c.n_substeps[0] = cols.n, n_substeps
-        c.mode_jr[0], c.mobile[0], c.force_axis[0] = int(jacobian_r), int(cols.mobile), cols.force_axis
-        c.ref_ee[0], c.tool_ee[0] = cols.ref.ee_site, cols.tool.ee_site
-        c.tool_ft[0], c.tool_body[0] = cols.tool.ft_site, cols.tool.tool_body
-        c.force_adr[0], c.torque_adr[0] = cols.tool.force_adr, cols.tool.torque_adr
-        c.ref_col0[0], c.ref_col1[0] = cols.ref_dofs.start, cols.ref_dofs.stop
-        c.n_tool_base[0] = len(cols.tool_base_dofs)
-        self._set(c.tool_base_cols, cols.tool_base_dofs)
-        c.n_base[0] = len(cols.base_dofs)
-        self._set(c.base_dofs, cols.base_dofs)
-        self._set(c.base_qpos, cols.base_qpos)
-        self._set(c.dofs, cols.dofs)
-        self._set(c.actuators, cols.actuators)
-        self._set(c.qpos_idx, cols.qpos)
-        c.max_steps[0] = max_steps
-        c.tool_geom[0] = model.geom(f"{task.tool}_tip").id
-        c.n_surface[0] = len(task.surfaces)
-        self._set(c.surface_geoms, [model.geom(s).id for s in task.surfaces])
-        c.n_obs[0] = obs_layout.size
-        self._set(c.obs_off, obs_layout.offsets())
-        self._set(c.obs_low, obs_layout.low)
-        self._set(c.obs_high, obs_layout.high)
         if noise is not None:
             c.noise[0] = noise.ctypes.data
             c.noise_len[0] = len(noise)
-        self._set(c.weight, cols.weight)
-        c.dt[0] = n_substeps * model.opt.timestep
-        action_map = config.action_map(task.force)  # (N_EFFECTS, n_action)
-        c.n_action[0] = action_map.shape[1]
-        padded = np.zeros((layout.N_EFFECTS, layout.MAX_ACTION))
-        padded[:, : action_map.shape[1]] = action_map
-        self._set(c.action_map, padded)
-        c.max_joint_speed[0] = max_joint_speed
-        self._set(c.reward_weights, config.reward_weights.as_tuple())
-        c.motion_scale[0] = task.motion_scale
-        c.force_feedforward[0], c.inertia_shaping[0] = gains.force_feedforward, gains.inertia_shaping
-        c.null_ki_any[0] = gains.null_ki_any
-        c.null_static[0] = int(config.null_space == "static")
-        for name in ("kp", "kd", "null_kp", "null_kd", "null_ki"):
-            self._set(getattr(c, name), getattr(gains, f"{name}_array"))
-        self._set(c.base_kp, np.tile(gains.base_kp_array, 2) if cols.mobile else np.zeros(6))
-        self._set(c.base_kd, np.tile(gains.base_kd_array, 2) if cols.mobile else np.zeros(6))
-        self._set(c.base_home, cols.base_home)
-        c.kf[0], c.kf_i[0], c.kd_force[0] = gains.kf, gains.kf_i, gains.kd_force
-        c.integral_limit[0] = gains.integral_limit
-        c.task_force[0], c.force_ramp[0] = task.force, task.force_ramp
-        c.amplitude[0], c.omega[0], c.phase_lag[0] = task.amplitude, task.omega, task.phase_lag
-        c.null_amplitude[0] = task.null_amplitude
-        # the robot side (robot.RobotSide is its numpy reference)
-        self.set_fields(robot.context_fields())
         if robot.model_dyn is not None:
             c.m_dyn[0], c.d_dyn[0] = robot.model_dyn._address, robot.data_dyn._address
         if kinematics is not None:
             c.m_kin[0], c.d_kin[0] = kinematics[0]._address, kinematics[1]._address
+        self.set_fields(spec.context_fields())
+        self.set_fields(robot.context_fields())
         if lib.dag_init(self.ptr) != 0:
             raise MemoryError("dag_init could not allocate its scratch buffers")
         # numpy views onto the context
         view = np.ctypeslib.as_array
-        self.action = view(c.action)[: action_map.shape[1]]
+        self.action = view(c.action)[: spec.n_action]
         self.out = view(c.out)
-        self.obs = view(c.obs)[: obs_layout.size]
-        self.tau = view(c.tau)[: cols.n]
+        self.obs = view(c.obs)[: spec.obs_layout.size]
+        self.tau = view(c.tau)[: spec.cols.n]
         self.wrench = view(c.wrench)
         self.effect = view(c.effect)
         self.step = functools.partial(lib.dag_step, self.ptr)
 
-    @staticmethod
-    def _set(field, values) -> None:
-        values = np.asarray(values).ravel()
-        field[: len(values)] = values.tolist()
-
     def set_fields(self, fields: dict[str, Any]) -> None:
         """Set context fields by name (a number or an array each), before :meth:`reset`."""
+        c = self.ctx
         for name, values in fields.items():
-            self._set(getattr(self.ctx, name), values)
+            field = getattr(c, name, None)
+            if field is None:
+                raise DualArmError(f"the compiled step's context has no field {name!r}")
+            values = np.asarray(values).ravel()
+            if len(values) > len(field):
+                raise DualArmError(f"context field {name!r} holds {len(field)} values, got {len(values)}")
+            field[: len(values)] = values.tolist()
 
     def set_task_state(self, state) -> None:
         """The task's start poses (:class:`dualarm_gym.tasks.TaskState`), after each reset."""
-        c = self.ctx
-        self._set(c.p_rel0, state.p_rel0)
-        self._set(c.r_rel0, state.r_rel0)
-        self._set(c.p_null0, state.p_null0)
-        self._set(c.r_null0, state.r_null0)
+        self.set_fields(
+            {
+                "p_rel0": state.p_rel0,
+                "r_rel0": state.r_rel0,
+                "p_null0": state.p_null0,
+                "r_null0": state.r_null0,
+            }
+        )
 
     def snapshot(self) -> dict[str, list]:
         """Every value of the context but its pointers: settings, episode state, buffers."""

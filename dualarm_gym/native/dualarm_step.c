@@ -81,6 +81,20 @@
   X(I, int, inertia_shaping, 1)                                                                \
   X(I, int, null_ki_any, 1)                                                                    \
   X(I, int, null_static, 1)    /* 1: eq. (14)'s printed projector; 0: dynamically consistent */ \
+  X(I, int, force_law, 1)      /* FORCE_LAW_*: the PI law or the adaptive one (layout.py) */ \
+  X(D, double, aim_force_gain, 1) /* the adaptive impedance's settings: AdaptiveImpedanceGains */ \
+  X(D, double, aim_damping, 1)                                                                 \
+  X(D, double, aim_rate, 1)                                                                    \
+  X(D, double, ind_forgetting, 1) /* the indirect law's settings: AdaptiveForceGains */      \
+  X(D, double, ind_k_prior, 1)                                                                  \
+  X(D, double, ind_k_min, 1)                                                                    \
+  X(D, double, ind_k_max, 1)                                                                    \
+  X(D, double, ind_p0, 1)                                                                       \
+  X(D, double, ind_kp, 1)                                                                       \
+  X(D, double, ind_kd, 1)                                                                       \
+  X(D, double, ind_contact_threshold, 1)                                                        \
+  X(D, double, ind_approach_speed, 1)                                                           \
+  X(I, int, ind_adapt, 1)                                                                       \
   X(D, double, weight, 3)      /* the tool's weight m g [N], world */                          \
   X(D, double, dt, 1)          /* control period [s] */                                        \
   X(I, int, n_action, 1)       /* entries of this env's action (its action_mode) */          \
@@ -88,6 +102,7 @@
   X(D, double, max_joint_speed, 1)                                                             \
   X(D, double, reward_weights, DAG_NREWARD)                                                    \
   X(D, double, motion_scale, 1) /* relative error that costs one unit of motion reward [m] */  \
+  X(I, int, reward_contact, 1) /* 1: the reward scores MuJoCo's contact force, 0: the reading */ \
   X(D, double, kp, 6)                                                                          \
   X(D, double, kd, 6)                                                                          \
   X(D, double, kf, 1)                                                                          \
@@ -100,6 +115,7 @@
   X(D, double, base_kp, 6)                                                                     \
   X(D, double, base_kd, 6)                                                                     \
   X(D, double, base_home, 6)                                                                   \
+  X(I, int, trajectory, 1)     /* the task's kind of trajectory: TRAJ_* (layout.TRAJECTORIES) */ \
   X(D, double, task_force, 1)                                                                  \
   X(D, double, force_ramp, 1)                                                                  \
   X(D, double, amplitude, 1)                                                                   \
@@ -118,6 +134,14 @@
   X(I, int, noise_i, 1)                                                                        \
   X(D, double, integral, 1)                                                                    \
   X(D, double, null_integral, 6)                                                               \
+  X(D, double, aim_phi, 1)     /* the adaptive impedance's Phi (AdaptiveImpedanceLaw.phi) */  \
+  /* the indirect law's state (AdaptiveForceLaw): theta = [k, b], P, origin, reference, flags */ \
+  X(D, double, ind_th, 2)                                                                       \
+  X(D, double, ind_p, 3)        /* P00, P01, P11 */                                             \
+  X(D, double, ind_xc, 1)                                                                       \
+  X(D, double, ind_ref, 1)                                                                      \
+  X(I, int, ind_started, 1)                                                                     \
+  X(I, int, ind_has, 1)                                                                         \
   X(D, double, tau, DAG_MAXN)  /* the user torque of the last update */                         \
   X(D, double, tau_active, DAG_MAXN) /* with a delay: the user torque applied now */           \
   X(D, double, tau_next, DAG_MAXN)   /* and the one that takes over at substep switch_at */    \
@@ -143,6 +167,9 @@
   /* relative state of the last dag_relative_state call */                                     \
   X(D, double, p_rel, 3)                                                                       \
   X(D, double, r_rel, 9)                                                                       \
+  X(D, double, p_2, 3)         /* S2's world position and orientation */                       \
+  X(D, double, r_2, 9)                                                                         \
+  X(D, double, ind_xprev, 1)    /* the adaptive law's position of the last update */            \
   X(D, double, lam_chol, 36)                                                                   \
   /* scratch, allocated by dag_init */                                                         \
   X(P, double*, jw, 1)         /* (4, 3, nv): reference lin, ang; tool lin, ang (world) */     \
@@ -228,11 +255,91 @@ static void rotation_error(double res[3], const double r_des[9], const double r[
 
 static double clamp(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
 
-/* ---- the task's target at time t (tasks.Task.target) ---- */
+/* ---- the adaptive impedance along the force axis (force_adaptation.AdaptiveImpedanceLaw) ---- */
+static void adaptive_impedance(dag_ctx* c, double v, double f_meas, double f_des, double force_factor,
+                               double damping_factor, double rate_factor, double* accel, double* force) {
+  double err = f_des - f_meas;
+  *accel = c->aim_damping[0] * damping_factor * (c->aim_phi[0] - v);
+  *force = f_meas + (1.0 + c->aim_force_gain[0] * force_factor) * err;
+  c->aim_phi[0] += c->aim_rate[0] * rate_factor * c->dt[0] * err;
+}
+
+/* ---- the indirect adaptive force law along the force axis (force_adaptation.AdaptiveForceLaw) ---- */
+static void indirect_reset(dag_ctx* c) {
+  c->ind_th[0] = c->ind_k_prior[0];
+  c->ind_th[1] = 0.0;
+  c->ind_p[0] = c->ind_p0[0];
+  c->ind_p[1] = 0.0;
+  c->ind_p[2] = c->ind_p0[0];
+  c->ind_has[0] = 0;
+  c->ind_started[0] = 0;
+  c->ind_xc[0] = 0.0;
+  c->ind_ref[0] = 0.0;
+}
+
+/* AdaptiveForceLaw._rls: one RLS step with forgetting on f = theta . [x - x_c, 1] */
+static void indirect_rls(dag_ctx* c, double x, double f) {
+  double lam = c->ind_forgetting[0], p0 = c->ind_p0[0];
+  double* th = c->ind_th;
+  double* P = c->ind_p;
+  double ph0 = x - c->ind_xc[0], ph1 = 1.0;
+  double pp0 = P[0] * ph0 + P[1] * ph1;
+  double pp1 = P[1] * ph0 + P[2] * ph1;
+  double den = lam + ph0 * pp0 + ph1 * pp1;
+  double g0 = pp0 / den, g1 = pp1 / den;
+  double err = f - (th[0] * ph0 + th[1] * ph1);
+  th[0] += g0 * err;
+  th[1] += g1 * err;
+  P[0] = (P[0] - g0 * pp0) / lam;
+  P[1] = (P[1] - g0 * pp1) / lam;
+  P[2] = (P[2] - g1 * pp1) / lam;
+  if (P[0] > p0) {
+    P[1] *= sqrt(p0 / P[0]);
+    P[0] = p0;
+  }
+  if (P[2] > p0) {
+    P[1] *= sqrt(p0 / P[2]);
+    P[2] = p0;
+  }
+  double k = fmin(fmax(th[0], c->ind_k_min[0]), c->ind_k_max[0]);
+  th[1] += (th[0] - k) * ph0;
+  th[0] = k;
+}
+
+/* AdaptiveForceLaw.update: the axis's acceleration term and feedforward force */
+static void indirect_update(dag_ctx* c, double x, double v, double f_meas, double f_des, double kp_factor,
+                            double kd_factor, double* accel, double* force) {
+  if (!c->ind_started[0]) {
+    c->ind_started[0] = 1;
+    c->ind_ref[0] = x;
+    if (!c->ind_has[0]) c->ind_xc[0] = x;
+  }
+  int in_contact = -f_meas > c->ind_contact_threshold[0];
+  if (in_contact && !c->ind_has[0]) {
+    c->ind_has[0] = 1;
+    c->ind_xc[0] = x;
+  }
+  if (in_contact && c->ind_adapt[0]) indirect_rls(c, x, f_meas);
+  if (c->ind_has[0]) {
+    double k = c->ind_th[0];
+    double x_e = c->ind_xc[0] - c->ind_th[1] / k;
+    c->ind_ref[0] = x_e + f_des / k;
+    *force = f_des;
+  } else {
+    c->ind_ref[0] -= c->ind_approach_speed[0] * c->dt[0];
+    *force = 0.0;
+  }
+  *accel = c->ind_kp[0] * kp_factor * (c->ind_ref[0] - x) - c->ind_kd[0] * kd_factor * v;
+}
+
+/* ---- the task's target at time t (tasks.Task.target), of its declared kind (TRAJ_*) ---- */
 void dag_target(dag_ctx* c, double t) {
   double w = c->omega[0], a = c->amplitude[0], phi = c->phase_lag[0];
-  double dz = a * (cos(w * t) - cos(w * t - phi));
-  double vz = -a * w * (sin(w * t) - sin(w * t - phi));
+  double dz = 0.0, vz = 0.0; /* TRAJ_HOLD */
+  if (c->trajectory[0] == TRAJ_EQ15) {
+    dz = a * (cos(w * t) - cos(w * t - phi));
+    vz = -a * w * (sin(w * t) - sin(w * t - phi));
+  }
   double ramp = c->force_ramp[0];
   c->t_force[0] = ramp > 0 ? c->task_force[0] * fmin(1.0, t / ramp) : c->task_force[0];
   for (int i = 0; i < 3; i++) c->t_p_rel[i] = c->p_rel0[i];
@@ -329,6 +436,8 @@ void dag_relative_state(dag_ctx* c) {
   const double* r3 = d->site_xmat + 9 * c->tool_ee[0];
   double dp[3] = {p3[0] - p2[0], p3[1] - p2[1], p3[2] - p2[2]};
   mju_mulMatTVec3(c->p_rel, r2, dp);
+  mju_copy3(c->p_2, p2);
+  mju_copy(c->r_2, r2, 9);
   for (int i = 0; i < 3; i++)
     for (int j = 0; j < 3; j++)
       c->r_rel[3 * i + j] = r2[i] * r3[j] + r2[3 + i] * r3[3 + j] + r2[6 + i] * r3[6 + j];
@@ -406,16 +515,34 @@ void dag_torque(dag_ctx* c) {
   double kf = c->kf[0] * exp2(eff[EFF_LOG2_KF]);
   double kf_i = c->kf_i[0] * exp2(eff[EFF_LOG2_KF_I]);
   double kd_force = c->kd_force[0] * exp2(eff[EFF_LOG2_KD_FORCE]);
-  if (kf_i > 0)
-    c->integral[0] = clamp(c->integral[0] + kf_i * f_err * c->dt[0], -c->integral_limit[0], c->integral_limit[0]);
-  double f_cmd = kf * f_err + c->integral[0] + (c->force_feedforward[0] ? t_force : 0.0);
+  double f_cmd, axis_accel;
+  if (c->force_law[0] == FORCE_LAW_ADAPTIVE) {
+    adaptive_impedance(c, twist[fa], c->wrench[fa], t_force, exp2(eff[EFF_LOG2_KF]), exp2(eff[EFF_LOG2_KD_FORCE]),
+                       exp2(eff[EFF_LOG2_KF_I]), &axis_accel, &f_cmd);
+  } else if (c->force_law[0] == FORCE_LAW_INDIRECT) {
+    /* the tool's world position along the start normal (RelativeController.indirect_position) */
+    double x = 0.0;
+    for (int i = 0; i < 3; i++) {
+      double p3 = c->p_2[i] + c->r_2[3 * i] * c->p_rel[0] + c->r_2[3 * i + 1] * c->p_rel[1] + c->r_2[3 * i + 2] * c->p_rel[2];
+      x += c->r_null0[3 * i + fa] * p3;
+    }
+    double v = c->ind_started[0] ? (x - c->ind_xprev[0]) / c->dt[0] : 0.0;
+    c->ind_xprev[0] = x;
+    indirect_update(c, x, v, c->wrench[fa], t_force, exp2(eff[EFF_LOG2_KF]), exp2(eff[EFF_LOG2_KD_FORCE]),
+                    &axis_accel, &f_cmd);
+  } else {
+    if (kf_i > 0)
+      c->integral[0] = clamp(c->integral[0] + kf_i * f_err * c->dt[0], -c->integral_limit[0], c->integral_limit[0]);
+    f_cmd = kf * f_err + c->integral[0] + (c->force_feedforward[0] ? t_force : 0.0);
+    axis_accel = -kd_force * twist[fa];
+  }
   if (c->inertia_shaping[0]) {
-    accel[fa] = -kd_force * twist[fa];
+    accel[fa] = axis_accel;
     mju_cholSolve(wcmd, chol, accel, 6); /* Lambda_R a */
     wcmd[fa] += f_cmd;
   } else {
     for (int i = 0; i < 6; i++) wcmd[i] = accel[i];
-    wcmd[fa] = f_cmd - kd_force * twist[fa];
+    wcmd[fa] = f_cmd + axis_accel;
   }
 
   /* null space: hold the reference end-effector's world pose through [J_A 0]^T F_N */
@@ -695,7 +822,7 @@ static void score(dag_ctx* c, const double* action, double normal) {
   double* out = c->out;
   int fa = c->force_axis[0];
   const double* e = c->obs64 + c->obs_off[OBS_REL_POS_ERROR];
-  double f_err = c->t_force[0] - c->wrench[fa];
+  double f_err = c->t_force[0] - (c->reward_contact[0] ? normal : c->wrench[fa]);
   double scale_f = fmax(fabs(c->task_force[0]), 1.0);
   double motion_err = hypot(e[0], e[2]);
   double aa = 0.0;
@@ -714,6 +841,8 @@ static void score(dag_ctx* c, const double* action, double normal) {
 /* After reset: target at t = 0, wrench and observation at the (fresh) start state. */
 void dag_reset(dag_ctx* c) {
   c->integral[0] = 0.0;
+  indirect_reset(c);
+  c->aim_phi[0] = 0.0;
   for (int i = 0; i < 6; i++) c->null_integral[i] = 0.0;
   c->step_count[0] = 0;
   c->fresh[0] = 1;
