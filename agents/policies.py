@@ -99,7 +99,8 @@ class ResidualPPOAgent:
             statistics are used, and they are not updated.
         env_id: the env id the policy was trained on.
         env_kwargs: the env kwargs it was trained with.
-        meta: the rest of the saved metadata (``agent.json``).
+        meta: the rest of the saved metadata (``agent.json``); its ``frame_stack`` (default 1) is
+            how many observations the policy sees at once (SB3's ``VecFrameStack`` in training).
         path: where it was loaded from, named in the errors of :meth:`predict` (``None``: not
             loaded from files).
     """
@@ -119,6 +120,7 @@ class ResidualPPOAgent:
         self.env_kwargs = dict(env_kwargs)
         self.meta = dict(meta or {})
         self.path = path
+        self.frame_stack = int(self.meta.get("frame_stack", 1))
 
     def normalize_obs(self, obs) -> np.ndarray:
         """Observations as the policy saw them in training (clipped z-scores) [-]."""
@@ -126,12 +128,34 @@ class ResidualPPOAgent:
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """The policy's residual actions in ``[-1, 1]``: ``(6,)`` for one observation, ``(n, 6)``
-        for a batch."""
-        shape = self.model.observation_space.shape
+        for a batch.
+
+        With ``frame_stack > 1`` the returned state holds the stack of the last observations
+        (SB3's ``StackedObservations``, as in training): pass it back with the next observation,
+        and ``episode_start`` true where an episode begins (its history is then zeros, as after a
+        reset in training); ``state=None`` starts every episode anew."""
+        stacked = self.model.observation_space.shape
+        shape = (stacked[0] // self.frame_stack,)
         source = "" if self.path is None else f" {self.path!r}"
         owner = f"agent{source} (trained on {self.env_id}, observation shape {shape})"
         obs = check_obs(obs, shape, owner).astype(np.float32)
-        return self.model.predict(self.normalize_obs(obs), state, episode_start, deterministic)
+        if self.frame_stack == 1:
+            return self.model.predict(self.normalize_obs(obs), state, episode_start, deterministic)
+        from gymnasium import spaces
+        from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
+
+        batch = obs.reshape(-1, shape[0])
+        n = batch.shape[0]
+        if state is None or state.stacked_obs.shape[0] != n:
+            space = spaces.Box(-np.inf, np.inf, shape, np.float32)
+            state = StackedObservations(n, self.frame_stack, space)
+            history = state.reset(batch)
+        else:
+            starts = np.zeros(n, bool) if episode_start is None else np.broadcast_to(episode_start, (n,))
+            infos = [{"terminal_observation": batch[i]} if starts[i] else {} for i in range(n)]
+            history, _ = state.update(batch, starts, infos)
+        action, _ = self.model.predict(self.normalize_obs(history), None, None, deterministic)
+        return (action[0] if obs.ndim == 1 else action), state
 
     @property
     def num_timesteps(self) -> int:
@@ -196,6 +220,12 @@ def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
             f"got env_id {env_id!r} and env_kwargs {env_kwargs!r}"
         )
     obs_shape, action_shape = _env_shapes(env_id, env_kwargs, meta_path)
+    frame_stack = meta.get("frame_stack", 1)
+    if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or frame_stack < 1:
+        raise DualArmError(
+            f"agent metadata {str(meta_path)!r}: frame_stack must be an int >= 1, got {frame_stack!r}"
+        )
+    obs_shape = (obs_shape[0] * frame_stack,)  # what the policy and its normaliser see
     try:
         with open(vecnorm_path, "rb") as f:
             vec_normalize = pickle.load(f)

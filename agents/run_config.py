@@ -58,6 +58,9 @@ class PPOSettings:
             (:class:`~dualarm_gym.agents.vec_env.BatchedVecEnv`'s ``stagger``; batched env only).
         torch_threads: torch threads for PPO's updates (the policy is built on one thread
             whatever this says, so that a seed gives one initial policy on any machine).
+        frame_stack: observations the policy sees at once, the newest last (SB3's
+            ``VecFrameStack``; 1: the current one only, a memoryless policy); the saved agent
+            stacks them the same way when it acts.
     """
 
     n_timesteps: int
@@ -84,13 +87,14 @@ class PPOSettings:
     n_envs: int
     torch_threads: int
     stagger_starts: bool
+    frame_stack: int
 
     def __post_init__(self):
         # Each field checked and stored as a plain Python value (numpy scalars are accepted; a
         # string where a number or a bool belongs, as YAML gives for "false" or 3e-4, is an error).
         checked: dict[str, Any] = {}
         for name in ("n_timesteps", "n_steps", "n_epochs", "checkpoint_every", "keep_checkpoints",
-                     "eval_every", "n_eval_episodes", "n_envs", "torch_threads"):  # fmt: skip
+                     "eval_every", "n_eval_episodes", "n_envs", "torch_threads", "frame_stack"):  # fmt: skip
             checked[name] = _int_value(name, getattr(self, name), 1)
         checked["batch_size"] = _int_value("batch_size", self.batch_size, 2)  # SB3 needs more than 1
         for name, low, open_low in (("learning_rate", 0, True), ("clip_range", 0, True),
@@ -247,7 +251,7 @@ class RunConfig:
     def from_dict(cls, d: dict[str, Any]) -> RunConfig:
         n_envs = int(d["n_envs"])
         # run folders from before the batched env: what they ran on, one torch thread
-        legacy = {"n_envs": n_envs, "torch_threads": 1, "stagger_starts": False}
+        legacy = {"n_envs": n_envs, "torch_threads": 1, "stagger_starts": False, "frame_stack": 1}
         return cls(
             env_id=d["env_id"],
             env_kwargs=dict(d["env_kwargs"]),

@@ -109,7 +109,7 @@ def make_vec_env(config: RunConfig, n_envs: int | None = None):
     native env (:class:`~dualarm_gym.agents.vec_env.BatchedVecEnv` under ``VecMonitor``), SB3's
     ``SubprocVecEnv`` or ``DummyVecEnv`` (over ``Monitor``-ed envs). All give the same numbers for
     the same seed; they differ in speed."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecFrameStack, VecMonitor
 
     from dualarm_gym.agents.vec_env import BatchedVecEnv
 
@@ -118,11 +118,15 @@ def make_vec_env(config: RunConfig, n_envs: int | None = None):
         batched = BatchedVecEnv(
             config.env_id, n, dict(config.env_kwargs), config.n_threads, stagger=config.ppo.stagger_starts
         )
-        return VecMonitor(batched)
-    fns: list[Callable[[], gym.Env]] = [
-        functools.partial(make_env, config.env_id, dict(config.env_kwargs)) for _ in range(n)
-    ]
-    return SubprocVecEnv(fns) if config.vec_env == "subproc" else DummyVecEnv(fns)
+        venv = VecMonitor(batched)
+    else:
+        fns: list[Callable[[], gym.Env]] = [
+            functools.partial(make_env, config.env_id, dict(config.env_kwargs)) for _ in range(n)
+        ]
+        venv = SubprocVecEnv(fns) if config.vec_env == "subproc" else DummyVecEnv(fns)
+    if config.ppo.frame_stack > 1:
+        venv = VecFrameStack(venv, config.ppo.frame_stack)
+    return venv
 
 
 # -- checkpoints ---------------------------------------------------------------------------
@@ -139,6 +143,7 @@ def agent_meta(config: RunConfig, model, run_dir: Path, **extra) -> dict[str, An
         "env_kwargs": dict(config.env_kwargs),
         "num_timesteps": int(model.num_timesteps),
         "seed": config.seed,
+        "frame_stack": config.ppo.frame_stack,
         "run": Path(run_dir).name,
         "saved": datetime.datetime.now().isoformat(timespec="seconds"),
         "stable_baselines3": stable_baselines3.__version__,

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The learned rows on top of the strongest fixed controllers (docs/heldout.md): residual PPO on
 # each case's best analytic controller (picked on the training conditions by
-# scripts/heldout_best_analytic.sh, which runs first), rewarded on the F/T reading (_best) or on
-# MuJoCo's contact force, a privileged signal the policy never observes (_best_privileged).
-# Each run skips what is done. About 4 min per run on 2 cores.
+# scripts/heldout_best_analytic.sh, which runs first), rewarded on MuJoCo's contact force, a
+# privileged signal the policy never observes (_best_privileged); the same with a window of its
+# last 8 observations as input (memory, train/hyperparams/heldout_history.yml: _best_history); and
+# rewarded on the F/T reading (_best). Each run skips what is done. About 6 min per run on 2 cores.
 #   bash scripts/heldout_best_learned.sh [RUNS_DIR [TIMESTEPS]]   (default runs/heldout_best 1000000)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,8 +22,14 @@ means = {r: s["force_rmse"]["mean"] for r, s in case["summaries"].items() if r i
 print(json.dumps(ANALYTIC[min(means, key=means.get)]))
 PY
 }
-for reward in contact reading; do
-  suffix=$([ $reward = reading ] && echo _best || echo _best_privileged)
+# suffix, reward_force, hyperparameters
+variants=(
+  "_best_privileged contact train/hyperparams/heldout.yml"
+  "_best_history contact train/hyperparams/heldout_history.yml"
+  "_best reading train/hyperparams/heldout.yml"
+)
+for variant in "${variants[@]}"; do
+  read -r suffix reward hyper <<<"$variant"
   for task in table cabinet; do
     env_id=$([ $task = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0)
     for jac in JR JR_prime; do
@@ -31,7 +38,7 @@ for reward in contact reading; do
         "$(base $task $jac)" $reward)
       if [ ! -f "$runs/$name/model.zip" ]; then
         rm -rf "${runs:?}/$name"
-        .venv/bin/dualarm-train $env_id --hyperparams train/hyperparams/heldout.yml --jacobian $jac \
+        .venv/bin/dualarm-train $env_id --hyperparams "$hyper" --jacobian $jac \
           --env-kwargs "$kwargs" --timesteps "$steps" --seed 0 --run-dir "$runs/$name" --no-progress
       fi
       mkdir -p "$dest/$name"

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Everything behind the held-out comparison (docs/heldout.md), from nothing: the twelve PPO runs,
-# the four best constant residuals, the four per-condition oracles, then the evaluation and the
-# model cards; then the diagnostic no_ft_offset (the same episodes with no F/T bias and no
+# the four best constant residuals, the four per-condition oracles, the same searches and twelve
+# more PPO runs on each case's best analytic row, then the evaluation and the model cards; then
+# the diagnostic no_ft_offset (the same episodes with no F/T bias and no
 # tool-mass error): its oracles, the shipped rows scored on it, and everything made again on its
 # own training conditions, then four of them with a force-only reward. Each step skips what is
-# done, so a rerun resumes. On 2 cores: about 2 h for the held-out table; the diagnostic took
+# done, so a rerun resumes. On 2 cores: about 2 h for the first rows and 1.5 h for those on the best
+# analytic row (two jobs at a time); the diagnostic took
 # about 1 h more with two of its jobs at a time (this script runs them one after another).
 #   bash scripts/heldout_pipeline.sh [RUNS_DIR]     (default runs/heldout)
 set -euo pipefail
@@ -65,6 +67,10 @@ oracles() {  # CONDITIONS SUFFIX: the per-condition oracles on the held-out epis
 
 make_rows "$runs" "$dest" "$(conditions)"
 oracles "$(conditions)" ""
+# the strongest fixed controllers (the tared and adaptive rows, picked on the training conditions),
+# the constant and the oracle on top of them, and the learned rows on them
+bash scripts/heldout_best_analytic.sh "$dest"
+bash scripts/heldout_best_learned.sh "$runs/best"
 $py -m dualarm_gym.experiments.heldout --cards --video     # results/heldout/table.md, the model cards, the videos
 # the diagnostic: its oracles, then the shipped rows on its episodes
 oracles "$(conditions $diag)" "_$diag"

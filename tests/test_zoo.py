@@ -33,7 +33,7 @@ def test_every_hyperparameter_has_its_place_in_the_zoo_file():
         "activation",
         "log_std_init",
     }
-    others = set(zoo.ZOO_CLI_ONLY) | set(zoo.NOT_IN_ZOO)
+    others = set(zoo.ZOO_CLI_ONLY) | set(zoo.NOT_IN_ZOO) | set(zoo.ZOO_OPTIONAL)
     assert fields == mapped | others, "a new PPOSettings field needs a place in zoo_entry"
 
 

@@ -53,6 +53,8 @@ ZOO_CLI_ONLY = ("checkpoint_every", "keep_checkpoints", "eval_every", "n_eval_ep
 # Ours only: the Zoo steps its own vector env (DummyVecEnv or SubprocVecEnv), which cannot start
 # its envs spread over the episode as the batched env does.
 NOT_IN_ZOO = ("stagger_starts",)
+# The Zoo's own optional hyperparameters, written only where they differ from its default.
+ZOO_OPTIONAL = {"frame_stack": 1}
 ACTIVATION_CLASSES = {"tanh": "nn.Tanh", "relu": "nn.ReLU"}
 HEADER = (
     "# RL Baselines3 Zoo hyperparameters of the residual-gain PPO policies, GENERATED from ppo.yml\n"
@@ -77,6 +79,11 @@ def zoo_entry(ppo: PPOSettings, env_kwargs: dict[str, Any]) -> dict[str, Any]:
         **{name: getattr(ppo, name) for name in PPO_ARGS},
         "normalize": {name: getattr(ppo, name) for name in NORMALIZE_ARGS},
         "policy_kwargs": policy_kwargs,
+        **{
+            name: getattr(ppo, name)
+            for name, default in ZOO_OPTIONAL.items()
+            if getattr(ppo, name) != default
+        },
     }
 
 

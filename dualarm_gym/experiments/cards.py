@@ -34,6 +34,10 @@ def reproducibility_note(per_seed: dict[str, dict[str, float]]) -> str:
     )
 
 
+# env kwargs a card's training command states where they differ from these (heldout.yml's)
+_COMMAND_DEFAULTS = {"action_mode": "gains", "robot": "fri", "gains": "tuned", "reward_force": "reading"}
+
+
 def card_text(
     case_key: str,
     row: str,
@@ -58,11 +62,19 @@ def card_text(
     env_id = meta["env_id"]
     mode = meta["env_kwargs"].get("action_mode", "gains")
     n = len(report["seeds"])
+    kwargs = meta["env_kwargs"]
+    # the env kwargs the training command gives over its hyperparameter file's
+    extra = {k: kwargs[k] for k, default in _COMMAND_DEFAULTS.items() if kwargs.get(k, default) != default}
+    hyper = Path(config.get("hyperparams_file", "train/hyperparams/heldout.yml")).name
     command = (
-        f"dualarm-train {env_id} --hyperparams train/hyperparams/heldout.yml --jacobian {jac}"
-        + (f' --env-kwargs \'{{"action_mode": "{mode}"}}\'' if mode != "gains" else "")
+        f"dualarm-train {env_id} --hyperparams train/hyperparams/{hyper} --jacobian {jac}"
+        + (f" --env-kwargs '{json.dumps(extra)}'" if extra else "")
         + f" --seed {meta.get('seed', 0)} --run-dir runs/{folder.name}"
     )
+    controller = f"`{kwargs.get('gains', 'tuned')}`" + (
+        " controller, on the tared F/T sensor," if kwargs.get("robot") == "fri_tare" else " controller"
+    )
+    room = case.get("oracle_room", {}).get(row)
     lines = [
         "---",
         "library_name: stable-baselines3",
@@ -81,9 +93,16 @@ def card_text(
         f"# {labels[row]} on {env_id}, {jacobian_name(jac)}",
         "",
         f"A PPO policy (stable-baselines3 {meta.get('stable_baselines3', '?')}) acting on top of the "
-        f"analytic `tuned` controller of dualarm_gym through the `{mode}` action "
+        f"analytic {controller} of dualarm_gym through the `{mode}` action "
         "space, trained on the randomised FRI robot's training conditions and scored on held-out conditions "
-        "(the outer parts of every condition's range; docs/conditions.md).",
+        "(the outer parts of every condition's range; docs/conditions.md)"
+        + (f"; it sees its last {meta['frame_stack']} observations" if meta.get("frame_stack", 1) > 1 else "")
+        + (
+            "; rewarded on MuJoCo's contact force, which it does not observe"
+            if kwargs.get("reward_force") == "contact"
+            else ""
+        )
+        + ".",
         "",
         "## Usage",
         "",
@@ -117,7 +136,7 @@ def card_text(
         "\\|e_z\\| (mm) |",
         "|---|---|---|---|---|---|",
     ]
-    for r in dict.fromkeys([row, best, "tuned", "oracle"]):
+    for r in dict.fromkeys([row, best, "tuned", case.get("oracle", "oracle")]):
         if r in case["summaries"]:
             t = case["summaries"][r]
             lines.append(
@@ -134,6 +153,8 @@ def card_text(
             f"{change_text({'estimate': -red['estimate'], 'ci95': [-red['ci95'][1], -red['ci95'][0]]})}; "
             f"target (≥ 25 % lower, no more contact loss, no larger x/z error): {verdict}."
         )
+    if room is not None:
+        lines.append(f"Share of the oracle's room over the best fixed controller: {change_text(room)}.")
     if gap is not None:
         lines.append(f"Share of the tuned J'_R-to-J_R force-RMSE gap closed: {change_text(gap)}.")
     names = ("force_rmse", "out_of_contact")
@@ -144,8 +165,11 @@ def card_text(
         "Reproduce: `dualarm-eval --heldout` (results/heldout/table.md); the per-seed values are in "
         f"`{METRICS_FILE}` beside this card.",
         "",
-        f"Replay video (held-out seed {report['seeds'][0]}): `{video}` beside this card, made by "
-        "`python -m dualarm_gym.experiments.heldout --video`.",
-        "",
     ]
+    if (folder / video).is_file():
+        lines += [
+            f"Replay video (held-out seed {report['seeds'][0]}): `{video}` beside this card, made by "
+            "`python -m dualarm_gym.experiments.heldout --video`.",
+            "",
+        ]
     return "\n".join(lines)

@@ -17,7 +17,8 @@ training saw; docs/conditions.md), on the table and the cabinet, with ``J_R`` an
   on the tuned preset the gains residual, the VICES-style impedance action and the delta-pose
   action (:data:`dualarm_gym.layout.ACTION_MODES`); on each case's best analytic row the gains
   residual rewarded on the F/T reading and on MuJoCo's contact force (``reward_force="contact"``,
-  a privileged signal the policy does not observe; ``scripts/heldout_best_learned.sh``).
+  a privileged signal the policy does not observe), the latter also with a window of its last 8
+  observations as input (memory; ``scripts/heldout_best_learned.sh``).
 
     python -m dualarm_gym.experiments.heldout   # = dualarm-eval --heldout; results/heldout/
 
@@ -87,6 +88,10 @@ ROWS: dict[str, tuple[str, str]] = {
     "delta_pose": ("delta-pose PPO", "learned"),
     "residual_best": ("residual PPO on the best analytic row", "learned"),
     "residual_best_privileged": ("residual PPO on the best analytic row, contact-force reward", "learned"),
+    "residual_best_history": (
+        "residual PPO on the best analytic row, contact-force reward, 8-observation history",
+        "learned",
+    ),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
 # The analytic rows' controllers, as env kwargs over the episodes' (the robot side's F/T tare is
@@ -108,6 +113,7 @@ FOLDER_SUFFIX = {
     "delta_pose": "_delta_pose",
     "residual_best": "_best",
     "residual_best_privileged": "_best_privileged",
+    "residual_best_history": "_best_history",
 }
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))

@@ -41,6 +41,7 @@ DualArmTable-v0:
   eval_every: 10000000
   n_eval_episodes: 1
   stagger_starts: true
+  frame_stack: 1
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -68,4 +69,5 @@ DualArmCabinet-v0:
   eval_every: 10000000
   n_eval_episodes: 1
   stagger_starts: true
+  frame_stack: 1
   torch_threads: 1

@@ -40,6 +40,7 @@ DualArmTable-v0:
   n_envs: 1              # --n-envs overrides; the envs run batched (--vec-env batch) by default
   torch_threads: 1
   stagger_starts: false
+  frame_stack: 1
 
 DualArmCabinet-v0:
   env_kwargs:
@@ -71,6 +72,7 @@ DualArmCabinet-v0:
   n_envs: 1              # --n-envs overrides; the envs run batched (--vec-env batch) by default
   torch_threads: 1
   stagger_starts: false
+  frame_stack: 1
 
 DualArmMobileTable-v0:
   env_kwargs:
@@ -102,3 +104,4 @@ DualArmMobileTable-v0:
   n_envs: 1              # --n-envs overrides; the envs run batched (--vec-env batch) by default
   torch_threads: 1
   stagger_starts: false
+  frame_stack: 1

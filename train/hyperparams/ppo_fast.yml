@@ -39,4 +39,5 @@ DualArmTable-v0:
   eval_every: 1000000     # no evaluation inside the run: it would cost more than it tells here
   n_eval_episodes: 1
   stagger_starts: true    # the envs spread over the episode, not all at one instant of it
+  frame_stack: 1          # the current observation only (a memoryless policy)
   torch_threads: 1        # 2 torch threads fight the env's threads for the 2 cores (measured: 10x slower)
