@@ -2,7 +2,8 @@
 
 Two kinds of recorded data are held to: ``tests/data/ideal_episodes.npz`` (observations of one
 episode per task, recorded at commit b2e3718 on an Intel Xeon) and the shipped held-out policies'
-cards (``agents/pretrained/heldout/*/heldout_metrics.json``, measured on an Intel Xeon). Neither
+cards (``agents/pretrained/heldout/*/heldout_metrics.json``, measured on an AMD EPYC on
+2026-12-17; the tolerances were measured against the cards' earlier Intel Xeon numbers). Neither
 numpy's SIMD dispatch, OpenBLAS's kernels, glibc's libm variants, torch's CPU kernels nor the C
 compiler's optimisation level promise the same last bits on another CPU, so these comparisons
 carry tolerances, and the tolerances come from a measurement: ``scripts/cross_cpu_drift.py`` runs
@@ -30,7 +31,13 @@ IDEAL_ENV_IDS = {
     "cabinet": "DualArmCabinet-v0",
     "mobile_table": "DualArmMobileTable-v0",
 }
-SHIPPED_HELDOUT = ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")
+SHIPPED_HELDOUT = (
+    "table_JR",
+    "table_JR_prime",
+    "cabinet_JR",
+    "cabinet_JR_prime",
+    *(f"{case}_best_privileged" for case in ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")),
+)
 CARD_SEEDS = (1000, 1001)
 CARD_METRICS = ("force_rmse", "err_x", "err_z", "out_of_contact")
 

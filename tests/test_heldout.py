@@ -115,16 +115,16 @@ def test_the_oracle_refuses_a_seed_it_was_not_searched_on(rows):
 @pytest.mark.recorded
 @pytest.mark.parametrize("name", recorded.SHIPPED_HELDOUT)
 def test_shipped_policies_reproduce_their_model_cards(name):
-    """Each of the four shipped policies loads with ``agents.load`` and gives, on two held-out
-    seeds through the evaluation's own runner, the numbers its card's metrics file records (made
-    on an Intel Xeon), to the cross-CPU drift measured by scripts/cross_cpu_drift.py, which the
-    card states (``recorded.assert_card_metrics``: to 0.5 % where the episode keeps contact;
-    table_JR's seed 1001 bounces and is held to still bouncing)."""
+    """Each shipped policy with a card loads with ``agents.load`` and gives, on two held-out seeds
+    through the evaluation's own runner, the numbers its card's metrics file records (the cards as
+    written on 2026-12-17, AMD EPYC), to the cross-CPU drift measured by
+    scripts/cross_cpu_drift.py, which the card states (``recorded.assert_card_metrics``: to 0.5 %
+    where the episode keeps contact; a bouncing seed is held to still bouncing)."""
     from dualarm_gym import agents
 
     folder = agents.PRETRAINED_DIR / "heldout" / name
     agent = agents.load(folder)
-    assert agent.env_kwargs["robot"] == "fri" and agent.env_kwargs["split"] == "train"
+    assert agent.env_kwargs["robot"] in ("fri", "fri_tare") and agent.env_kwargs["split"] == "train"
     card = (folder / cards.CARD_FILE).read_text()
     saved = json.loads((folder / cards.METRICS_FILE).read_text())
     assert len(saved["per_seed"]) >= 30  # the card's table is over at least 30 held-out seeds

@@ -35,7 +35,13 @@ def reproducibility_note(per_seed: dict[str, dict[str, float]]) -> str:
 
 
 # env kwargs a card's training command states where they differ from these (heldout.yml's)
-_COMMAND_DEFAULTS = {"action_mode": "gains", "robot": "fri", "gains": "tuned", "reward_force": "reading"}
+_COMMAND_DEFAULTS = {
+    "action_mode": "gains",
+    "robot": "fri",
+    "gains": "tuned",
+    "reward_force": "reading",
+    "reward_weights": {"force": 50.0, "motion": 1.0, "action": 0.01},
+}
 
 
 def card_text(

@@ -92,6 +92,10 @@ ROWS: dict[str, tuple[str, str]] = {
         "residual PPO on the best analytic row, contact-force reward, 8-observation history",
         "learned",
     ),
+    "residual_best_force_only": (
+        "residual PPO on the best analytic row, contact-force reward, no motion term",
+        "learned",
+    ),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
 # The analytic rows' controllers, as env kwargs over the episodes' (the robot side's F/T tare is
@@ -114,6 +118,7 @@ FOLDER_SUFFIX = {
     "residual_best": "_best",
     "residual_best_privileged": "_best_privileged",
     "residual_best_history": "_best_history",
+    "residual_best_force_only": "_best_force_only",
 }
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
