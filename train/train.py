@@ -26,7 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("env_id", nargs="?", help="DualArmTable-v0 or DualArmCabinet-v0")
     p.add_argument("--jacobian", help="JR or JR_prime (default: the hyperparameter file's)")
     p.add_argument("--control-hz", type=float, help="control and policy rate [Hz]")
-    p.add_argument("--gains", help="gain preset: paper or tuned")
+    p.add_argument("--gains", help="gain preset: paper, tuned, adaptive or indirect")
     p.add_argument("--episode-seconds", type=float, help="episode length [s]")
     p.add_argument(
         "--env-kwargs",

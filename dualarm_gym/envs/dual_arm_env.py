@@ -84,7 +84,8 @@ class DualArmEnv(gym.Env):
             (experiment I on mobile bases, through ``J_RT``).
         jacobian: ``"JR"`` (with the wrench transformation matrix) or ``"JR_prime"`` (without).
         control_hz: user-controller and policy rate [Hz]; must divide the 1 kHz physics rate.
-        gains: gain preset, ``"paper"`` or ``"tuned"``, a :class:`~dualarm_gym.controller.Gains`,
+        gains: gain preset, ``"paper"``, ``"tuned"``, ``"adaptive"`` or ``"indirect"`` (the tuned
+            preset with an adaptive force law, docs/adaptive.md), a :class:`~dualarm_gym.controller.Gains`,
             or a mapping of some of its fields, the others the ``"paper"`` preset's
             (:func:`~dualarm_gym.controller.make_gains`).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
