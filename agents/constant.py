@@ -86,7 +86,8 @@ class PerSeedConstant:
 
 CONSTANT_FILE = (
     "a JSON object with 'env_id' (a string), 'env_kwargs' (an object) and 'constant_action' "
-    "(a list of numbers) or 'actions_by_seed' (an object of seed -> list of numbers)"
+    "(a list of numbers), 'actions_by_seed' (an object of seed -> list of numbers) or 'contextual' "
+    "(a distilled oracle: an object with 'model', 'probe_steps' and 'window_start')"
 )
 """What a constant-residual result file holds (for messages)."""
 
@@ -109,10 +110,10 @@ def load_constant(path: str | Path) -> tuple[ConstantAgent | PerSeedConstant, st
         raise CorruptFile(f"{where} is not valid JSON ({e}); expected {CONSTANT_FILE}") from None
     if not isinstance(doc, dict):
         raise CorruptFile(f"{where} holds a JSON {type(doc).__name__}; expected {CONSTANT_FILE}")
-    if "constant_action" not in doc and "actions_by_seed" not in doc:
+    if not any(k in doc for k in ("constant_action", "actions_by_seed", "contextual")):
         raise CorruptFile(
-            f"{where} is not a constant-residual result (no 'constant_action' or 'actions_by_seed'); "
-            f"expected {CONSTANT_FILE}"
+            f"{where} is not a constant-residual result (no 'constant_action', 'actions_by_seed' or "
+            f"'contextual'); expected {CONSTANT_FILE}"
         )
     env_id, env_kwargs = doc.get("env_id"), doc.get("env_kwargs")
     if not isinstance(env_id, str):
@@ -122,6 +123,12 @@ def load_constant(path: str | Path) -> tuple[ConstantAgent | PerSeedConstant, st
             f"{where}: 'env_kwargs' must be an object, got {env_kwargs!r}; expected {CONSTANT_FILE}"
         )
     obs_dim, action_dim = _env_dims(where, env_id, env_kwargs)
+    if "contextual" in doc:
+        return (
+            _contextual(where, doc["contextual"], env_id, obs_dim, action_dim, str(path)),
+            env_id,
+            env_kwargs,
+        )
     if "constant_action" in doc:
         action = _constant_action(where, "constant_action", doc["constant_action"], env_id, action_dim)
         return ConstantAgent(action, obs_dim, str(path)), env_id, env_kwargs
@@ -173,3 +180,26 @@ def _constant_action(where: str, key: str, value: Any, env_id: str, action_dim: 
             f"{where}: {key!r} must have the action shape ({action_dim},) of {env_id}, got ({len(numbers)},)"
         )
     return numbers
+
+
+def _contextual(where: str, doc: Any, env_id: str, obs_dim: int, action_dim: int, source: str):
+    """The distilled oracle of a file's ``'contextual'`` object (:mod:`dualarm_gym.agents.contextual`)."""
+    from dualarm_gym.agents.contextual import ContextualGainsAgent, LinearGainModel
+
+    if not isinstance(doc, dict) or not all(k in doc for k in ("model", "probe_steps", "window_start")):
+        raise CorruptFile(
+            f"{where}: 'contextual' must be an object with 'model', 'probe_steps' and 'window_start'"
+        )
+    try:
+        model = LinearGainModel.from_json(doc["model"])
+        agent = ContextualGainsAgent(
+            model, int(doc["probe_steps"]), int(doc["window_start"]), obs_dim, source
+        )
+    except (DualArmError, TypeError, ValueError) as e:
+        raise CorruptFile(f"{where}: 'contextual' is not a distilled oracle: {e}") from None
+    if agent.action_dim != action_dim:
+        raise CorruptFile(
+            f"{where}: the distilled model's actions have size {agent.action_dim}, "
+            f"the action of {env_id} {action_dim}"
+        )
+    return agent

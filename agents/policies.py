@@ -94,7 +94,8 @@ class ResidualPPOAgent:
     """A trained PPO residual policy with the observation normalisation it was trained under.
 
     Args:
-        model: the ``stable_baselines3.PPO`` model.
+        model: the ``stable_baselines3.PPO`` model (or sb3-contrib's ``RecurrentPPO``, whose LSTM
+            states are :meth:`predict`'s state).
         vec_normalize: its ``VecNormalize`` (unpickled, no env attached); only its observation
             statistics are used, and they are not updated.
         env_id: the env id the policy was trained on.
@@ -130,6 +131,8 @@ class ResidualPPOAgent:
         """The policy's residual actions in ``[-1, 1]``: ``(6,)`` for one observation, ``(n, 6)``
         for a batch.
 
+        A recurrent policy (sb3-contrib's ``RecurrentPPO``) returns its LSTM states as the
+        state, to be passed back in the same way.
         With ``frame_stack > 1`` the returned state holds the stack of the last observations
         (SB3's ``StackedObservations``, as in training): pass it back with the next observation,
         and ``episode_start`` true where an episode begins (its history is then zeros, as after a
@@ -190,6 +193,22 @@ def agent_files(path: str | Path) -> tuple[Path, Path, Path]:
     return model_path, folder / VECNORM_FILE, folder / META_FILE
 
 
+def _ppo():
+    from stable_baselines3 import PPO
+
+    return PPO
+
+
+def _recurrent_ppo():
+    from sb3_contrib import RecurrentPPO
+
+    return RecurrentPPO
+
+
+# agent.json's "algo" -> its class (imported only when a policy of it is loaded)
+ALGORITHMS = {"PPO": _ppo, "RecurrentPPO": _recurrent_ppo}
+
+
 def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
     """Load a saved residual policy.
 
@@ -206,8 +225,6 @@ def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
             spaces or the normaliser's observation shape differ from those of the env that
             ``agent.json`` records.
     """
-    from stable_baselines3 import PPO
-
     model_path, vecnorm_path, meta_path = agent_files(path)
     try:
         meta = json.loads(meta_path.read_text())
@@ -235,11 +252,17 @@ def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
         raise DualArmError(
             f"{str(vecnorm_path)!r} holds a {type(vec_normalize).__name__}, not a VecNormalize"
         )
+    algo = meta.get("algo", "PPO")
+    if algo not in ALGORITHMS:
+        raise DualArmError(
+            f"agent metadata {str(meta_path)!r}: unknown algo {algo!r}; valid choices: {list(ALGORITHMS)}"
+        )
+    cls = ALGORITHMS[algo]()
     try:
-        model = PPO.load(model_path, device=device)
+        model = cls.load(model_path, device=device)
     except Exception as e:  # zipfile, torch and json errors alike mean an unreadable model
         raise DualArmError(
-            f"cannot read model {str(model_path)!r} (corrupt or not an SB3 PPO .zip): {e!r}"
+            f"cannot read model {str(model_path)!r} (corrupt or not an SB3 {algo} .zip): {e!r}"
         ) from e
     env = f"{env_id} with the env_kwargs of {str(meta_path)!r}"
     for space, found, expected in (

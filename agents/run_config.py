@@ -61,6 +61,9 @@ class PPOSettings:
         frame_stack: observations the policy sees at once, the newest last (SB3's
             ``VecFrameStack``; 1: the current one only, a memoryless policy); the saved agent
             stacks them the same way when it acts.
+        lstm_hidden_size: 0 for PPO's memoryless MLP policy; else the hidden size of the LSTM of
+            sb3-contrib's ``RecurrentPPO`` (``MlpLstmPolicy``, one layer, the critic's own LSTM),
+            a policy with a memory of the whole episode. Not with ``frame_stack > 1``.
     """
 
     n_timesteps: int
@@ -88,6 +91,7 @@ class PPOSettings:
     torch_threads: int
     stagger_starts: bool
     frame_stack: int
+    lstm_hidden_size: int
 
     def __post_init__(self):
         # Each field checked and stored as a plain Python value (numpy scalars are accepted; a
@@ -97,6 +101,12 @@ class PPOSettings:
                      "eval_every", "n_eval_episodes", "n_envs", "torch_threads", "frame_stack"):  # fmt: skip
             checked[name] = _int_value(name, getattr(self, name), 1)
         checked["batch_size"] = _int_value("batch_size", self.batch_size, 2)  # SB3 needs more than 1
+        checked["lstm_hidden_size"] = _int_value("lstm_hidden_size", self.lstm_hidden_size, 0)
+        if checked["lstm_hidden_size"] and checked["frame_stack"] > 1:
+            raise DualArmError(
+                f"give a policy one memory: frame_stack {checked['frame_stack']} (a window) or "
+                f"lstm_hidden_size {checked['lstm_hidden_size']} (an LSTM), not both"
+            )
         for name, low, open_low in (("learning_rate", 0, True), ("clip_range", 0, True),
                                     ("vf_coef", 0, True), ("max_grad_norm", 0, True),
                                     ("clip_obs", 0, True), ("ent_coef", 0, False),
@@ -251,7 +261,13 @@ class RunConfig:
     def from_dict(cls, d: dict[str, Any]) -> RunConfig:
         n_envs = int(d["n_envs"])
         # run folders from before the batched env: what they ran on, one torch thread
-        legacy = {"n_envs": n_envs, "torch_threads": 1, "stagger_starts": False, "frame_stack": 1}
+        legacy = {
+            "n_envs": n_envs,
+            "torch_threads": 1,
+            "stagger_starts": False,
+            "frame_stack": 1,
+            "lstm_hidden_size": 0,
+        }
         return cls(
             env_id=d["env_id"],
             env_kwargs=dict(d["env_kwargs"]),

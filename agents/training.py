@@ -138,7 +138,7 @@ def agent_meta(config: RunConfig, model, run_dir: Path, **extra) -> dict[str, An
 
     return {
         "format": 1,
-        "algo": "PPO",
+        "algo": "RecurrentPPO" if config.ppo.lstm_hidden_size else "PPO",
         "env_id": config.env_id,
         "env_kwargs": dict(config.env_kwargs),
         "num_timesteps": int(model.num_timesteps),
@@ -350,9 +350,20 @@ def train(
         return _learn(model, venv, config, run_dir, progress, command)
 
 
-def _new_model(config: RunConfig, run_dir: Path):
-    """``(PPO model, its VecNormalize env)`` of a run at step 0."""
+def algorithm(ppo: PPOSettings):
+    """``(the SB3 algorithm class, its policy's name)`` of the settings: PPO's MLP, or
+    sb3-contrib's RecurrentPPO where ``lstm_hidden_size > 0``."""
+    if ppo.lstm_hidden_size:
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO, "MlpLstmPolicy"
     from stable_baselines3 import PPO
+
+    return PPO, "MlpPolicy"
+
+
+def _new_model(config: RunConfig, run_dir: Path):
+    """``(PPO or RecurrentPPO model, its VecNormalize env)`` of a run at step 0."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     venv = VecNormalize(
@@ -363,8 +374,19 @@ def _new_model(config: RunConfig, run_dir: Path):
         gamma=config.ppo.gamma,
     )
     ppo = config.ppo
-    model = PPO(
-        "MlpPolicy",
+    cls, policy = algorithm(ppo)
+    lstm = (
+        {
+            "lstm_hidden_size": ppo.lstm_hidden_size,
+            "n_lstm_layers": 1,
+            "shared_lstm": False,
+            "enable_critic_lstm": True,
+        }
+        if ppo.lstm_hidden_size
+        else {}
+    )
+    model = cls(
+        policy,
         venv,
         n_steps=ppo.n_steps,
         batch_size=ppo.batch_size,
@@ -380,6 +402,7 @@ def _new_model(config: RunConfig, run_dir: Path):
             net_arch=dict(pi=list(ppo.net_arch), vf=list(ppo.net_arch)),
             activation_fn=_activation(ppo.activation),
             log_std_init=ppo.log_std_init,
+            **lstm,
         ),
         tensorboard_log=str(run_dir / "tb"),
         seed=config.seed,
@@ -423,7 +446,6 @@ def resume(
 def _resume(
     run_dir: Path, timesteps: int | None, n_envs: int | None, progress: bool, command: str | None
 ) -> TrainResult:
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
     config = with_overrides(read_config(run_dir), timesteps=timesteps, n_envs=n_envs)
@@ -456,7 +478,7 @@ def _resume(
     try:
         vec_normalize.set_venv(raw)
         vec_normalize.training = True
-        model = PPO.load(
+        model = algorithm(config.ppo)[0].load(
             checkpoint / MODEL_FILE, env=vec_normalize, device="cpu", tensorboard_log=str(run_dir / "tb")
         )
     except Exception as e:  # zipfile, torch and json errors alike mean an unreadable checkpoint

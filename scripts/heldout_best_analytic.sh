@@ -15,16 +15,9 @@ train_table=results/heldout_analytic_train
 $py -m dualarm_gym.experiments.heldout --dir "$empty" --split train --out $train_table >/dev/null
 mkdir -p "$dest/baselines"
 episodes() {  # TASK JACOBIAN SPLIT: the episodes' env kwargs on the case's best analytic controller (JSON)
-  $py - "$@" <<'PY'
-import json, sys
-from dualarm_gym.experiments.heldout import ANALYTIC, HELDOUT_ENV, ROWS
-task, jac, split = sys.argv[1:]
-case = json.load(open("results/heldout_analytic_train/report.json"))["cases"][f"{task} {jac}"]
-means = {r: s["force_rmse"]["mean"] for r, s in case["summaries"].items() if r in ANALYTIC}
-best = min(means, key=means.get)
-print(f"{task} {jac}: best analytic row on the training conditions: {ROWS[best][0]}", file=sys.stderr)
-print(json.dumps({**HELDOUT_ENV, "jacobian": jac, "split": split, **ANALYTIC[best]}))
-PY
+  $py -c "import json, sys; from dualarm_gym.experiments.heldout import HELDOUT_ENV as e
+print(json.dumps({**e, 'jacobian': sys.argv[2], 'split': sys.argv[3], **json.loads(sys.argv[1])}))" \
+    "$($py -m dualarm_gym.experiments.heldout --best-analytic "$1" "$2")" "$2" "$3"
 }
 for task in table cabinet; do
   env_id=$([ $task = table ] && echo DualArmTable-v0 || echo DualArmCabinet-v0)

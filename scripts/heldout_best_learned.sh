@@ -5,7 +5,8 @@
 # privileged signal the policy never observes (_best_privileged); the same with a window of its
 # last 8 observations as input (memory, train/hyperparams/heldout_history.yml: _best_history);
 # rewarded on the F/T reading (_best); and on the contact force alone, no motion term
-# (_best_force_only). Each run skips what is done. About 6 min per run, two at a time, on 2 cores.
+# (_best_force_only); and contact force with an LSTM (sb3-contrib's RecurrentPPO,
+# train/hyperparams/heldout_recurrent.yml: _best_recurrent). Each run skips what is done. About 6 min per run, two at a time, on 2 cores.
 #   bash scripts/heldout_best_learned.sh [RUNS_DIR [TIMESTEPS]]   (default runs/heldout_best 1000000)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,14 +15,7 @@ steps=${2:-1000000}
 dest=agents/pretrained/heldout
 py=.venv/bin/python
 base() {  # TASK JACOBIAN: the case's best analytic controller on the training conditions (env kwargs, JSON)
-  $py - "$@" <<'PY'
-import json, sys
-from dualarm_gym.experiments.heldout import ANALYTIC
-task, jac = sys.argv[1:]
-case = json.load(open("results/heldout_analytic_train/report.json"))["cases"][f"{task} {jac}"]
-means = {r: s["force_rmse"]["mean"] for r, s in case["summaries"].items() if r in ANALYTIC}
-print(json.dumps(ANALYTIC[min(means, key=means.get)]))
-PY
+  $py -m dualarm_gym.experiments.heldout --best-analytic "$1" "$2"
 }
 # suffix, reward_force, hyperparameters, reward weights (default: heldout.yml's, force 50, motion 1)
 variants=(
@@ -29,6 +23,7 @@ variants=(
   "_best_history contact train/hyperparams/heldout_history.yml"
   "_best reading train/hyperparams/heldout.yml"
   "_best_force_only contact train/hyperparams/heldout.yml {\"force\":50.0,\"motion\":0.0,\"action\":0.01}"
+  "_best_recurrent contact train/hyperparams/heldout_recurrent.yml"
 )
 for variant in "${variants[@]}"; do
   read -r suffix reward hyper weights <<<"$variant"

@@ -413,6 +413,19 @@ LAYERS: dict[str, Mutation] = {
     "held-out: the oracle's room against the wrong row": _layer(T_HELDOUT,
         ("dualarm_gym/experiments/heldout.py", "                    _series(base, \"force_rmse\"),\n                    _series(rows[oracle],",
          "                    _series(rows[oracle], \"force_rmse\"),\n                    _series(base,")),
+    # -- the distilled oracle (probe, then hold)
+    "distilled: the window taken from the first step": _layer(("tests/test_distill.py",),
+        ("agents/contextual.py", '        if s["step"] >= self.window_start:\n', "        if True:\n")),
+    "distilled: an episode start keeps the last episode's record": _layer(("tests/test_distill.py",),
+        ("agents/contextual.py", "self._new_state() if (s is None or start) else s", "self._new_state() if s is None else s")),
+    "distilled: the held action re-chosen from zero features": _layer(("tests/test_distill.py",),
+        ("agents/contextual.py", "s[\"action\"] = self.model(probe_features(np.stack(s[\"window\"]), self.model.features))",
+         "s[\"action\"] = self.model(0.0 * probe_features(np.stack(s[\"window\"]), self.model.features))")),
+    "distilled: the fit's intercept penalised": _layer(("tests/test_distill.py",),
+        ("dualarm_gym/experiments/distill.py", "    bias = a.mean(axis=0)\n", "    bias = 0.0 * a.mean(axis=0)\n")),
+    "distilled: the zero action not a candidate": _layer(("tests/test_distill.py",),
+        ("dualarm_gym/experiments/distill.py", "            best_cost, best_rmse, steps = cost(np.zeros(dim), int(seed))\n",
+         "            best_cost, best_rmse, steps = math.inf, math.inf, 0\n")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS

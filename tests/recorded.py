@@ -38,6 +38,11 @@ SHIPPED_HELDOUT = (
     "cabinet_JR_prime",
     *(f"{case}_best_privileged" for case in ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")),
 )
+# the distilled oracles (dualarm_gym.experiments.distill), files with their cards beside them
+SHIPPED_DISTILLED = tuple(
+    f"baselines/distilled_{case}_best.json"
+    for case in ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")
+)
 CARD_SEEDS = (1000, 1001)
 CARD_METRICS = ("force_rmse", "err_x", "err_z", "out_of_contact")
 
@@ -84,8 +89,12 @@ def card_metrics(name: str, seeds=CARD_SEEDS) -> dict[int, dict[str, float]]:
     from dualarm_gym.evaluation.runner import Contender, run_contender
 
     folder = agents.PRETRAINED_DIR / "heldout" / name
-    agent = agents.load(folder)
-    c = Contender(name, name, "learned", agent.env_id, {**agent.env_kwargs, "split": "heldout"}, str(folder))
+    if name.endswith(".json"):  # a distilled oracle's file
+        _, env_id, env_kwargs = agents.load_constant(folder)
+    else:
+        agent = agents.load(folder)
+        env_id, env_kwargs = agent.env_id, agent.env_kwargs
+    c = Contender(name, name, "learned", env_id, {**env_kwargs, "split": "heldout"}, str(folder))
     out = {}
     for seed in seeds:
         ep = run_contender(c, seed)

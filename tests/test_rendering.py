@@ -75,21 +75,22 @@ def test_gymnasium_checker_with_its_default_render_check_does_not_end_the_proces
     assert "passed" in result.stdout or "skip_render_check=True" in result.stdout
 
 
-@HEADLESS_ONLY
-def test_offscreen_rendering_without_a_gl_backend_is_a_render_error():
-    # MUJOCO_GL unset and no display: MuJoCo picks GLFW, which has nothing to open
-    result = _run_headless(
-        """
-        env = gym.make("DualArmTable-v0", render_mode="rgb_array", width=64, height=48)
+# a child's script: one render of a small rgb_array env, printing "rendered" or the RenderError
+_RENDER_ONCE = """
+        env = gym.make("DualArmTable-v0", render_mode="rgb_array", width=64, height=48{backend})
         env.reset(seed=0)
         try:
             env.render()
             print("rendered")
         except RenderError as exc:
             print("RenderError:", exc)
-        """,
-        None,
-    )
+        """
+
+
+@HEADLESS_ONLY
+def test_offscreen_rendering_without_a_gl_backend_is_a_render_error():
+    # MUJOCO_GL unset and no display: MuJoCo picks GLFW, which has nothing to open
+    result = _run_headless(_RENDER_ONCE.format(backend=""), None)
     assert result.returncode == 0, result.stderr
     assert "rendered" in result.stdout or "MUJOCO_GL=egl" in result.stdout
 
@@ -119,18 +120,7 @@ def test_close_twice_and_render_after_close():
 @pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="libOSMesa is installed here")
 @pytest.mark.skipif(sys.platform in ("darwin", "win32"), reason="MUJOCO_GL=osmesa is a Linux setting")
 def test_offscreen_rendering_with_osmesa_but_no_libosmesa_is_a_render_error():
-    result = _run_headless(
-        """
-        env = gym.make("DualArmTable-v0", render_mode="rgb_array", width=64, height=48, backend="numpy")
-        env.reset(seed=0)
-        try:
-            env.render()
-            print("rendered")
-        except RenderError as exc:
-            print("RenderError:", exc)
-        """,
-        "osmesa",
-    )
+    result = _run_headless(_RENDER_ONCE.format(backend=', backend="numpy"'), "osmesa")
     assert result.returncode == 0, result.stderr
     assert "RenderError:" in result.stdout and "MUJOCO_GL=osmesa" in result.stdout
     assert "'egl', 'glfw', 'osmesa'" in result.stdout

@@ -32,6 +32,7 @@ def test_every_hyperparameter_has_its_place_in_the_zoo_file():
         "net_arch",
         "activation",
         "log_std_init",
+        "lstm_hidden_size",  # the policy's name and its policy_kwargs
     }
     others = set(zoo.ZOO_CLI_ONLY) | set(zoo.NOT_IN_ZOO) | set(zoo.ZOO_OPTIONAL)
     assert fields == mapped | others, "a new PPOSettings field needs a place in zoo_entry"

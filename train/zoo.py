@@ -67,15 +67,22 @@ HEADER = (
 def zoo_entry(ppo: PPOSettings, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """One env's entry of a Zoo hyperparameter file."""
     arch = list(ppo.net_arch)
+    # an LSTM (lstm_hidden_size > 0) is the Zoo's algo ppo_lstm (sb3-contrib's RecurrentPPO)
+    lstm = (
+        f", lstm_hidden_size={ppo.lstm_hidden_size}, n_lstm_layers=1, shared_lstm=False, "
+        "enable_critic_lstm=True"
+        if ppo.lstm_hidden_size
+        else ""
+    )
     policy_kwargs = (
         f"dict(net_arch=dict(pi={arch}, vf={arch}), activation_fn={ACTIVATION_CLASSES[ppo.activation]}, "
-        f"log_std_init={ppo.log_std_init!r})"
+        f"log_std_init={ppo.log_std_init!r}{lstm})"
     )
     return {
         "env_kwargs": dict(env_kwargs),
         "n_envs": ppo.n_envs,
         "n_timesteps": ppo.n_timesteps,
-        "policy": "MlpPolicy",
+        "policy": "MlpLstmPolicy" if ppo.lstm_hidden_size else "MlpPolicy",
         **{name: getattr(ppo, name) for name in PPO_ARGS},
         "normalize": {name: getattr(ppo, name) for name in NORMALIZE_ARGS},
         "policy_kwargs": policy_kwargs,

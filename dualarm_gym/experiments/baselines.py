@@ -44,7 +44,12 @@ OBJECTIVES = ("return", "force_rmse")
 def episode_score(env, action: np.ndarray, seed: int) -> tuple[dict[str, float], int]:
     """One episode of the constant ``action``: its return and force RMSE on MuJoCo's contact
     force (after the 1 s force ramp), and the env steps it took."""
-    ep = run_episode(ConstantAgent(action), env, seed)
+    return agent_score(ConstantAgent(action), env, seed)
+
+
+def agent_score(agent, env, seed: int) -> tuple[dict[str, float], int]:
+    """One episode of ``agent`` scored as :func:`episode_score` scores a constant action."""
+    ep = run_episode(agent, env, seed)
     m = episode_metrics(ep.log, ep.diverged, ep.episode_return)
     return {"return": ep.episode_return, "force_rmse": m["force_rmse"], "diverged": ep.diverged}, ep.steps
 

@@ -9,7 +9,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
+from dualarm_gym.evaluation.runner import Contender, run_contender
+from dualarm_gym.storage import atomic_write_json, atomic_write_text
 
 CARD_FILE = "README.md"
 VIDEO_FILE = "replay.mp4"  # the first held-out seed, beside the card
@@ -60,10 +63,6 @@ def card_text(
     meta = json.loads((folder / "agent.json").read_text())
     config = json.loads((folder / "config.json").read_text()) if (folder / "config.json").is_file() else {}
     s = case["summaries"][row]
-    best = case["best_fixed"]
-    cmp = case["against_best_fixed"].get(row, {})
-    red = cmp.get("force_rmse_reduction")
-    gap = case.get("gap_closed", {}).get(row)
     budget = case["budgets"].get(row, {})
     env_id = meta["env_id"]
     mode = meta["env_kwargs"].get("action_mode", "gains")
@@ -80,7 +79,6 @@ def card_text(
     controller = f"`{kwargs.get('gains', 'tuned')}`" + (
         " controller, on the tared F/T sensor," if kwargs.get("robot") == "fri_tare" else " controller"
     )
-    room = case.get("oracle_room", {}).get(row)
     lines = [
         "---",
         "library_name: stable-baselines3",
@@ -136,6 +134,28 @@ def card_text(
         f"- hyperparameters: `{Path(config.get('hyperparams_file', 'train/hyperparams/heldout.yml')).name}` "
         "(in `dualarm_gym/train/hyperparams/`)",
         "",
+    ]
+    lines += evaluation_lines(row, case, report, labels, METRICS_FILE)
+    if (folder / video).is_file():
+        lines += [
+            f"Replay video (held-out seed {report['seeds'][0]}): `{video}` beside this card, made by "
+            "`python -m dualarm_gym.experiments.heldout --video`.",
+            "",
+        ]
+    return "\n".join(lines)
+
+
+def evaluation_lines(
+    row: str, case: dict[str, Any], report: dict[str, Any], labels: Mapping[str, str], metrics_file: str
+) -> list[str]:
+    """A card's held-out section: the row beside the best fixed row, the tuned preset and the
+    oracle; its change against the best fixed row, its share of the oracle's room, its share of
+    the J'_R gap, and how its numbers reproduce."""
+    best, n = case["best_fixed"], len(report["seeds"])
+    cmp = case["against_best_fixed"].get(row, {})
+    red = cmp.get("force_rmse_reduction")
+    room, gap = case.get("oracle_room", {}).get(row), case.get("gap_closed", {}).get(row)
+    lines = [
         f"## Held-out evaluation ({n} seeds {report['seeds'][0]}-{report['seeds'][-1]}, mean [95 % CI])",
         "",
         "| controller | force RMSE (N) | F/T reading RMSE (N) | out of contact | \\|e_x\\| (mm) | "
@@ -169,13 +189,105 @@ def card_text(
         reproducibility_note({str(e["seed"]): {m: e[m] for m in names} for e in case["per_seed"][row]}),
         "",
         "Reproduce: `dualarm-eval --heldout` (results/heldout/table.md); the per-seed values are in "
-        f"`{METRICS_FILE}` beside this card.",
+        f"`{metrics_file}` beside this card.",
         "",
     ]
-    if (folder / video).is_file():
-        lines += [
-            f"Replay video (held-out seed {report['seeds'][0]}): `{video}` beside this card, made by "
-            "`python -m dualarm_gym.experiments.heldout --video`.",
-            "",
-        ]
-    return "\n".join(lines)
+    return lines
+
+
+def distilled_card_text(case_key: str, row: str, case: dict[str, Any], report: dict[str, Any], path: Path,
+                        labels: Mapping[str, str]) -> str:  # fmt: skip
+    """The card of a distilled oracle (:mod:`dualarm_gym.experiments.distill`) in the agent file
+    ``path``, beside it as ``<name>.md``."""
+    task, jac = case_key.split()
+    doc = json.loads(path.read_text())
+    env_id, kwargs, ctx = doc["env_id"], doc["env_kwargs"], doc["contextual"]
+    hz = float(kwargs.get("control_hz", 125))
+    budget = case["budgets"].get(row, {})
+    validation = doc.get("validation_force_rmse", {})
+    lines = [
+        f"# {labels[row]} on {env_id}, {jacobian_name(jac)}",
+        "",
+        "The per-condition oracle distilled (dualarm_gym.experiments.distill): the analytic "
+        f"`{kwargs.get('gains', 'tuned')}` controller"
+        + (" on the tared F/T sensor" if kwargs.get("robot") == "fri_tare" else "")
+        + f" for a probe of {ctx['probe_steps']} steps ({ctx['probe_steps'] / hz:.2f} s), then one gains "
+        "residual held for the rest of the episode, chosen by a ridge model from "
+        f"{len(ctx['model']['features'])} "
+        "features of what the robot senses in the probe (F/T reading, tracking errors, twist, joint "
+        "speeds). Fitted to the best held action searched on each of "
+        f"{len(doc.get('training_seeds', []))} training conditions; it never sees a condition.",
+        "",
+        "## Usage",
+        "",
+        "```python",
+        "import gymnasium as gym",
+        "from dualarm_gym.agents import load_constant",
+        "",
+        f'agent, env_id, env_kwargs = load_constant("agents/pretrained/heldout/baselines/{path.name}")',
+        'env = gym.make(env_id, **{**env_kwargs, "split": "heldout"})',
+        "obs, info = env.reset(seed=1000)",
+        "action, state = agent.predict(obs, episode_start=[True])  # then pass state back each step",
+        "```",
+        "",
+        "## Training",
+        "",
+        f"- env: `{env_id}`, kwargs `{json.dumps(kwargs, sort_keys=True)}`",
+        f"- command: `python -m dualarm_gym.experiments.distill {env_id} --env-kwargs '{json.dumps(kwargs)}' "
+        f"--seeds 0-{len(doc.get('training_seeds', [0])) - 1} --validation-seeds "
+        f"{min(doc.get('validation_seeds', [0]))}-{max(doc.get('validation_seeds', [0]))} --out {path.name}` "
+        "(scripts/heldout_distilled.sh)",
+        f"- budget: {doc['steps_used']} env steps"
+        + (
+            f", {budget['wall_seconds']:.0f} s wall time on 2 CPU cores shared with another job"
+            if "wall_seconds" in budget
+            else ""
+        ),
+        f"- ridge weight {doc.get('ridge', float('nan')):g}, picked on the validation seeds (training "
+        "conditions): mean force RMSE " + ", ".join(f"{k} {v:.3f} N" for k, v in validation.items()),
+        "",
+    ]
+    return "\n".join(lines + evaluation_lines(row, case, report, labels, f"{path.stem}.{METRICS_FILE}"))
+
+
+def write_cards(report: dict[str, Any], labels: Mapping[str, str], learned: set[str]) -> list[Path]:
+    """A Hugging Face SB3-style ``README.md`` and the per-seed metrics beside each policy of the
+    rows ``learned`` of a held-out ``report``; a distilled oracle's (a JSON file) beside its file."""
+    if report.get("diagnostic") or report["env"]["split"] != "heldout":
+        raise DualArmError(
+            "model cards hold the held-out table's numbers, not a diagnostic's or the training split's"
+        )
+    written = []
+    for key, case in report["cases"].items():
+        for row, path in case["sources"].items():
+            if path is None or row not in learned:
+                continue
+            names = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
+            per_seed = {str(e["seed"]): {m: e[m] for m in names} for e in case["per_seed"][row]}
+            p = Path(path)
+            if p.suffix == ".json":  # a distilled oracle: its card and metrics beside its file
+                card, metrics = p.with_suffix(".md"), p.with_name(f"{p.stem}.{METRICS_FILE}")
+                text = distilled_card_text(key, row, case, report, p, labels)
+            else:
+                card, metrics = p / CARD_FILE, p / METRICS_FILE
+                text = card_text(key, row, case, report, p, VIDEO_FILE, labels)
+            atomic_write_text(card, text)
+            atomic_write_json(metrics, {"env": report["env"], "per_seed": per_seed})
+            written.append(card)
+    return written
+
+
+def record_videos(report: dict[str, Any], learned: set[str]) -> list[Path]:
+    """``replay.mp4`` beside each policy of the rows ``learned``: its first held-out seed (headless)."""
+    out = []
+    for case in report["cases"].values():
+        for row, path in case["sources"].items():
+            if path is None or row not in learned or path.endswith(".json"):
+                continue
+            meta = json.loads((Path(path) / "agent.json").read_text())
+            kwargs = {**meta["env_kwargs"], "split": "heldout"}
+            c = Contender(f"video_{Path(path).name}", row, row, meta["env_id"], kwargs, path)
+            target = Path(path) / VIDEO_FILE
+            run_contender(c, report["seeds"][0], video=target)
+            out.append(target)
+    return out

@@ -18,7 +18,11 @@ training saw; docs/conditions.md), on the table and the cabinet, with ``J_R`` an
   action (:data:`dualarm_gym.layout.ACTION_MODES`); on each case's best analytic row the gains
   residual rewarded on the F/T reading and on MuJoCo's contact force (``reward_force="contact"``,
   a privileged signal the policy does not observe), the latter also with a window of its last 8
-  observations as input (memory; ``scripts/heldout_best_learned.sh``).
+  observations as input, or an LSTM (sb3-contrib's ``RecurrentPPO``; memory;
+  ``scripts/heldout_best_learned.sh``); and the per-condition
+  oracle distilled (:mod:`dualarm_gym.experiments.distill`): a model from the features of a
+  0.32 s probe to one held action, fitted to oracles searched on training conditions
+  (``scripts/heldout_distilled.sh``).
 
     python -m dualarm_gym.experiments.heldout   # = dualarm-eval --heldout; results/heldout/
 
@@ -54,10 +58,10 @@ from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation import stats
 from dualarm_gym.evaluation.metrics import SETTLE_SECONDS, gap_closed, metric_summary, reduction
 from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
-from dualarm_gym.evaluation.runner import Contender, agent_settings, load_metrics, run_all, run_contender
+from dualarm_gym.evaluation.runner import Contender, agent_settings, load_metrics, run_all
 from dualarm_gym.evaluation.store import write_results
 from dualarm_gym.experiments import cards
-from dualarm_gym.storage import atomic_write_json, atomic_write_text, json_text
+from dualarm_gym.storage import json_text
 
 TASK_IDS = {"table": "DualArmTable-v0", "cabinet": "DualArmCabinet-v0"}
 JACOBIANS = ("JR", "JR_prime")
@@ -96,6 +100,11 @@ ROWS: dict[str, tuple[str, str]] = {
         "residual PPO on the best analytic row, contact-force reward, no motion term",
         "learned",
     ),
+    "residual_best_recurrent": (
+        "residual PPO on the best analytic row, contact-force reward, LSTM (RecurrentPPO)",
+        "learned",
+    ),
+    "distilled_best": ("oracle distilled from a 0.32 s probe on the best analytic row", "learned"),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
 # The analytic rows' controllers, as env kwargs over the episodes' (the robot side's F/T tare is
@@ -110,7 +119,7 @@ ANALYTIC: dict[str, dict[str, str]] = {
 }
 BASE_KEYS = ("robot", "gains")  # the env kwargs that say which analytic controller a row is made on
 # rows whose files carry a suffix (baselines/<row>_<task>_<jacobian><suffix>.json)
-FILE_SUFFIX = {"constant_best": "_best", "oracle_best": "_best"}
+FILE_SUFFIX = {"constant_best": "_best", "oracle_best": "_best", "distilled_best": "_best"}
 FOLDER_SUFFIX = {
     "residual": "",
     "impedance": "_impedance",
@@ -119,6 +128,7 @@ FOLDER_SUFFIX = {
     "residual_best_privileged": "_best_privileged",
     "residual_best_history": "_best_history",
     "residual_best_force_only": "_best_force_only",
+    "residual_best_recurrent": "_best_recurrent",
 }
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
@@ -134,6 +144,26 @@ DIAGNOSTICS: dict[str, dict[str, tuple[float, float]]] = {
     # walk, robot.ft_drift, and the filter stay): is the offset the floor of the force error?
     "no_ft_offset": {"ft_bias": _TINY, "tool_mass": _TINY},
 }
+
+
+BEST_ANALYTIC_REPORT = Path("results/heldout_analytic_train/report.json")
+
+
+def best_analytic(task: str, jacobian: str, report: str | Path = BEST_ANALYTIC_REPORT) -> str:
+    """The analytic row (:data:`ANALYTIC`) with the lowest mean force RMSE of ``task`` x
+    ``jacobian`` in ``report``, the analytic rows run on the training conditions
+    (``--split train``; ``scripts/heldout_best_analytic.sh``): the case's best analytic row,
+    chosen without the held-out episodes."""
+    try:
+        case = json.loads(Path(report).read_text())["cases"][f"{task} {jacobian}"]
+        means = {r: s["force_rmse"]["mean"] for r, s in case["summaries"].items() if r in ANALYTIC}
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise DualArmError(
+            f"cannot read the case {task} {jacobian} of the analytic rows' report {str(report)!r}: {e!r}"
+        ) from None
+    if not means:
+        raise DualArmError(f"{str(report)!r} holds no analytic row of {task} {jacobian}")
+    return min(means, key=lambda r: means[r])
 
 
 def _heldout_dir() -> Path:
@@ -152,7 +182,7 @@ def source(directory: Path, task: str, jacobian: str, row: str, diagnostic: str 
         return (
             directory / "baselines" / f"oracle_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}_{diagnostic}.json"
         )
-    if kind in ("constant", "oracle"):
+    if kind in ("constant", "oracle", "distilled"):
         return directory / "baselines" / f"{kind}_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}.json"
     return directory / f"{task}_{jacobian}{FOLDER_SUFFIX[row]}"
 
@@ -315,7 +345,8 @@ def _budget(path: str | None) -> dict[str, Any]:
         doc = json.loads(p.read_text())
         if "steps_by_seed" in doc:
             return {"env_steps_per_condition": float(np.mean(list(doc["steps_by_seed"].values())))}
-        return {"env_steps": int(doc["steps_used"])}
+        wall = {"wall_seconds": float(doc["wall_seconds"])} if "wall_seconds" in doc else {}
+        return {"env_steps": int(doc["steps_used"]), **wall}
     meta = json.loads((p / "agent.json").read_text())
     out: dict[str, Any] = {"env_steps": int(meta["num_timesteps"])}
     config = p / "config.json"
@@ -494,6 +525,11 @@ def build_parser(prog: str = "python -m dualarm_gym.experiments.heldout") -> arg
         help="the same episodes with some conditions held at zero (no_ft_offset: no F/T bias, no "
         "tool-mass error); its oracle is baselines/oracle_<task>_<jacobian>_<diagnostic>.json",
     )
+    p.add_argument(
+        "--best-analytic", nargs=2, metavar=("TASK", "JACOBIAN"),
+        help=f"print the env kwargs of the case's best analytic row in {BEST_ANALYTIC_REPORT} "
+        "(JSON) and stop",
+    )  # fmt: skip
     p.add_argument("--video", action="store_true", help="also an MP4 of each policy's first seed")
     p.add_argument(
         "--cards", action="store_true", help="(re)write the model cards beside the policies from this report"
@@ -505,6 +541,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     out = args.out or ("results/heldout" + (f"_{args.diagnostic}" if args.diagnostic else ""))
+    if args.best_analytic:
+        try:
+            best = best_analytic(*args.best_analytic)
+        except DualArmError as e:
+            parser.error(str(e))
+        print(
+            f"{' '.join(args.best_analytic)}: best analytic row on the training conditions: {LABELS[best]}",
+            file=sys.stderr,
+        )
+        print(json.dumps(ANALYTIC[best]))
+        return 0
     try:
         if args.cards and (args.diagnostic or args.split != "heldout"):
             raise DualArmError(
@@ -532,44 +579,17 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-# -- the learned rows' model cards and replays ------------------------------------------------
+# -- the learned rows' model cards and replays (dualarm_gym.experiments.cards) -----------------
 
 
 def write_model_cards(report: dict[str, Any]) -> list[Path]:
-    """A Hugging Face SB3-style ``README.md`` and the per-seed metrics beside each learned row's policy."""
-    if report.get("diagnostic") or report["env"]["split"] != "heldout":
-        raise DualArmError(
-            "model cards hold the held-out table's numbers, not a diagnostic's or the training split's"
-        )
-    written = []
-    for key, case in report["cases"].items():
-        for row, path in case["sources"].items():
-            if path is None or ROWS[row][1] != "learned":
-                continue
-            folder = Path(path)
-            text = cards.card_text(key, row, case, report, folder, cards.VIDEO_FILE, LABELS)
-            atomic_write_text(folder / cards.CARD_FILE, text)
-            names = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
-            per_seed = {str(e["seed"]): {m: e[m] for m in names} for e in case["per_seed"][row]}
-            atomic_write_json(folder / cards.METRICS_FILE, {"env": report["env"], "per_seed": per_seed})
-            written.append(folder / cards.CARD_FILE)
-    return written
+    """The model card and per-seed metrics beside each learned row's policy (:func:`cards.write_cards`)."""
+    return cards.write_cards(report, LABELS, {r for r, (_, kind) in ROWS.items() if kind == "learned"})
 
 
 def record_videos(report: dict[str, Any]) -> list[Path]:
-    """``replay.mp4`` beside each learned row's policy: its first held-out seed (headless)."""
-    out = []
-    for case in report["cases"].values():
-        for row, path in case["sources"].items():
-            if path is None or ROWS[row][1] != "learned":
-                continue
-            meta = json.loads((Path(path) / "agent.json").read_text())
-            kwargs = {**meta["env_kwargs"], "split": "heldout"}
-            c = Contender(f"video_{Path(path).name}", row, row, meta["env_id"], kwargs, path)
-            target = Path(path) / cards.VIDEO_FILE
-            run_contender(c, report["seeds"][0], video=target)
-            out.append(target)
-    return out
+    """``replay.mp4`` beside each learned row's policy (:func:`cards.record_videos`)."""
+    return cards.record_videos(report, {r for r, (_, kind) in ROWS.items() if kind == "learned"})
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ DualArmTable-v0:
   n_eval_episodes: 1
   stagger_starts: true
   frame_stack: 8
+  lstm_hidden_size: 0
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -67,4 +68,5 @@ DualArmCabinet-v0:
   n_eval_episodes: 1
   stagger_starts: true
   frame_stack: 8
+  lstm_hidden_size: 0
   torch_threads: 1

@@ -45,6 +45,7 @@ DualArmTable-v0:
   n_eval_episodes: 1
   stagger_starts: true
   frame_stack: 1
+  lstm_hidden_size: 0
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -73,4 +74,5 @@ DualArmCabinet-v0:
   n_eval_episodes: 1
   stagger_starts: true
   frame_stack: 1
+  lstm_hidden_size: 0
   torch_threads: 1

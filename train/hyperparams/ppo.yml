@@ -41,6 +41,7 @@ DualArmTable-v0:
   torch_threads: 1
   stagger_starts: false
   frame_stack: 1
+  lstm_hidden_size: 0
 
 DualArmCabinet-v0:
   env_kwargs:
@@ -73,6 +74,7 @@ DualArmCabinet-v0:
   torch_threads: 1
   stagger_starts: false
   frame_stack: 1
+  lstm_hidden_size: 0
 
 DualArmMobileTable-v0:
   env_kwargs:
@@ -105,3 +107,4 @@ DualArmMobileTable-v0:
   torch_threads: 1
   stagger_starts: false
   frame_stack: 1
+  lstm_hidden_size: 0
