@@ -184,14 +184,14 @@ def _constant_action(where: str, key: str, value: Any, env_id: str, action_dim: 
 
 def _contextual(where: str, doc: Any, env_id: str, obs_dim: int, action_dim: int, source: str):
     """The distilled oracle of a file's ``'contextual'`` object (:mod:`dualarm_gym.agents.contextual`)."""
-    from dualarm_gym.agents.contextual import ContextualGainsAgent, LinearGainModel
+    from dualarm_gym.agents.contextual import ContextualGainsAgent, model_from_json
 
     if not isinstance(doc, dict) or not all(k in doc for k in ("model", "probe_steps", "window_start")):
         raise CorruptFile(
             f"{where}: 'contextual' must be an object with 'model', 'probe_steps' and 'window_start'"
         )
     try:
-        model = LinearGainModel.from_json(doc["model"])
+        model = model_from_json(doc["model"])
         agent = ContextualGainsAgent(
             model, int(doc["probe_steps"]), int(doc["window_start"]), obs_dim, source
         )

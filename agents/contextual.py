@@ -2,14 +2,16 @@
 
 For the first ``probe_steps`` control steps of an episode it acts as the analytic controller (the
 zero action) and watches what a robot senses: the F/T reading, the tracking errors, the relative
-twist and the joint velocities. At ``probe_steps`` it turns that window into a few features (:data:`FEATURES`)
-and a model maps them to one action, held for the rest of the episode: a gain schedule chosen
-per episode, as the per-condition oracle chooses one per condition, but from what the first
-contact shows rather than from the condition itself. The model is :class:`LinearGainModel`
-(ridge regression on standardised features, its output kept within the range of the actions it
-was fitted to); :mod:`dualarm_gym.experiments.distill` fits it to oracles searched on the training
-conditions. A file of it is a JSON like a constant residual's, with a ``"contextual"`` object in
-place of ``"constant_action"`` (:func:`dualarm_gym.agents.constant.load_constant` reads both).
+twist and the joint velocities. At ``probe_steps`` it turns that window into a few features
+(:data:`FEATURES`) and a model maps them to one action, held for the rest of the episode: a gain
+schedule chosen per episode, as the per-condition oracle chooses one per condition, but from what
+the first moments show rather than from the condition itself. The model is
+:class:`LinearGainModel` (ridge regression on standardised features, its output kept within the
+range of the actions it was fitted to) or :class:`NeighbourGainModel` (the candidate action with
+the lowest mean cost on the nearest training conditions); :mod:`dualarm_gym.experiments.distill`
+makes both from oracles searched on the training conditions. A file of it is a JSON like a
+constant residual's, with a ``"contextual"`` object in place of ``"constant_action"``
+(:func:`dualarm_gym.agents.constant.load_constant` reads both).
 """
 
 from __future__ import annotations
@@ -144,8 +146,13 @@ class LinearGainModel:
         z = (np.asarray(features, dtype=float) - self.mean) / self.scale
         return np.clip(self.bias + z @ self.weights, self.low, self.high)
 
+    @property
+    def action_dim(self) -> int:
+        return len(self.bias)
+
     def to_json(self) -> dict[str, Any]:
         return {
+            "kind": "linear",
             "features": list(self.features),
             **{
                 k: np.asarray(getattr(self, k)).tolist()
@@ -171,6 +178,108 @@ class LinearGainModel:
         )
 
 
+@dataclass(frozen=True)
+class NeighbourGainModel:
+    """The candidate action with the lowest mean cost on the ``neighbours`` training conditions
+    whose standardised features lie nearest: a cost model over a shared set of candidate actions,
+    not a regression of per-condition optima. The per-condition oracle's gains sit at a cliff (a
+    gain that suits one condition best is unstable on a neighbour, docs/heldout.md); a mean cost
+    over neighbours sees the cliff, an average of their optima lands on it.
+
+    Attributes:
+        features, mean, scale: as :class:`LinearGainModel`'s.
+        train_features: (n_train, n_features) the training conditions' probe features.
+        costs: (n_train, n_candidates) each candidate's force RMSE on each training condition [N]
+            (a diverged episode: :data:`DIVERGED_COST`).
+        actions: (n_candidates, action_dim) the candidates, in [-1, 1] (the first: the zero action).
+        neighbours: how many nearest training conditions are averaged, 1 to n_train.
+    """
+
+    features: tuple[str, ...]
+    mean: np.ndarray
+    scale: np.ndarray
+    train_features: np.ndarray
+    costs: np.ndarray
+    actions: np.ndarray
+    neighbours: int
+
+    def __post_init__(self):
+        name = "NeighbourGainModel"
+        arrays = {
+            k: np.asarray(getattr(self, k), dtype=float)
+            for k in ("mean", "scale", "train_features", "costs", "actions")
+        }
+        costs, actions = arrays["costs"], arrays["actions"]
+        if costs.ndim != 2 or costs.shape[0] < 1 or actions.ndim != 2 or len(actions) != costs.shape[1]:
+            raise DualArmError(
+                f"{name}: costs must be (n_train, n_candidates) and actions (n_candidates, dim), "
+                f"got {costs.shape} and {actions.shape}"
+            )
+        n = len(self.features)
+        for key, shape in {"mean": (n,), "scale": (n,), "train_features": (costs.shape[0], n)}.items():
+            if arrays[key].shape != shape:
+                raise DualArmError(f"{name}: {key} must have shape {shape}, got {arrays[key].shape}")
+        if not all(np.all(np.isfinite(v)) for v in arrays.values()):
+            raise DualArmError(f"{name}: the arrays must be finite")
+        if np.any(arrays["scale"] <= 0) or np.any(np.abs(actions) > 1):
+            raise DualArmError(f"{name}: scale must be positive and the actions in [-1, 1]")
+        if isinstance(self.neighbours, bool) or not isinstance(self.neighbours, int):
+            raise DualArmError(f"{name}: neighbours must be an int, got {self.neighbours!r}")
+        if not 1 <= self.neighbours <= costs.shape[0]:
+            raise DualArmError(f"{name}: neighbours must be in [1, {costs.shape[0]}], got {self.neighbours}")
+        for k, v in arrays.items():
+            object.__setattr__(self, k, v)
+        probe_features(np.zeros((3, ObservationLayout(1).size)), self.features)
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.actions.shape[1])
+
+    def choice(self, features: np.ndarray) -> int:
+        """The index of the candidate chosen for ``features``."""
+        z = (np.asarray(features, dtype=float) - self.mean) / self.scale
+        dist = np.linalg.norm((self.train_features - self.mean) / self.scale - z, axis=1)
+        near = np.argsort(dist, kind="stable")[: self.neighbours]
+        return int(np.argmin(self.costs[near].mean(axis=0)))  # the first of equals: zero first
+
+    def __call__(self, features: np.ndarray) -> np.ndarray:
+        return self.actions[self.choice(features)]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "kind": "neighbours",
+            "features": list(self.features),
+            "neighbours": self.neighbours,
+            **{
+                k: np.asarray(getattr(self, k)).tolist()
+                for k in ("mean", "scale", "train_features", "costs", "actions")
+            },
+        }
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> NeighbourGainModel:
+        try:
+            return cls(
+                tuple(doc["features"]), doc["mean"], doc["scale"], doc["train_features"], doc["costs"],
+                doc["actions"], doc["neighbours"],
+            )  # fmt: skip
+        except (KeyError, TypeError, ValueError) as e:
+            raise DualArmError(f"not a neighbour gain model ({e!r})") from None
+
+
+GainModel = LinearGainModel | NeighbourGainModel
+DIVERGED_COST = 1e6  # N: the cost of a candidate whose episode diverged
+MODELS = {"linear": LinearGainModel, "neighbours": NeighbourGainModel}
+
+
+def model_from_json(doc: Any) -> GainModel:
+    """A gain model from its JSON (its ``"kind"``: :data:`MODELS`)."""
+    kind = doc.get("kind") if isinstance(doc, dict) else None
+    if kind not in MODELS:
+        raise DualArmError(f"a gain model's 'kind' must be one of {list(MODELS)}, got {kind!r}")
+    return MODELS[kind].from_json(doc)
+
+
 class ContextualGainsAgent:
     """Probe with the zero action for ``probe_steps`` steps, then hold ``model(features)``.
 
@@ -179,7 +288,7 @@ class ContextualGainsAgent:
     the returned ``state`` (one per row of a batch), started afresh where ``episode_start`` is set.
 
     Args:
-        model: features -> action (:class:`LinearGainModel`).
+        model: features -> action (:class:`LinearGainModel` or :class:`NeighbourGainModel`).
         probe_steps: the steps of the zero action, at least ``window_start + 3``.
         window_start: the first step of the probe window.
         obs_dim: size of the observations ``predict`` accepts (``None``: any).
@@ -188,7 +297,7 @@ class ContextualGainsAgent:
 
     def __init__(
         self,
-        model: LinearGainModel,
+        model: GainModel,
         probe_steps: int,
         window_start: int,
         obs_dim: int | None = None,
@@ -201,7 +310,7 @@ class ContextualGainsAgent:
             )
         self.model, self.probe_steps, self.window_start = model, int(probe_steps), int(window_start)
         self.obs_dim, self.source = obs_dim, source
-        self.action_dim = len(model.bias)
+        self.action_dim = model.action_dim
 
     def _new_state(self) -> dict[str, Any]:
         return {"step": 0, "window": [], "action": None}

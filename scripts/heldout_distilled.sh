@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # The per-condition oracle distilled (docs/heldout.md, dualarm_gym/experiments/distill.py): on each
-# case's best analytic row (picked on the training conditions, scripts/heldout_best_analytic.sh runs
+# case's best analytic row (picked on the training conditions; scripts/heldout_best_analytic.sh runs
 # first), the best held action after a 0.32 s probe searched on 80 training conditions (30k env
-# steps each), a ridge model from the probe's features to it, its weight picked on 30 other
-# training conditions: baselines/distilled_<task>_<jacobian>_best.json. Each case resumes where it
-# stopped. Two cases at a time; about 20 min on 2 cores.
+# steps each), 16 shared candidate actions scored on each of them, then a ridge model and a
+# neighbour model of the probe's features, the one to keep picked on 30 other training conditions:
+# baselines/distilled_<task>_<jacobian>_best.json. Each case resumes where it stopped. Two cases
+# at a time; about 40 min on 2 cores.
 #   bash scripts/heldout_distilled.sh [DEST]     (default agents/pretrained/heldout)
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -245,6 +245,10 @@ def _layer(tests: tuple[str, ...], *edits: Edit, marker: str | None = "not slow"
     return Mutation(edits, tests, marker)
 
 
+def _distilled(*edits: Edit) -> Mutation:  # the distilled oracle's tests, not its shipped files
+    return _layer(("tests/test_distill.py",), *edits, marker=NOT_RECORDED)
+
+
 # The layers a user reads the physics through. Each names the tests that must catch it, so that a
 # breakage of the evaluation runs the evaluation's tests, not the physics'.
 LAYERS: dict[str, Mutation] = {
@@ -414,16 +418,22 @@ LAYERS: dict[str, Mutation] = {
         ("dualarm_gym/experiments/heldout.py", "                    _series(base, \"force_rmse\"),\n                    _series(rows[oracle],",
          "                    _series(rows[oracle], \"force_rmse\"),\n                    _series(base,")),
     # -- the distilled oracle (probe, then hold)
-    "distilled: the window taken from the first step": _layer(("tests/test_distill.py",),
+    "distilled: the window taken from the first step": _distilled(
         ("agents/contextual.py", '        if s["step"] >= self.window_start:\n', "        if True:\n")),
-    "distilled: an episode start keeps the last episode's record": _layer(("tests/test_distill.py",),
+    "distilled: an episode start keeps the last episode's record": _distilled(
         ("agents/contextual.py", "self._new_state() if (s is None or start) else s", "self._new_state() if s is None else s")),
-    "distilled: the held action re-chosen from zero features": _layer(("tests/test_distill.py",),
+    "distilled: the held action re-chosen from zero features": _distilled(
         ("agents/contextual.py", "s[\"action\"] = self.model(probe_features(np.stack(s[\"window\"]), self.model.features))",
          "s[\"action\"] = self.model(0.0 * probe_features(np.stack(s[\"window\"]), self.model.features))")),
-    "distilled: the fit's intercept penalised": _layer(("tests/test_distill.py",),
+    "distilled: the fit's intercept penalised": _distilled(
         ("dualarm_gym/experiments/distill.py", "    bias = a.mean(axis=0)\n", "    bias = 0.0 * a.mean(axis=0)\n")),
-    "distilled: the zero action not a candidate": _layer(("tests/test_distill.py",),
+    "distilled: the neighbours' most costly candidate taken": _distilled(
+        ("agents/contextual.py", "return int(np.argmin(self.costs[near].mean(axis=0)))",
+         "return int(np.argmax(self.costs[near].mean(axis=0)))")),
+    "distilled: a candidate's cost measured on the wrong seed": _distilled(
+        ("dualarm_gym/experiments/distill.py", "score, n = agent_score(agent, env, int(key))",
+         "score, n = agent_score(agent, env, int(key) + 1)")),
+    "distilled: the zero action not a candidate": _distilled(
         ("dualarm_gym/experiments/distill.py", "            best_cost, best_rmse, steps = cost(np.zeros(dim), int(seed))\n",
          "            best_cost, best_rmse, steps = math.inf, math.inf, 0\n")),
 }  # fmt: skip

@@ -10,7 +10,14 @@ import pytest
 import recorded
 
 from dualarm_gym.agents.constant import load_constant
-from dualarm_gym.agents.contextual import FEATURES, ContextualGainsAgent, LinearGainModel, probe_features
+from dualarm_gym.agents.contextual import (
+    FEATURES,
+    ContextualGainsAgent,
+    LinearGainModel,
+    NeighbourGainModel,
+    model_from_json,
+    probe_features,
+)
 from dualarm_gym.errors import CorruptFile, DualArmError, InvalidObservation
 from dualarm_gym.evaluation.runner import run_episode
 from dualarm_gym.experiments import distill
@@ -188,8 +195,12 @@ def test_the_distilled_row_runs_on_the_heldout_episodes_with_its_card(tmp_path):
     (d / "baselines").mkdir(parents=True)
     path = d / "baselines" / "distilled_table_JR_best.json"
     kw = {**env, "jacobian": "JR", "split": "train", "robot": "fri_tare"}
-    doc = distill.distill("DualArmTable-v0", kw, [0, 1], [500], 1000, path, ridges=(1.0,), progress=False)
-    assert set(doc["validation_force_rmse"]) == {"zero", "1"} and doc["steps_used"] > 2000
+    doc = distill.distill(
+        "DualArmTable-v0", kw, [0, 1], [500], 1000, path, ridges=(1.0,), neighbours=(1,), n_candidates=4,
+        progress=False,
+    )  # fmt: skip
+    assert set(doc["validation_force_rmse"]) == {"zero", "ridge 1", "neighbours 1"}
+    assert doc["steps_used"] > 2000 and doc["selected"] in doc["validation_force_rmse"]
     seeds = [1000, 1001]
     report = heldout.heldout(tmp_path / "out", d, seeds, ["table"], workers=1, n_resamples=200, env=env)
     case = report["cases"]["table JR"]
@@ -209,7 +220,7 @@ def test_the_distilled_row_runs_on_the_heldout_episodes_with_its_card(tmp_path):
     (card,) = heldout.write_model_cards(report)
     assert card == path.with_suffix(".md")
     text = card.read_text()
-    assert "ridge weight 1" in text and "Held-out evaluation (2 seeds" in text
+    assert f"model `{doc['selected']}`" in text and "Held-out evaluation (2 seeds" in text
     saved = json.loads(path.with_name(f"{path.stem}.{cards.METRICS_FILE}").read_text())["per_seed"]
     assert {int(k): v["force_rmse"] for k, v in saved.items()} == {
         g["seed"]: g["force_rmse"] for g in case["per_seed"]["distilled_best"]
@@ -241,3 +252,58 @@ def test_shipped_distilled_oracles_reproduce_their_cards(name):
         and "Held-out evaluation" in card
         and cards.reproducibility_note(saved["per_seed"]) in card
     )
+
+
+def _neighbour_model(neighbours: int) -> NeighbourGainModel:
+    # two features; training conditions at x = 0, 1, 10, 11 (y = 0); three candidates
+    f = np.array([[0.0, 0], [1, 0], [10, 0], [11, 0]])
+    costs = np.array([[1.0, 0.5, 9], [1.0, 0.6, 9], [1.0, 50, 0.2], [1.0, 40, 0.3]])
+    actions = np.array([[0.0] * 6, [0.5] + [0.0] * 5, [-0.5] + [0.0] * 5])
+    return NeighbourGainModel(
+        ("force_error_mean", "log_err_x"), np.zeros(2), np.ones(2), f, costs, actions, neighbours
+    )
+
+
+def test_the_neighbour_model_takes_the_cheapest_candidate_of_the_nearest_conditions():
+    two = _neighbour_model(2)
+    assert two.choice(np.array([0.4, 0])) == 1 and two.choice(np.array([10.6, 0])) == 2
+    np.testing.assert_array_equal(two(np.array([12.0, 0])), [-0.5, 0, 0, 0, 0, 0])
+    # all four: the mean cost decides, and the cliff (50, 40) rules candidate 1 out; zero wins
+    assert _neighbour_model(4).choice(np.array([0.4, 0])) == 0
+    back = model_from_json(json.loads(json.dumps(two.to_json())))
+    assert isinstance(back, NeighbourGainModel) and back.choice(np.array([10.6, 0])) == 2
+    with pytest.raises(DualArmError, match=r"neighbours must be in \[1, 4\]"):
+        _neighbour_model(5)
+    with pytest.raises(DualArmError, match="'kind' must be one of"):
+        model_from_json({"features": []})
+
+
+def test_the_cost_matrix_is_each_candidates_episode_and_resumes(tmp_path):
+    kw = {**KW, "episode_seconds": 1.4}
+    p, w = distill.probe_steps_of(kw)
+    targets = {
+        "probe_steps": p,
+        "window_start": w,
+        "by_seed": {"3": {"action": [0.3] * 6}, "1": {"action": [-0.2] * 6}},
+    }
+    cands = distill.candidate_actions(targets, 5)
+    np.testing.assert_allclose(cands[:3], [[0.0] * 6, [0.05] * 6, [0.025] * 6])
+    out = tmp_path / "costs.json"
+    doc = distill.cost_matrix(
+        "DualArmTable-v0",
+        kw,
+        {**targets, "by_seed": {"1": targets["by_seed"]["1"]}},
+        cands,
+        out,
+        progress=False,
+    )
+    env = gym.make("DualArmTable-v0", **kw)
+    from dualarm_gym.evaluation.metrics import episode_metrics
+
+    for a, cost in zip(cands, doc["by_seed"]["1"], strict=True):
+        ep = run_episode(ContextualGainsAgent(LinearGainModel.constant(a), p, w), env, 1)
+        assert cost == episode_metrics(ep.log, ep.diverged, ep.episode_return)["force_rmse"]
+    again = distill.cost_matrix("DualArmTable-v0", kw, targets, cands, out, progress=False)
+    assert again["by_seed"]["1"] == doc["by_seed"]["1"] and len(again["by_seed"]["3"]) == len(cands)
+    with pytest.raises(DualArmError, match="other candidates"):
+        distill.cost_matrix("DualArmTable-v0", kw, targets, cands[:4], out, progress=False)

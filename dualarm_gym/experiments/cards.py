@@ -195,6 +195,12 @@ def evaluation_lines(
     return lines
 
 
+_MODEL_TEXT = {
+    "linear": "a ridge regression",
+    "neighbours": "the candidate with the lowest mean cost on the nearest training conditions",
+}
+
+
 def distilled_card_text(case_key: str, row: str, case: dict[str, Any], report: dict[str, Any], path: Path,
                         labels: Mapping[str, str]) -> str:  # fmt: skip
     """The card of a distilled oracle (:mod:`dualarm_gym.experiments.distill`) in the agent file
@@ -212,11 +218,10 @@ def distilled_card_text(case_key: str, row: str, case: dict[str, Any], report: d
         f"`{kwargs.get('gains', 'tuned')}` controller"
         + (" on the tared F/T sensor" if kwargs.get("robot") == "fri_tare" else "")
         + f" for a probe of {ctx['probe_steps']} steps ({ctx['probe_steps'] / hz:.2f} s), then one gains "
-        "residual held for the rest of the episode, chosen by a ridge model from "
-        f"{len(ctx['model']['features'])} "
-        "features of what the robot senses in the probe (F/T reading, tracking errors, twist, joint "
-        "speeds). Fitted to the best held action searched on each of "
-        f"{len(doc.get('training_seeds', []))} training conditions; it never sees a condition.",
+        f"residual held for the rest of the episode, chosen by {_MODEL_TEXT[ctx['model']['kind']]} "
+        f"from {len(ctx['model']['features'])} features of what the robot senses in the probe (F/T "
+        "reading, tracking errors, twist, joint speeds). Made from the best held actions searched "
+        f"on {len(doc.get('training_seeds', []))} training conditions; it never sees a condition.",
         "",
         "## Usage",
         "",
@@ -243,8 +248,8 @@ def distilled_card_text(case_key: str, row: str, case: dict[str, Any], report: d
             if "wall_seconds" in budget
             else ""
         ),
-        f"- ridge weight {doc.get('ridge', float('nan')):g}, picked on the validation seeds (training "
-        "conditions): mean force RMSE " + ", ".join(f"{k} {v:.3f} N" for k, v in validation.items()),
+        f"- model `{doc.get('selected', '?')}`, picked on the validation seeds (training conditions) "
+        "by its mean force RMSE there: " + ", ".join(f"{k} {v:.3f} N" for k, v in validation.items()),
         "",
     ]
     return "\n".join(lines + evaluation_lines(row, case, report, labels, f"{path.stem}.{METRICS_FILE}"))

@@ -2,23 +2,31 @@
 
 The per-condition oracle (:func:`dualarm_gym.experiments.baselines.oracle`) holds, for each
 condition, the one constant residual that suits it best; it knows the condition. This experiment
-asks whether the first contact tells enough of the condition to choose those gains without knowing
-it (:class:`dualarm_gym.agents.contextual.ContextualGainsAgent`: the zero action for a probe
-window, then one action held for the rest of the episode, chosen from the window's features):
+asks whether the first moments of an episode tell enough of the condition to choose such gains
+without knowing it (:class:`dualarm_gym.agents.contextual.ContextualGainsAgent`: the zero action
+for a 0.32 s probe, then one action held for the rest of the episode, chosen from the probe's
+features):
 
 1. :func:`search_targets`: on many training conditions (``split="train"``), the best held action
    after the probe, by CMA-ES on that very episode (the oracle's search, made on the agent's own
-   structure: probe, then hold), with a small penalty on the action's size so that gains the
-   episode does not care about stay at the analytic ones; and the probe's features.
+   structure: probe, then hold), with a small penalty on the action's size; and the probe's
+   features.
 2. :func:`fit`: ridge regression from the standardised features to those actions, its output kept
-   within their range; the ridge weight is picked on other training conditions (validation seeds)
-   by the force RMSE the agent reaches there, never on the held-out ones.
+   within their range (:class:`~dualarm_gym.agents.contextual.LinearGainModel`).
+3. :func:`cost_matrix` and :func:`fit_neighbours`: a shared set of candidate actions (the zero
+   action, the targets' mean and half of it, the targets of evenly spaced seeds), each scored on
+   every training condition; the model takes the candidate with the lowest mean cost over the
+   nearest training conditions (:class:`~dualarm_gym.agents.contextual.NeighbourGainModel`).
+4. :func:`distill`: the zero action, each ridge weight and each number of neighbours scored on
+   other training conditions (validation seeds), never on the held-out ones; the best becomes the
+   agent file.
 
     python -m dualarm_gym.experiments.distill DualArmTable-v0 --env-kwargs '{..., "split": "train"}' \\
         --seeds 0-79 --validation-seeds 500-529 --budget 30000 --out distilled.json
 
-The targets are written after every seed (``<out>.targets.json``): an interrupted run resumes. The
-result file is an agent for ``dualarm-eval --agent`` and a row of the held-out table.
+The targets and the costs are written after every seed (``<out>.targets.json``,
+``<out>.costs.json``): an interrupted run resumes. The result file is an agent for
+``dualarm-eval --agent`` and a row of the held-out table.
 """
 
 from __future__ import annotations
@@ -35,7 +43,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from dualarm_gym.agents.contextual import FEATURES, ContextualGainsAgent, LinearGainModel, probe_features
+from dualarm_gym.agents.contextual import (
+    DIVERGED_COST,
+    FEATURES,
+    ContextualGainsAgent,
+    GainModel,
+    LinearGainModel,
+    NeighbourGainModel,
+    probe_features,
+)
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.experiments.baselines import _seeds, agent_score
 from dualarm_gym.storage import atomic_write_json
@@ -47,6 +63,8 @@ PROBE_SECONDS = 0.32  # the probe: the start of the approach, in free space on m
 WINDOW_SECONDS = 0.032  # the features' window starts here
 PENALTY = 0.02  # N of force RMSE per unit of the action's mean square
 RIDGE = (0.1, 1.0, 3.0, 10.0, 30.0, 100.0, 1e9)  # the ridge weights tried (1e9: the targets' mean)
+NEIGHBOURS = (3, 5, 10, 20, 40, 80)  # the neighbour counts tried (all: the best shared candidate)
+N_CANDIDATES = 16  # the neighbour model's shared candidate actions
 _KEYS = ("env_id", "env_kwargs", "probe_steps", "window_start", "penalty", "budget_steps_per_seed")
 
 
@@ -178,8 +196,84 @@ def fit(targets: dict[str, Any], ridge: float) -> LinearGainModel:
     )
 
 
-def agent_doc(targets: dict[str, Any], model: LinearGainModel, **extra: Any) -> dict[str, Any]:
-    """The agent file of ``model``: a constant-residual-like JSON with a ``'contextual'`` object."""
+def candidate_actions(targets: dict[str, Any], n: int = N_CANDIDATES) -> np.ndarray:
+    """The shared candidates of the neighbour model: the zero action (first), the targets' mean
+    and half of it, then the targets of evenly spaced training seeds, ``n`` in all."""
+    rows = [targets["by_seed"][k]["action"] for k in sorted(targets["by_seed"], key=int)]
+    a = np.array(rows, dtype=float)
+    if len(a) < 1 or n < 4:
+        raise DualArmError(f"need targets and at least 4 candidates, got {len(a)} targets, n={n}")
+    picks = np.unique(np.linspace(0, len(a) - 1, min(n - 3, len(a))).round().astype(int))
+    return np.vstack([np.zeros(a.shape[1]), a.mean(axis=0), a.mean(axis=0) / 2, a[picks]])
+
+
+def cost_matrix(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    targets: dict[str, Any],
+    candidates: np.ndarray,
+    out_file: str | Path | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Each candidate's force RMSE (probe, then hold) on each training seed of ``targets``; a
+    diverged episode costs :data:`DIVERGED_COST`. Written after every seed; resumes."""
+    out_path = Path(out_file) if out_file is not None else None
+    doc: dict[str, Any] = {"candidates": candidates.tolist(), "by_seed": {}, "steps": 0, "seconds": 0.0}
+    if out_path is not None and out_path.is_file():
+        saved = json.loads(out_path.read_text())
+        if not np.array_equal(np.asarray(saved.get("candidates"), dtype=float), candidates):
+            raise DualArmError(f"{out_path} holds the costs of other candidates; delete it to start again")
+        doc = saved
+    env = gym.make(env_id, **env_kwargs)
+    try:
+        for key in sorted(targets["by_seed"], key=int):
+            if key in doc["by_seed"]:
+                continue
+            start, row = time.perf_counter(), []
+            for a in candidates:
+                agent = ContextualGainsAgent(
+                    LinearGainModel.constant(a), targets["probe_steps"], targets["window_start"]
+                )
+                score, n = agent_score(agent, env, int(key))
+                doc["steps"] += n
+                ok = math.isfinite(score["force_rmse"]) and not score["diverged"]
+                row.append(float(score["force_rmse"]) if ok else DIVERGED_COST)
+            doc["by_seed"][key] = row
+            doc["seconds"] += time.perf_counter() - start
+            if progress:
+                print(
+                    f"  costs of seed {key}: best candidate {int(np.argmin(row))}, {min(row):.4f} N",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            if out_path is not None:
+                atomic_write_json(out_path, doc)
+    finally:
+        env.close()
+    return doc
+
+
+def fit_neighbours(targets: dict[str, Any], costs: dict[str, Any], neighbours: int) -> NeighbourGainModel:
+    """The neighbour model of the targets' features and the candidates' costs."""
+    keys = sorted(costs["by_seed"], key=int)
+    f = np.array([targets["by_seed"][k]["features"] for k in keys], dtype=float)
+    mean, scale = f.mean(axis=0), f.std(axis=0)
+    scale = np.where(scale > 1e-12, scale, 1.0)
+    c = np.array([costs["by_seed"][k] for k in keys], dtype=float)
+    return NeighbourGainModel(
+        tuple(targets["features"]),
+        mean,
+        scale,
+        f,
+        c,
+        np.asarray(costs["candidates"]),
+        min(neighbours, len(keys)),
+    )
+
+
+def agent_doc(targets: dict[str, Any], model: GainModel, **extra: Any) -> dict[str, Any]:
+    """The agent file of ``model``: a constant-residual-like JSON with a ``'contextual'`` object;
+    ``steps_used`` counts the targets' steps and ``extra``'s ``costs_steps`` and ``validation_steps``."""
     steps = int(sum(r["steps"] for r in targets["by_seed"].values()))
     return {
         "env_id": targets["env_id"],
@@ -187,7 +281,7 @@ def agent_doc(targets: dict[str, Any], model: LinearGainModel, **extra: Any) -> 
         "contextual": {"model": model.to_json(), "probe_steps": targets["probe_steps"],
                        "window_start": targets["window_start"]},
         **extra,
-        "steps_used": steps + int(extra.get("validation_steps", 0)),
+        "steps_used": steps + int(extra.get("costs_steps", 0)) + int(extra.get("validation_steps", 0)),
     }  # fmt: skip
 
 
@@ -199,48 +293,63 @@ def distill(
     budget_steps: int,
     out_file: str | Path,
     ridges: Sequence[float] = RIDGE,
+    neighbours: Sequence[int] = NEIGHBOURS,
+    n_candidates: int = N_CANDIDATES,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Targets on ``seeds``, a fit per ridge weight, the one with the lowest mean force RMSE on
-    ``validation_seeds`` (training conditions too); returns (and writes) its agent file."""
+    """Targets and the candidates' costs on ``seeds``; the zero action, a ridge fit per weight
+    and a neighbour model per number of neighbours; the one with the lowest mean force RMSE on
+    ``validation_seeds`` (other training conditions) becomes the agent file (the zero action
+    among them: where nothing beats the analytic controller there, the file says so)."""
     out_path = Path(out_file)
     targets = search_targets(
         env_id, env_kwargs, seeds, budget_steps, out_path.with_suffix(".targets.json"), progress=progress
     )
+    costs = cost_matrix(env_id, env_kwargs, targets, candidate_actions(targets, n_candidates),
+                        out_path.with_suffix(".costs.json"), progress)  # fmt: skip
+    models: dict[str, GainModel] = {"zero": LinearGainModel.constant(np.zeros(len(costs["candidates"][0])))}
+    models |= {f"ridge {r:g}": fit(targets, r) for r in ridges}
+    models |= {f"neighbours {m}": fit_neighbours(targets, costs, m) for m in neighbours}
     env = gym.make(env_id, **env_kwargs)
     validation: dict[str, float] = {}
+    seen: dict[tuple[int, bytes], float] = {}  # (seed, action) -> force RMSE: models often agree
     steps, start = 0, time.perf_counter()
     try:
-        zero = ContextualGainsAgent(LinearGainModel.constant(np.zeros(_action_dim(env))),
-                                    targets["probe_steps"], targets["window_start"])  # fmt: skip
-        candidates = {"zero": zero} | {
-            f"{r:g}": ContextualGainsAgent(fit(targets, r), targets["probe_steps"], targets["window_start"])
-            for r in ridges
-        }
-        for name, agent in candidates.items():
+        for name, model in models.items():
+            agent = ContextualGainsAgent(model, targets["probe_steps"], targets["window_start"])
             rmse = []
             for s in validation_seeds:
-                score, n = agent_score(agent, env, int(s))
-                steps += n
-                rmse.append(score["force_rmse"] if not score["diverged"] else math.inf)
+                every = dict(zip(FEATURES, distill_probe(env, int(s), targets), strict=True))
+                action = model(np.array([every[f] for f in model.features]))
+                key = (int(s), np.asarray(action, dtype=np.float32).tobytes())
+                if key not in seen:
+                    score, n = agent_score(agent, env, int(s))
+                    steps += n
+                    seen[key] = score["force_rmse"] if not score["diverged"] else math.inf
+                rmse.append(seen[key])
             validation[name] = float(np.mean(rmse))
             if progress:
-                print(
-                    f"  ridge {name}: validation force RMSE {validation[name]:.4f}",
-                    file=sys.stderr,
-                    flush=True,
-                )
+                print(f"  {name}: validation force RMSE {validation[name]:.4f}", file=sys.stderr, flush=True)
     finally:
         env.close()
-    chosen = min((r for r in validation if r != "zero"), key=lambda r: validation[r])
+    chosen = min(validation, key=lambda r: validation[r])
     doc = agent_doc(
-        targets, fit(targets, float(chosen)), ridge=float(chosen),
+        targets, models[chosen], selected=chosen,
         training_seeds=sorted(map(int, targets["by_seed"])),
         validation_seeds=[int(s) for s in validation_seeds], validation_force_rmse=validation,
-        validation_steps=steps, wall_seconds=float(targets["seconds"] + time.perf_counter() - start),
+        costs_steps=int(costs["steps"]), validation_steps=steps,
+        wall_seconds=float(targets["seconds"] + costs["seconds"] + time.perf_counter() - start),
     )  # fmt: skip
     atomic_write_json(out_path, doc)
     return doc
+
+
+def distill_probe(env, seed: int, targets: dict[str, Any]) -> np.ndarray:
+    """The probe features of ``seed`` (memoised on the env: validation asks for each seed often)."""
+    memo = env.__dict__.setdefault("_distill_probe_memo", {})
+    if seed not in memo:
+        memo[seed] = probe(env, seed, targets["probe_steps"], targets["window_start"])
+    return memo[seed]
 
 
 def main(argv: list[str] | None = None) -> int:
