@@ -193,6 +193,9 @@ class NeighbourGainModel:
             (a diverged episode: :data:`DIVERGED_COST`).
         actions: (n_candidates, action_dim) the candidates, in [-1, 1] (the first: the zero action).
         neighbours: how many nearest training conditions are averaged, 1 to n_train.
+        fallback: hold the zero action (the analytic controller) where the probe's features lie
+            farther from every training condition than any training condition lies from its
+            nearest other one (:attr:`reach`): the model does not extrapolate.
     """
 
     features: tuple[str, ...]
@@ -202,6 +205,7 @@ class NeighbourGainModel:
     costs: np.ndarray
     actions: np.ndarray
     neighbours: int
+    fallback: bool = True
 
     def __post_init__(self):
         name = "NeighbourGainModel"
@@ -225,6 +229,8 @@ class NeighbourGainModel:
             raise DualArmError(f"{name}: scale must be positive and the actions in [-1, 1]")
         if isinstance(self.neighbours, bool) or not isinstance(self.neighbours, int):
             raise DualArmError(f"{name}: neighbours must be an int, got {self.neighbours!r}")
+        if not isinstance(self.fallback, bool):
+            raise DualArmError(f"{name}: fallback must be true or false, got {self.fallback!r}")
         if not 1 <= self.neighbours <= costs.shape[0]:
             raise DualArmError(f"{name}: neighbours must be in [1, {costs.shape[0]}], got {self.neighbours}")
         for k, v in arrays.items():
@@ -235,10 +241,22 @@ class NeighbourGainModel:
     def action_dim(self) -> int:
         return int(self.actions.shape[1])
 
+    @property
+    def reach(self) -> float:
+        """The largest distance of a training condition to its nearest other one (standardised
+        features); ``inf`` with one training condition."""
+        z = (self.train_features - self.mean) / self.scale
+        d = np.linalg.norm(z[:, None, :] - z[None, :, :], axis=2)
+        np.fill_diagonal(d, np.inf)
+        return float(d.min(axis=1).max()) if len(z) > 1 else math.inf
+
     def choice(self, features: np.ndarray) -> int:
-        """The index of the candidate chosen for ``features``."""
+        """The index of the candidate chosen for ``features`` (0, the zero action, beyond the
+        training conditions' :attr:`reach` where ``fallback`` is set)."""
         z = (np.asarray(features, dtype=float) - self.mean) / self.scale
         dist = np.linalg.norm((self.train_features - self.mean) / self.scale - z, axis=1)
+        if self.fallback and dist.min() > self.reach:
+            return 0
         near = np.argsort(dist, kind="stable")[: self.neighbours]
         return int(np.argmin(self.costs[near].mean(axis=0)))  # the first of equals: zero first
 
@@ -250,6 +268,7 @@ class NeighbourGainModel:
             "kind": "neighbours",
             "features": list(self.features),
             "neighbours": self.neighbours,
+            "fallback": self.fallback,
             **{
                 k: np.asarray(getattr(self, k)).tolist()
                 for k in ("mean", "scale", "train_features", "costs", "actions")
@@ -261,7 +280,7 @@ class NeighbourGainModel:
         try:
             return cls(
                 tuple(doc["features"]), doc["mean"], doc["scale"], doc["train_features"], doc["costs"],
-                doc["actions"], doc["neighbours"],
+                doc["actions"], doc["neighbours"], doc["fallback"],
             )  # fmt: skip
         except (KeyError, TypeError, ValueError) as e:
             raise DualArmError(f"not a neighbour gain model ({e!r})") from None

@@ -1,6 +1,7 @@
 """The per-condition oracle distilled: the probe-then-hold agent (dualarm_gym.agents.contextual)
 on the env a user runs, its file, and the search and fit behind it (experiments/distill.py)."""
 
+import dataclasses
 import json
 import math
 
@@ -268,6 +269,11 @@ def test_the_neighbour_model_takes_the_cheapest_candidate_of_the_nearest_conditi
     two = _neighbour_model(2)
     assert two.choice(np.array([0.4, 0])) == 1 and two.choice(np.array([10.6, 0])) == 2
     np.testing.assert_array_equal(two(np.array([12.0, 0])), [-0.5, 0, 0, 0, 0, 0])
+    # beyond the training conditions' reach (each lies 1 from its nearest other): the zero action
+    assert two.reach == pytest.approx(1.0) and two.choice(np.array([13.0, 0])) == 0
+    assert two.choice(np.array([0.4, 0.5])) == 1  # 0.64 from (0, 0): within reach
+    extrapolating = dataclasses.replace(two, fallback=False)
+    assert extrapolating.choice(np.array([13.0, 0])) == 2
     # all four: the mean cost decides, and the cliff (50, 40) rules candidate 1 out; zero wins
     assert _neighbour_model(4).choice(np.array([0.4, 0])) == 0
     back = model_from_json(json.loads(json.dumps(two.to_json())))
@@ -307,3 +313,27 @@ def test_the_cost_matrix_is_each_candidates_episode_and_resumes(tmp_path):
     assert again["by_seed"]["1"] == doc["by_seed"]["1"] and len(again["by_seed"]["3"]) == len(cands)
     with pytest.raises(DualArmError, match="other candidates"):
         distill.cost_matrix("DualArmTable-v0", kw, targets, cands[:4], out, progress=False)
+
+
+def test_the_command_line_writes_the_agent_and_names_the_model_it_kept(tmp_path, capsys):
+    out = tmp_path / "d.json"
+    kw = json.dumps({**KW, "episode_seconds": 1.4})
+    args = [
+        "DualArmTable-v0",
+        "--env-kwargs",
+        kw,
+        "--seeds",
+        "0-1",
+        "--validation-seeds",
+        "500",
+        "--budget",
+        "200",
+    ]
+    assert distill.main([*args, "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert f"{doc['selected']}: validation force RMSE" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        distill.main(
+            [*args[:6], "0-1", "--out", str(tmp_path / "e.json")]
+        )  # validation seeds = training seeds
+    assert "must differ from the training seeds" in capsys.readouterr().err

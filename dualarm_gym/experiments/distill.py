@@ -380,10 +380,8 @@ def main(argv: list[str] | None = None) -> int:
         doc = distill(args.env_id, kwargs, train, valid, args.budget, args.out)
     except (DualArmError, json.JSONDecodeError, OSError) as err:
         parser.error(str(err))
-    v, ridge = doc["validation_force_rmse"], f"{doc['ridge']:g}"
-    print(
-        f"ridge {ridge}: validation force RMSE {v[ridge]:.4f} (zero action {v['zero']:.4f}); wrote {args.out}"
-    )
+    v, chosen = doc["validation_force_rmse"], doc["selected"]
+    print(f"{chosen}: validation force RMSE {v[chosen]:.4f} (zero action {v['zero']:.4f}); wrote {args.out}")
     return 0
 
 
