@@ -22,7 +22,9 @@ CASES = ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")
 
 def main(argv: list[str]) -> int:
     steps = [int(k) for k in argv] or [25, 40, 125, 200]
-    print("| case | oracle (from step 0) | " + " | ".join(f"from step {k}" for k in steps) + " | zero action |")
+    print(
+        "| case | oracle (from step 0) | " + " | ".join(f"from step {k}" for k in steps) + " | zero action |"
+    )
     print("|---" * (len(steps) + 3) + "|")
     for case in CASES:
         doc = json.loads((PRETRAINED_DIR / "heldout" / "baselines" / f"oracle_{case}_best.json").read_text())

@@ -209,6 +209,12 @@ def _load_agent_of(path: str, digest: str):
 
     if is_constant(path):
         return load_constant(path)[0]
+    import torch
+
+    # The evaluation runs its episodes in parallel processes; a policy's own torch threads there
+    # only contend with them (an LSTM policy's step took 35 ms on two threads beside other jobs,
+    # 1.3 ms on one: measured on this project's 2-core machine).
+    torch.set_num_threads(1)
     return load(path)
 
 
