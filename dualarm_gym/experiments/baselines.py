@@ -194,18 +194,20 @@ def oracle(
             doc["actions_by_seed"][key] = list(map(float, best))
             doc["force_rmse_by_seed"][key] = float(best_rmse)
             doc["steps_by_seed"][key] = int(steps)
-            if progress:
-                print(
-                    f"  seed {key}: force RMSE {best_rmse:.4f} after {steps} steps",
-                    file=sys.stderr,
-                    flush=True,
-                )
-            if out_path is not None:
-                atomic_write_json(out_path, doc)
+            seed_done(doc, out_path, progress, f"seed {key}: force RMSE {best_rmse:.4f} after {steps} steps")
     finally:
         env.close()
     doc["steps_used"] = int(sum(doc["steps_by_seed"].values()))
     return doc
+
+
+def seed_done(doc: dict[str, Any], out_path: Path | None, progress: bool, message: str) -> None:
+    """One seed of a per-seed search is done: say so (``progress``) and write ``doc`` atomically,
+    from which a rerun resumes."""
+    if progress:
+        print(f"  {message}", file=sys.stderr, flush=True)
+    if out_path is not None:
+        atomic_write_json(out_path, doc)
 
 
 def _seeds(text: str) -> list[int]:

@@ -53,7 +53,7 @@ from dualarm_gym.agents.contextual import (
     probe_features,
 )
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.experiments.baselines import _seeds, agent_score
+from dualarm_gym.experiments.baselines import _seeds, agent_score, seed_done
 from dualarm_gym.storage import atomic_write_json
 
 # The probe is short: the gains matter from the first contact on. Holding the held-out oracle's own
@@ -165,14 +165,7 @@ def search_targets(
                 "steps": int(steps),
             }  # fmt: skip
             doc["seconds"] += time.perf_counter() - start
-            if progress:
-                print(
-                    f"  seed {key}: force RMSE {best_rmse:.4f} after {steps} steps",
-                    file=sys.stderr,
-                    flush=True,
-                )
-            if out_path is not None:
-                atomic_write_json(out_path, doc)
+            seed_done(doc, out_path, progress, f"seed {key}: force RMSE {best_rmse:.4f} after {steps} steps")
     finally:
         env.close()
     return doc
@@ -240,14 +233,8 @@ def cost_matrix(
                 row.append(float(score["force_rmse"]) if ok else DIVERGED_COST)
             doc["by_seed"][key] = row
             doc["seconds"] += time.perf_counter() - start
-            if progress:
-                print(
-                    f"  costs of seed {key}: best candidate {int(np.argmin(row))}, {min(row):.4f} N",
-                    file=sys.stderr,
-                    flush=True,
-                )
-            if out_path is not None:
-                atomic_write_json(out_path, doc)
+            message = f"costs of seed {key}: best candidate {int(np.argmin(row))}, {min(row):.4f} N"
+            seed_done(doc, out_path, progress, message)
     finally:
         env.close()
     return doc
