@@ -14,7 +14,8 @@ import gymnasium as gym
 import numpy as np
 
 # importing any dualarm_gym module registers the env ids that gym.make finds here
-from dualarm_gym.errors import CorruptFile, DualArmError, InvalidObservation
+from dualarm_gym.agents.contextual import check_obs_shape
+from dualarm_gym.errors import CorruptFile, DualArmError
 
 
 def is_constant(path: str | Path) -> bool:
@@ -41,13 +42,7 @@ class ConstantAgent:
         self.source = source
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        obs = np.asarray(obs)
-        if obs.ndim not in (1, 2) or (self.obs_dim is not None and obs.shape[-1] != self.obs_dim):
-            owner = "constant residual" + ("" if self.source is None else f" {self.source!r}")
-            dim = "obs_dim" if self.obs_dim is None else str(self.obs_dim)
-            raise InvalidObservation(
-                f"{owner}: obs must have shape ({dim},) or (n, {dim}), got shape {obs.shape}"
-            )
+        obs = check_obs_shape(obs, self.obs_dim, "constant residual", self.source)
         if obs.ndim == 1:
             return self.action.copy(), state
         return np.tile(self.action, (obs.shape[0], 1)), state

@@ -299,6 +299,19 @@ def model_from_json(doc: Any) -> GainModel:
     return MODELS[kind].from_json(doc)
 
 
+def check_obs_shape(obs, obs_dim: int | None, owner: str, source: str | None) -> np.ndarray:
+    """``obs`` as an array of shape ``(obs_dim,)`` or ``(n, obs_dim)`` (any size where ``obs_dim``
+    is ``None``), else an error naming ``owner`` and the file it came from."""
+    obs = np.asarray(obs)
+    if obs.ndim not in (1, 2) or (obs_dim is not None and obs.shape[-1] != obs_dim):
+        owner += "" if source is None else f" {source!r}"
+        dim = "obs_dim" if obs_dim is None else str(obs_dim)
+        raise InvalidObservation(
+            f"{owner}: obs must have shape ({dim},) or (n, {dim}), got shape {obs.shape}"
+        )
+    return obs
+
+
 class ContextualGainsAgent:
     """Probe with the zero action for ``probe_steps`` steps, then hold ``model(features)``.
 
@@ -340,24 +353,14 @@ class ContextualGainsAgent:
         if s["step"] >= self.window_start:
             s["window"].append(np.array(obs, dtype=float))
         s["step"] += 1
-        if s["step"] <= self.probe_steps:
-            if s["step"] == self.probe_steps:  # the window is complete: choose the held action
-                s["action"] = self.model(probe_features(np.stack(s["window"]), self.model.features)).astype(
-                    np.float32
-                )
-                s["features"] = probe_features(np.stack(s["window"]), tuple(FEATURES)).tolist()
-                s["window"] = []
-            return np.zeros(self.action_dim, dtype=np.float32)
-        raise AssertionError("unreachable")
+        if s["step"] == self.probe_steps:  # the window is complete: choose the held action
+            every = dict(zip(FEATURES, probe_features(np.stack(s["window"])), strict=True))
+            s["action"] = self.model(np.array([every[f] for f in self.model.features])).astype(np.float32)
+            s["features"], s["window"] = list(every.values()), []
+        return np.zeros(self.action_dim, dtype=np.float32)
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        obs = np.asarray(obs)
-        if obs.ndim not in (1, 2) or (self.obs_dim is not None and obs.shape[-1] != self.obs_dim):
-            owner = "distilled oracle" + ("" if self.source is None else f" {self.source!r}")
-            dim = "obs_dim" if self.obs_dim is None else str(self.obs_dim)
-            raise InvalidObservation(
-                f"{owner}: obs must have shape ({dim},) or (n, {dim}), got shape {obs.shape}"
-            )
+        obs = check_obs_shape(obs, self.obs_dim, "distilled oracle", self.source)
         if not np.all(np.isfinite(obs)):
             raise InvalidObservation("distilled oracle: the observation holds NaN or inf")
         rows = obs.reshape(-1, obs.shape[-1])

@@ -423,8 +423,8 @@ LAYERS: dict[str, Mutation] = {
     "distilled: an episode start keeps the last episode's record": _distilled(
         ("agents/contextual.py", "self._new_state() if (s is None or start) else s", "self._new_state() if s is None else s")),
     "distilled: the held action re-chosen from zero features": _distilled(
-        ("agents/contextual.py", "s[\"action\"] = self.model(probe_features(np.stack(s[\"window\"]), self.model.features))",
-         "s[\"action\"] = self.model(0.0 * probe_features(np.stack(s[\"window\"]), self.model.features))")),
+        ("agents/contextual.py", "s[\"action\"] = self.model(np.array([every[f] for f in self.model.features]))",
+         "s[\"action\"] = self.model(0.0 * np.array([every[f] for f in self.model.features]))")),
     "distilled: the fit's intercept penalised": _distilled(
         ("dualarm_gym/experiments/distill.py", "    bias = a.mean(axis=0)\n", "    bias = 0.0 * a.mean(axis=0)\n")),
     "distilled: the neighbours' most costly candidate taken": _distilled(

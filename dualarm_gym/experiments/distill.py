@@ -299,6 +299,7 @@ def distill(
     models |= {f"neighbours {m}": fit_neighbours(targets, costs, m) for m in neighbours}
     env = gym.make(env_id, **env_kwargs)
     validation: dict[str, float] = {}
+    probes: dict[int, np.ndarray] = {}
     seen: dict[tuple[int, bytes], float] = {}  # (seed, action) -> force RMSE: models often agree
     steps, start = 0, time.perf_counter()
     try:
@@ -306,7 +307,9 @@ def distill(
             agent = ContextualGainsAgent(model, targets["probe_steps"], targets["window_start"])
             rmse = []
             for s in validation_seeds:
-                every = dict(zip(FEATURES, distill_probe(env, int(s), targets), strict=True))
+                if s not in probes:  # one probe per seed: the models are asked about each seed
+                    probes[s] = probe(env, int(s), targets["probe_steps"], targets["window_start"])
+                every = dict(zip(FEATURES, probes[s], strict=True))
                 action = model(np.array([every[f] for f in model.features]))
                 key = (int(s), np.asarray(action, dtype=np.float32).tobytes())
                 if key not in seen:
@@ -329,14 +332,6 @@ def distill(
     )  # fmt: skip
     atomic_write_json(out_path, doc)
     return doc
-
-
-def distill_probe(env, seed: int, targets: dict[str, Any]) -> np.ndarray:
-    """The probe features of ``seed`` (memoised on the env: validation asks for each seed often)."""
-    memo = env.__dict__.setdefault("_distill_probe_memo", {})
-    if seed not in memo:
-        memo[seed] = probe(env, seed, targets["probe_steps"], targets["window_start"])
-    return memo[seed]
 
 
 def main(argv: list[str] | None = None) -> int:
