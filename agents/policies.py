@@ -122,6 +122,9 @@ class ResidualPPOAgent:
         self.meta = dict(meta or {})
         self.path = path
         self.frame_stack = int(self.meta.get("frame_stack", 1))
+        # trained with an asymmetric critic: the model's observation ends with this many entries
+        # that only its critic reads (dualarm_gym.agents.privileged); they are given as zeros
+        self.n_private = int(self.meta.get("privileged_features", 0))
 
     def normalize_obs(self, obs) -> np.ndarray:
         """Observations as the policy saw them in training (clipped z-scores) [-]."""
@@ -138,10 +141,15 @@ class ResidualPPOAgent:
         and ``episode_start`` true where an episode begins (its history is then zeros, as after a
         reset in training); ``state=None`` starts every episode anew."""
         stacked = self.model.observation_space.shape
-        shape = (stacked[0] // self.frame_stack,)
+        shape = ((stacked[0] - self.n_private) // self.frame_stack,)
         source = "" if self.path is None else f" {self.path!r}"
         owner = f"agent{source} (trained on {self.env_id}, observation shape {shape})"
         obs = check_obs(obs, shape, owner).astype(np.float32)
+        if self.n_private:
+            zeros = np.zeros((*obs.shape[:-1], self.n_private), np.float32)
+            return self.model.predict(
+                self.normalize_obs(np.concatenate([obs, zeros], -1)), state, episode_start, deterministic
+            )
         if self.frame_stack == 1:
             return self.model.predict(self.normalize_obs(obs), state, episode_start, deterministic)
         from gymnasium import spaces
@@ -242,7 +250,13 @@ def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
         raise DualArmError(
             f"agent metadata {str(meta_path)!r}: frame_stack must be an int >= 1, got {frame_stack!r}"
         )
-    obs_shape = (obs_shape[0] * frame_stack,)  # what the policy and its normaliser see
+    private = meta.get("privileged_features", 0)
+    if isinstance(private, bool) or not isinstance(private, int) or private < 0:
+        raise DualArmError(
+            f"agent metadata {str(meta_path)!r}: privileged_features must be an int >= 0, got {private!r}"
+        )
+    # what the policy and its normaliser see: the stacked observations, then the critic's entries
+    obs_shape = (obs_shape[0] * frame_stack + private,)
     try:
         with open(vecnorm_path, "rb") as f:
             vec_normalize = pickle.load(f)

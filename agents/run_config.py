@@ -24,7 +24,7 @@ import yaml
 
 import dualarm_gym  # noqa: F401  (registers the env ids that check_env_kwargs makes)
 from dualarm_gym.envs.vector import default_threads
-from dualarm_gym.errors import DualArmError
+from dualarm_gym.errors import DualArmError, choice_error
 from dualarm_gym.tasks import env_ids
 
 # The hyperparameter files ship as package data of dualarm_gym.train, found from this file's
@@ -34,6 +34,7 @@ from dualarm_gym.tasks import env_ids
 DEFAULT_HYPERPARAMS = Path(__file__).resolve().parent.parent / "train" / "hyperparams" / "ppo.yml"
 ENV_KWARG_OPTIONS = ("jacobian", "control_hz", "gains", "episode_seconds")
 VEC_ENVS = ("batch", "subproc", "dummy")
+PRIVILEGED = ("none", "critic", "teacher")  # PPOSettings.privileged
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +65,11 @@ class PPOSettings:
         lstm_hidden_size: 0 for PPO's memoryless MLP policy; else the hidden size of the LSTM of
             sb3-contrib's ``RecurrentPPO`` (``MlpLstmPolicy``, one layer, the critic's own LSTM),
             a policy with a memory of the whole episode. Not with ``frame_stack > 1``.
+        privileged: what sees the episode's drawn conditions (:mod:`dualarm_gym.agents.privileged`):
+            ``"none"``; ``"critic"``, an asymmetric actor-critic (the critic sees them, the
+            policy only what the robot senses); ``"teacher"``, an RMA teacher (the policy sees
+            them too, through an encoder, for a student to imitate). Not ``"none"``: randomised
+            conditions, and PPO's memoryless MLP (not with ``frame_stack > 1`` or an LSTM).
     """
 
     n_timesteps: int
@@ -92,6 +98,7 @@ class PPOSettings:
     stagger_starts: bool
     frame_stack: int
     lstm_hidden_size: int
+    privileged: str
 
     def __post_init__(self):
         # Each field checked and stored as a plain Python value (numpy scalars are accepted; a
@@ -116,6 +123,14 @@ class PPOSettings:
             checked[name] = _float_value(name, getattr(self, name), 0, True, high=1)
         for name in ("norm_obs", "norm_reward", "stagger_starts"):
             checked[name] = _bool_value(name, getattr(self, name))
+        if self.privileged not in PRIVILEGED:
+            raise choice_error("privileged", self.privileged, PRIVILEGED)
+        if self.privileged != "none" and (checked["lstm_hidden_size"] or checked["frame_stack"] > 1):
+            raise DualArmError(
+                f"privileged {self.privileged!r} is built on PPO's memoryless MLP policy: set "
+                f"frame_stack 1 and lstm_hidden_size 0, got frame_stack {checked['frame_stack']} "
+                f"and lstm_hidden_size {checked['lstm_hidden_size']}"
+            )
         arch = self.net_arch
         if (
             isinstance(arch, (str, bytes))
@@ -267,6 +282,7 @@ class RunConfig:
             "stagger_starts": False,
             "frame_stack": 1,
             "lstm_hidden_size": 0,
+            "privileged": "none",
         }
         return cls(
             env_id=d["env_id"],

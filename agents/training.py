@@ -126,7 +126,17 @@ def make_vec_env(config: RunConfig, n_envs: int | None = None):
         venv = SubprocVecEnv(fns) if config.vec_env == "subproc" else DummyVecEnv(fns)
     if config.ppo.frame_stack > 1:
         venv = VecFrameStack(venv, config.ppo.frame_stack)
-    return venv
+    return _with_privileged(venv, config)
+
+
+def _with_privileged(venv, config: RunConfig):
+    """``venv`` with the drawn conditions appended to its observations where the critic sees them
+    (``privileged`` not ``"none"``; :class:`~dualarm_gym.agents.privileged.VecPrivilegedObservation`)."""
+    if config.ppo.privileged == "none":
+        return venv
+    from dualarm_gym.agents.privileged import VecPrivilegedObservation
+
+    return VecPrivilegedObservation(venv, venv.get_attr("config", indices=[0])[0].conditions)
 
 
 # -- checkpoints ---------------------------------------------------------------------------
@@ -144,6 +154,9 @@ def agent_meta(config: RunConfig, model, run_dir: Path, **extra) -> dict[str, An
         "num_timesteps": int(model.num_timesteps),
         "seed": config.seed,
         "frame_stack": config.ppo.frame_stack,
+        # the trailing observation entries only the critic saw (the drawn conditions)
+        "privileged": config.ppo.privileged,
+        "privileged_features": 0 if config.ppo.privileged == "none" else int(model.policy.n_private),
         "run": Path(run_dir).name,
         "saved": datetime.datetime.now().isoformat(timespec="seconds"),
         "stable_baselines3": stable_baselines3.__version__,
@@ -385,6 +398,11 @@ def _new_model(config: RunConfig, run_dir: Path):
         if ppo.lstm_hidden_size
         else {}
     )
+    private = {}
+    if ppo.privileged != "none":
+        from dualarm_gym.agents.privileged import POLICIES
+
+        policy, private = POLICIES[ppo.privileged], {"n_private": venv.venv.n_private}
     model = cls(
         policy,
         venv,
@@ -403,6 +421,7 @@ def _new_model(config: RunConfig, run_dir: Path):
             activation_fn=_activation(ppo.activation),
             log_std_init=ppo.log_std_init,
             **lstm,
+            **private,
         ),
         tensorboard_log=str(run_dir / "tb"),
         seed=config.seed,
@@ -505,7 +524,9 @@ def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, comman
     if config.vec_env == "batch":
         eval_raw = make_vec_env(dataclasses.replace(config, n_threads=1), n_envs=1)
     else:
-        eval_raw = DummyVecEnv([functools.partial(make_env, config.env_id, dict(config.env_kwargs))])
+        eval_raw = _with_privileged(
+            DummyVecEnv([functools.partial(make_env, config.env_id, dict(config.env_kwargs))]), config
+        )
     eval_env = VecNormalize(
         eval_raw,
         norm_obs=config.ppo.norm_obs,

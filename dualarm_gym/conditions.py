@@ -157,6 +157,26 @@ class Conditions:
                 drawn[cond.name] = cond.draw(value, split, self.heldout_fraction, rng)
         return drawn
 
+    @property
+    def n_features(self) -> int:
+        """The size of :meth:`features`: the values of one draw of every enabled condition."""
+        return sum(c.size for c in CONDITIONS if getattr(self, c.name) is not None)
+
+    def features(self, drawn: Mapping[str, Any]) -> np.ndarray:
+        """One draw (:meth:`draw`'s dict, the reset ``info["conditions"]``) as a vector in
+        [-1, 1]: each value's place in its range (in log space for a log-uniform condition),
+        -1 at the low end and 1 at the high end, in the order of :data:`CONDITIONS`. A
+        privileged input for training in simulation (an asymmetric critic), never an observation."""
+        out: list[np.ndarray] = []
+        for cond in CONDITIONS:
+            value = getattr(self, cond.name)
+            if value is None:
+                continue
+            if cond.name not in drawn:
+                raise ConfigError(f"the drawn conditions have no {cond.name!r}, which is enabled")
+            out.append(2.0 * np.atleast_1d(cond.position(value, drawn[cond.name])) - 1.0)
+        return np.concatenate(out) if out else np.zeros(0)
+
     @classmethod
     def parse(cls, value: str | Conditions | Mapping[str, Any] | None) -> Conditions:
         """``None`` (all off), a preset name (:data:`CONDITION_PRESETS`), a :class:`Conditions`,
@@ -261,6 +281,17 @@ class Condition:
             v = np.where(u < h, u, 1.0 - (u - h))
         x = self._map(lo, hi, v)
         return float(x) if size is None else np.asarray(x)
+
+    def position(self, value: tuple[float, float], x) -> np.ndarray:
+        """Where ``x`` lies in the range ``value``, in [0, 1] (:meth:`_map`'s inverse); 0.5 for a
+        range of zero width."""
+        lo, hi = value
+        x = np.asarray(x, dtype=float)
+        if not hi > lo:
+            return np.full(x.shape, 0.5)
+        if self.scale == "log":
+            return np.log(x / lo) / math.log(hi / lo)
+        return (x - lo) / (hi - lo)
 
     def _map(self, lo: float, hi: float, v):
         """The value at position ``v`` in [0, 1] of ``(lo, hi)``; exactly ``lo`` when ``lo == hi``."""

@@ -6,7 +6,8 @@
 # last 8 observations as input (memory, train/hyperparams/heldout_history.yml: _best_history);
 # rewarded on the F/T reading (_best); and on the contact force alone, no motion term
 # (_best_force_only); and contact force with an LSTM (sb3-contrib's RecurrentPPO,
-# train/hyperparams/heldout_recurrent.yml: _best_recurrent). Each run skips what is done. About 6 min per run, two at a time, on 2 cores.
+# train/hyperparams/heldout_recurrent.yml: _best_recurrent); and contact force with an asymmetric
+# critic that sees the drawn conditions (train/hyperparams/heldout_asymmetric.yml: _best_asymmetric). Each run skips what is done. About 6 min per run, two at a time, on 2 cores.
 #   bash scripts/heldout_best_learned.sh [RUNS_DIR [TIMESTEPS]]   (default runs/heldout_best 1000000)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,6 +25,7 @@ variants=(
   "_best reading train/hyperparams/heldout.yml"
   "_best_force_only contact train/hyperparams/heldout.yml {\"force\":50.0,\"motion\":0.0,\"action\":0.01}"
   "_best_recurrent contact train/hyperparams/heldout_recurrent.yml"
+  "_best_asymmetric contact train/hyperparams/heldout_asymmetric.yml"
 )
 for variant in "${variants[@]}"; do
   read -r suffix reward hyper weights <<<"$variant"

@@ -21,7 +21,9 @@ shipped file is what ``ppo.yml`` generates.) What maps where:
   ``n_eval_episodes``) and ``torch_threads`` have no place in a Zoo file: they are the Zoo's
   ``--save-freq``, ``--eval-freq``, ``--eval-episodes`` and ``--num-threads`` options;
 * ``stagger_starts`` is ours alone (the batched env's staggered starts); the Zoo's own vector env
-  starts every env at the episode's beginning.
+  starts every env at the episode's beginning;
+* ``privileged`` is ours alone too (the conditions appended for the critic): a file with it
+  on has no Zoo form, and is an error.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from typing import Any
 import yaml
 
 from dualarm_gym.agents.run_config import DEFAULT_HYPERPARAMS, PPOSettings, load_hyperparams
+from dualarm_gym.errors import DualArmError
 
 ZOO_HYPERPARAMS = DEFAULT_HYPERPARAMS.with_name("zoo_ppo.yml")
 PPO_ARGS = (
@@ -52,7 +55,7 @@ NORMALIZE_ARGS = ("norm_obs", "norm_reward", "clip_obs")
 ZOO_CLI_ONLY = ("checkpoint_every", "keep_checkpoints", "eval_every", "n_eval_episodes", "torch_threads")
 # Ours only: the Zoo steps its own vector env (DummyVecEnv or SubprocVecEnv), which cannot start
 # its envs spread over the episode as the batched env does.
-NOT_IN_ZOO = ("stagger_starts",)
+NOT_IN_ZOO = ("stagger_starts", "privileged")
 # The Zoo's own optional hyperparameters, written only where they differ from its default.
 ZOO_OPTIONAL = {"frame_stack": 1}
 ACTIVATION_CLASSES = {"tanh": "nn.Tanh", "relu": "nn.ReLU"}
@@ -66,6 +69,11 @@ HEADER = (
 
 def zoo_entry(ppo: PPOSettings, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """One env's entry of a Zoo hyperparameter file."""
+    if ppo.privileged != "none":
+        raise DualArmError(
+            f"privileged {ppo.privileged!r} has no RL Zoo form (the Zoo's env does not append the drawn "
+            "conditions for the critic): train it with dualarm-train"
+        )
     arch = list(ppo.net_arch)
     # an LSTM (lstm_hidden_size > 0) is the Zoo's algo ppo_lstm (sb3-contrib's RecurrentPPO)
     lstm = (

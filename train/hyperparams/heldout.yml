@@ -43,6 +43,7 @@ DualArmTable-v0:
   stagger_starts: true
   frame_stack: 1
   lstm_hidden_size: 0
+  privileged: none
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -72,4 +73,5 @@ DualArmCabinet-v0:
   stagger_starts: true
   frame_stack: 1
   lstm_hidden_size: 0
+  privileged: none
   torch_threads: 1

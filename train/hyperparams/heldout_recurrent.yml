@@ -40,6 +40,7 @@ DualArmTable-v0:
   stagger_starts: true
   frame_stack: 1
   lstm_hidden_size: 64
+  privileged: none
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -69,4 +70,5 @@ DualArmCabinet-v0:
   stagger_starts: true
   frame_stack: 1
   lstm_hidden_size: 64
+  privileged: none
   torch_threads: 1

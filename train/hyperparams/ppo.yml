@@ -42,6 +42,7 @@ DualArmTable-v0:
   stagger_starts: false
   frame_stack: 1
   lstm_hidden_size: 0
+  privileged: none
 
 DualArmCabinet-v0:
   env_kwargs:
@@ -75,6 +76,7 @@ DualArmCabinet-v0:
   stagger_starts: false
   frame_stack: 1
   lstm_hidden_size: 0
+  privileged: none
 
 DualArmMobileTable-v0:
   env_kwargs:
@@ -108,3 +110,4 @@ DualArmMobileTable-v0:
   stagger_starts: false
   frame_stack: 1
   lstm_hidden_size: 0
+  privileged: none

@@ -41,4 +41,5 @@ DualArmTable-v0:
   stagger_starts: true    # the envs spread over the episode, not all at one instant of it
   frame_stack: 1          # the current observation only (a memoryless policy)
   lstm_hidden_size: 0          # no LSTM (PPO); > 0: sb3-contrib's RecurrentPPO
+  privileged: none         # critic: the critic also sees the drawn conditions; teacher: the policy too
   torch_threads: 1        # 2 torch threads fight the env's threads for the 2 cores (measured: 10x slower)
