@@ -11,16 +11,19 @@ from __future__ import annotations
 import json
 import numbers
 import pickle
-from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
 from dualarm_gym.agents.agent_files import META_FILE, MODEL_FILE, VECNORM_FILE
-from dualarm_gym.errors import DualArmError, InvalidObservation
+from dualarm_gym.agents.observations import check_obs
+from dualarm_gym.errors import DualArmError
 from dualarm_gym.layout import MAX_COLUMNS, ObservationLayout
+
+if TYPE_CHECKING:
+    from dualarm_gym.agents.adaptation import StudentAgent
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 """The policies that ship with the package, one folder each (``table_JR``, ``table_JR_prime``)."""
@@ -28,37 +31,6 @@ PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 
 # The observation sizes of the dual-arm envs: the layout's, for any number of controlled columns.
 ENV_OBS_SIZES = tuple(ObservationLayout(n).size for n in range(1, MAX_COLUMNS + 1))
-
-
-def check_obs(obs, obs_dims: Sequence[int], owner: str | None = None) -> np.ndarray:
-    """``obs`` as a float array of shape ``(obs_dim,)`` or ``(n, obs_dim)``, ``obs_dim`` one of
-    ``obs_dims``, with finite entries; else :class:`~dualarm_gym.errors.InvalidObservation`.
-
-    A wrong shape must not pass: a ``(1,)`` observation broadcasts against the normaliser's
-    ``(obs_dim,)`` statistics, and the policy would act on numbers that no env gave.
-
-    Args:
-        owner: the agent that was given ``obs``, named at the start of the error's message.
-    """
-    prefix = "" if owner is None else f"{owner}: "
-    try:
-        array = np.asarray(obs, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise InvalidObservation(f"{prefix}obs must be numbers, got {type(obs).__name__} ({e})") from None
-    if array.ndim not in (1, 2) or array.shape[-1] not in obs_dims:
-        dims = obs_dims[0] if len(obs_dims) == 1 else f"one of {list(obs_dims)}"
-        raise InvalidObservation(
-            f"{prefix}obs must have shape (obs_dim,) or (n, obs_dim) with obs_dim {dims}, "
-            f"got shape {array.shape}"
-        )
-    bad = ~np.isfinite(array)
-    if bad.any():
-        first = tuple(int(i) for i in np.argwhere(bad)[0])
-        where = first[0] if len(first) == 1 else first
-        raise InvalidObservation(
-            f"{prefix}obs has {int(bad.sum())} non-finite entries (NaN or inf), the first at index {where}"
-        )
-    return array
 
 
 class AnalyticAgent:
@@ -217,7 +189,7 @@ def _recurrent_ppo():
 ALGORITHMS = {"PPO": _ppo, "RecurrentPPO": _recurrent_ppo}
 
 
-def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
+def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent | StudentAgent:
     """Load a saved residual policy.
 
     Args:
@@ -243,6 +215,15 @@ def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent:
         raise DualArmError(
             f"agent metadata {str(meta_path)!r} must hold an env_id string and an env_kwargs object, "
             f"got env_id {env_id!r} and env_kwargs {env_kwargs!r}"
+        )
+    if meta.get("algo") == "RMA":  # an RMA student: its teacher's policy and its adaptation module
+        from dualarm_gym.agents.adaptation import load_student
+
+        return load_student(model_path.parent)
+    if meta.get("privileged") == "teacher":
+        raise DualArmError(
+            f"{str(path)!r} is an RMA teacher, whose policy acts on the drawn conditions, which a robot "
+            "does not sense: load its student (python -m dualarm_gym.agents.adaptation)"
         )
     obs_shape, action_shape = _env_shapes(env_id, env_kwargs, meta_path)
     frame_stack = meta.get("frame_stack", 1)

@@ -1,3 +1,4 @@
+import copy
 import os
 
 import pytest
@@ -46,7 +47,7 @@ def _hyperparams_file(folder, name: str, episode_seconds: float, **ppo):
 
     table = yaml.safe_load(run_config.DEFAULT_HYPERPARAMS.read_text())
     entry = table["DualArmTable-v0"]
-    entry.update(ppo)
+    entry.update(copy.deepcopy(ppo))  # the caller's env_kwargs stay as they are
     entry["env_kwargs"]["episode_seconds"] = episode_seconds
     path = folder / name
     path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))

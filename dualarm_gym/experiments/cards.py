@@ -70,12 +70,20 @@ def card_text(
     kwargs = meta["env_kwargs"]
     # the env kwargs the training command gives over its hyperparameter file's
     extra = {k: kwargs[k] for k, default in _COMMAND_DEFAULTS.items() if kwargs.get(k, default) != default}
-    hyper = Path(config.get("hyperparams_file", "train/hyperparams/heldout.yml")).name
+    hyper = Path(
+        meta.get("hyperparams_file") or config.get("hyperparams_file", "train/hyperparams/heldout.yml")
+    ).name
+    rma = meta.get("algo") == "RMA"  # an RMA student: its teacher's training, then its own
     command = (
         f"dualarm-train {env_id} --hyperparams train/hyperparams/{hyper} --jacobian {jac}"
         + (f" --env-kwargs '{json.dumps(extra)}'" if extra else "")
-        + f" --seed {meta.get('seed', 0)} --run-dir runs/{folder.name}"
+        + f" --seed {meta.get('seed', 0)} --run-dir runs/{meta['teacher'] if rma else folder.name}"
     )
+    if rma:
+        command += (
+            f"`, then `python -m dualarm_gym.agents.adaptation --teacher runs/{meta['teacher']} "
+            f"--out runs/{folder.name} --seed {meta.get('student_seed', 0)}"
+        )
     controller = f"`{kwargs.get('gains', 'tuned')}`" + (
         " controller, on the tared F/T sensor," if kwargs.get("robot") == "fri_tare" else " controller"
     )
@@ -101,6 +109,19 @@ def card_text(
         "space, trained on the randomised FRI robot's training conditions and scored on held-out conditions "
         "(the outer parts of every condition's range; docs/conditions.md)"
         + (f"; it sees its last {meta['frame_stack']} observations" if meta.get("frame_stack", 1) > 1 else "")
+        + (
+            f". It is an RMA student (Kumar et al. 2021): its teacher's policy, trained told the drawn "
+            f"conditions through an encoding z, acting on an estimate of z from its last "
+            f"{meta.get('history')} observations and actions ({meta.get('student_env_steps')} env steps "
+            "of its own rollouts on the training conditions, `dualarm_gym.agents.adaptation`)"
+            if rma
+            else ""
+        )
+        + (
+            "; its critic also saw the drawn conditions (an asymmetric actor-critic), its policy did not"
+            if meta.get("privileged") == "critic"
+            else ""
+        )
         + (
             "; rewarded on MuJoCo's contact force, which it does not observe"
             if kwargs.get("reward_force") == "contact"

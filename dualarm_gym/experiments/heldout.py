@@ -77,6 +77,7 @@ HELDOUT_ENV: dict[str, Any] = {
 }
 NOT_EPISODE = ("reward_weights", "reward_force")  # env kwargs that change the reward only, not what happens
 # row -> (label, kind); the learned rows' folders are <task>_<jacobian><suffix>
+_CONTACT = "residual PPO on the best analytic row, contact-force reward"
 ROWS: dict[str, tuple[str, str]] = {
     "paper": ("analytic paper", "fixed"),
     "tuned": ("analytic tuned", "fixed"),
@@ -91,19 +92,12 @@ ROWS: dict[str, tuple[str, str]] = {
     "impedance": ("VICES-style PPO (impedance)", "learned"),
     "delta_pose": ("delta-pose PPO", "learned"),
     "residual_best": ("residual PPO on the best analytic row", "learned"),
-    "residual_best_privileged": ("residual PPO on the best analytic row, contact-force reward", "learned"),
-    "residual_best_history": (
-        "residual PPO on the best analytic row, contact-force reward, 8-observation history",
-        "learned",
-    ),
-    "residual_best_force_only": (
-        "residual PPO on the best analytic row, contact-force reward, no motion term",
-        "learned",
-    ),
-    "residual_best_recurrent": (
-        "residual PPO on the best analytic row, contact-force reward, LSTM (RecurrentPPO)",
-        "learned",
-    ),
+    "residual_best_privileged": (_CONTACT, "learned"),
+    "residual_best_history": (f"{_CONTACT}, 8-observation history", "learned"),
+    "residual_best_force_only": (f"{_CONTACT}, no motion term", "learned"),
+    "residual_best_recurrent": (f"{_CONTACT}, LSTM (RecurrentPPO)", "learned"),
+    "residual_best_asymmetric": (f"{_CONTACT}, asymmetric critic", "learned"),
+    "rma_best": ("RMA student on the best analytic row, contact-force reward", "learned"),
     "distilled_best": ("oracle distilled from a 0.32 s probe on the best analytic row", "learned"),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
@@ -129,6 +123,8 @@ FOLDER_SUFFIX = {
     "residual_best_history": "_best_history",
     "residual_best_force_only": "_best_force_only",
     "residual_best_recurrent": "_best_recurrent",
+    "residual_best_asymmetric": "_best_asymmetric",
+    "rma_best": "_best_rma",
 }
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
@@ -350,7 +346,9 @@ def _budget(path: str | None) -> dict[str, Any]:
     meta = json.loads((p / "agent.json").read_text())
     out: dict[str, Any] = {"env_steps": int(meta["num_timesteps"])}
     config = p / "config.json"
-    if config.is_file():
+    if "wall_seconds" in meta:  # an RMA student: its teacher's training and its own
+        out["wall_seconds"] = float(meta["wall_seconds"])
+    elif config.is_file():
         sessions = json.loads(config.read_text()).get("sessions", [])
         out["wall_seconds"] = float(sum(s.get("seconds", 0.0) for s in sessions))
     return out
