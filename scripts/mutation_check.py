@@ -249,6 +249,10 @@ def _distilled(*edits: Edit) -> Mutation:  # the distilled oracle's tests, not i
     return _layer(("tests/test_distill.py",), *edits, marker=NOT_RECORDED)
 
 
+def _privileged(*edits: Edit) -> Mutation:  # the asymmetric critic's and RMA's tests
+    return _layer(("tests/test_asymmetric.py", "tests/test_rma.py"), *edits)
+
+
 # The layers a user reads the physics through. Each names the tests that must catch it, so that a
 # breakage of the evaluation runs the evaluation's tests, not the physics'.
 LAYERS: dict[str, Mutation] = {
@@ -436,6 +440,24 @@ LAYERS: dict[str, Mutation] = {
     "distilled: the zero action not a candidate": _distilled(
         ("dualarm_gym/experiments/distill.py", "            best_cost, best_rmse, steps = cost(np.zeros(dim), int(seed))\n",
          "            best_cost, best_rmse, steps = math.inf, math.inf, 0\n")),
+    # -- privileged training: the asymmetric critic and RMA
+    "asymmetric: the actor reads a condition": _privileged(
+        ("agents/privileged.py", "        return self.policy_net(features[..., : self.n_observed])",
+         "        return self.policy_net(features[..., : self.n_observed] + features[..., -1:])")),
+    "asymmetric: an episode keeps the last episode's conditions": _privileged(
+        ("agents/privileged.py", "                )\n            self._read(i)\n", "                )\n")),
+    "asymmetric: a log condition placed linearly": _privileged(
+        ("dualarm_gym/conditions.py", "        if self.scale == \"log\":\n            return np.log(x / lo) / math.log(hi / lo)\n", "")),
+    "rma: the student forgets nothing at an episode start": _privileged(
+        ("agents/adaptation.py", "            state.window[fresh] = 0.0\n", "")),
+    "rma: the window without the previous action": _privileged(
+        ("agents/adaptation.py", "        state.window[:, -1, self.n_obs :] = state.last_action\n", "")),
+    "rma: the student acts on the teacher's z at evaluation": _privileged(
+        ("agents/adaptation.py", "        action = self.act(normalized, self.estimate_z(state))",
+         "        action = self.act(normalized, self.true_z(normalized))")),
+    "rma: a resumed fit starts from a fresh module": _privileged(
+        ("agents/adaptation.py", "                module.load_state_dict(torch.load(out_dir / MODULE_FILE, weights_only=True)[\"state_dict\"])\n",
+         "                pass\n")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS

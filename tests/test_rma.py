@@ -106,6 +106,27 @@ def test_the_student_tells_apart_two_pasts_that_end_in_the_same_observation(teac
     env.close()
 
 
+def test_the_window_holds_the_last_observations_and_the_actions_taken_before_them(teacher_and_student):
+    student = agents.load(teacher_and_student[1])
+    env = DualArmEnv(task="table", **ENV_KWARGS)
+    obs, _ = env.reset(seed=6)
+    state, start, seen, actions = None, np.ones(1, bool), [], [np.zeros(6, np.float32)]
+    for _ in range(5):
+        action, state = student.predict(obs, state=state, episode_start=start)
+        start = np.zeros(1, bool)
+        seen.append(obs)
+        actions.append(action)
+        obs, *_ = env.step(action)
+    stats = student.vec_normalize.obs_rms  # the teacher's normaliser, by hand: clipped z-scores
+    n = student.n_obs
+    for k in range(1, 6):  # the newest last; row -k: observation 5 - k and the action before it
+        x = np.clip((seen[-k] - stats.mean[:n]) / np.sqrt(stats.var[:n] + 1e-8), -10, 10)
+        np.testing.assert_allclose(state.window[0, -k, :n], x, rtol=1e-5, atol=1e-5)
+        np.testing.assert_array_equal(state.window[0, -k, n:], actions[-k - 1])
+    assert not state.window[0, : adaptation.HISTORY - 5].any()  # zeros before the episode's start
+    env.close()
+
+
 def test_the_module_fit_recovers_a_known_map():
     rng = np.random.default_rng(0)
     module = adaptation.AdaptationModule(5, 2, 3, history=4, hidden=(64,))
