@@ -38,7 +38,7 @@ from dualarm_gym.errors import DualArmError
 from dualarm_gym.storage import atomic_write_bytes, atomic_write_json
 
 HISTORY = 32  # control steps of (observation, previous action) the student sees: 0.256 s at 125 Hz
-HIDDEN = (256, 64)
+HIDDEN = (64, 64)  # 115k weights, 0.5 MB a student
 MODULE_FILE = "adaptation.pt"
 CONFIG_FILE = "config.json"
 

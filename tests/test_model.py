@@ -115,6 +115,7 @@ def test_wheel_ships_the_data_under_dualarm_gym_only(tmp_path):
         for f in ("model.zip", "vecnormalize.pkl", "agent.json", "README.md", "heldout_metrics.json"):
             assert f"dualarm_gym/agents/pretrained/heldout/{name}/{f}" in names
     assert "dualarm_gym/agents/pretrained/heldout/baselines/oracle_cabinet_JR.json" in names
+    assert "dualarm_gym/agents/pretrained/heldout/table_JR_best_rma/adaptation.pt" in names  # RMA's module
     made = "dualarm_gym/agents/pretrained/heldout/no_ft_offset"  # the diagnostic's own rows
     for f in (
         "cabinet_JR_prime_impedance/model.zip",
