@@ -106,6 +106,8 @@ def test_wheel_ships_the_data_under_dualarm_gym_only(tmp_path):
     for xml in ["robot.xml", *(f"scene_{scene}.xml" for scene in SCENES.values())]:
         assert f"dualarm_gym/envs_assets/{xml}" in names
     assert "dualarm_gym/py.typed" in names
+    for f in ("panda/arm.xml", "ur5e/meshes/wrist3.stl", "LICENSE-robosuite"):  # dualarm_gym.robots
+        assert f"dualarm_gym/envs_assets/robots/{f}" in names
     assert "dualarm_gym/native/dualarm_step.c" in names  # the compiled step's source
     assert "dualarm_gym/train/hyperparams/ppo.yml" in names
     for name in ("table_JR", "table_JR_prime"):
