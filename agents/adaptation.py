@@ -38,35 +38,42 @@ from dualarm_gym.errors import DualArmError
 from dualarm_gym.storage import atomic_write_bytes, atomic_write_json
 
 HISTORY = 32  # control steps of (observation, previous action) the student sees: 0.256 s at 125 Hz
-HIDDEN = (64, 64)  # 115k weights, 0.5 MB a student
+WIDTH = 32  # the adaptation module's channels
 MODULE_FILE = "adaptation.pt"
 CONFIG_FILE = "config.json"
 
 
 class AdaptationModule(torch.nn.Module):
-    """``phi``: a history of ``(HISTORY, n_obs + n_act)`` normalised observations and actions to
-    an estimate of the teacher's ``z`` (an MLP over the flattened window, ``tanh`` out, as ``z``)."""
+    """``phi``: a window of ``(history, n_obs + n_act)`` normalised observations and actions to an
+    estimate of the teacher's ``z``, as RMA's: each step embedded by one linear layer, then two
+    temporal convolutions (kernel 8 stride 4, kernel 5), then a linear layer and ``tanh`` (``z``'s
+    range). The convolutions share their weights over time: about 16k weights, where an MLP over
+    the flattened window needed 115k and learned the few hundred training episodes by heart
+    (measured: its ``z`` error on new training-condition episodes exceeded ``z``'s own variance)."""
 
-    def __init__(self, n_obs: int, n_act: int, latent: int, history: int = HISTORY, hidden=HIDDEN):
+    def __init__(self, n_obs: int, n_act: int, latent: int, history: int = HISTORY, width: int = WIDTH):
         super().__init__()
         self.shape = (int(history), int(n_obs) + int(n_act))
-        layers: list[torch.nn.Module] = []
-        last = self.shape[0] * self.shape[1]
-        for width in hidden:
-            layers += [torch.nn.Linear(last, width), torch.nn.ELU()]
-            last = width
-        layers += [torch.nn.Linear(last, latent), torch.nn.Tanh()]
-        self.net = torch.nn.Sequential(*layers)
+        act = torch.nn.ELU
+        self.embed = torch.nn.Sequential(torch.nn.Linear(self.shape[1], width), act())
+        self.temporal = torch.nn.Sequential(
+            torch.nn.Conv1d(width, width, 8, stride=4), act(), torch.nn.Conv1d(width, width, 5), act()
+        )
+        steps = (int(history) - 8) // 4 + 1 - 4
+        if steps < 1:
+            raise DualArmError(f"the adaptation module needs a history of at least 24 steps, got {history}")
+        self.head = torch.nn.Sequential(torch.nn.Linear(width * steps, latent), torch.nn.Tanh())
         self.config = {
             "n_obs": int(n_obs),
             "n_act": int(n_act),
             "latent": int(latent),
             "history": int(history),
-            "hidden": list(hidden),
+            "width": int(width),
         }
 
     def forward(self, window: torch.Tensor) -> torch.Tensor:
-        return self.net(window.flatten(start_dim=-2))
+        x = self.embed(window).transpose(-1, -2)  # (n, width, history)
+        return self.head(self.temporal(x).flatten(start_dim=-2))
 
 
 @dataclass
@@ -221,7 +228,7 @@ def load_student(folder: str | Path) -> StudentAgent:
     saved = torch.load(folder / MODULE_FILE, map_location="cpu", weights_only=True)
     config = saved["config"]
     module = AdaptationModule(
-        config["n_obs"], config["n_act"], config["latent"], config["history"], tuple(config["hidden"])
+        config["n_obs"], config["n_act"], config["latent"], config["history"], config["width"]
     )
     module.load_state_dict(saved["state_dict"])
     return StudentAgent(model, vec_normalize, module, meta["env_id"], meta["env_kwargs"], meta, str(folder))
@@ -251,11 +258,17 @@ def _rollout(student: StudentAgent, venv, seed: int, use_true_z: bool, stride: i
     return np.concatenate(windows), np.concatenate(targets), float(np.mean(rewards))
 
 
+def _error(module: AdaptationModule, windows: np.ndarray, targets: np.ndarray) -> float:
+    """The mean squared error of ``module``'s ``z`` on ``windows``."""
+    with torch.no_grad():
+        return float(torch.nn.functional.mse_loss(module(torch.as_tensor(windows)), torch.as_tensor(targets)))
+
+
 def _fit(module: AdaptationModule, windows: np.ndarray, targets: np.ndarray, epochs: int, seed: int) -> float:
     """Adam on the mean squared error of ``z``; returns the last epoch's loss."""
     torch.manual_seed(seed)
     module.train()
-    optimizer = torch.optim.Adam(module.parameters(), lr=1e-3)
+    optimizer = torch.optim.Adam(module.parameters(), lr=1e-3, weight_decay=1e-4)
     x, y = torch.as_tensor(windows), torch.as_tensor(targets)
     loss_value = float("nan")
     for _ in range(epochs):
@@ -276,10 +289,10 @@ def _fit(module: AdaptationModule, windows: np.ndarray, targets: np.ndarray, epo
 def train_student(
     teacher_dir: str | Path,
     out_dir: str | Path,
-    iterations: int = 8,
-    n_envs: int = 32,
+    iterations: int = 10,
+    n_envs: int = 48,
     stride: int = 4,
-    epochs: int = 20,
+    epochs: int = 10,
     seed: int = 0,
     progress: bool = True,
 ) -> StudentAgent:
@@ -343,6 +356,8 @@ def train_student(
         w, z, reward = _rollout(student, venv, seed + 50_000 + k * n_envs, k == 0, stride, steps)
         buffer = _npz_bytes(windows=w, targets=z)
         atomic_write_bytes(part, buffer)
+        # new conditions the module has not been fitted on: its error there is out of sample
+        unseen = _error(module, w, z) if k > 0 else None
         windows.append(w)
         targets.append(z)
         loss = _fit(module, np.concatenate(windows), np.concatenate(targets), epochs, seed + k)
@@ -352,7 +367,9 @@ def train_student(
                 "rollout": k,
                 "acted_with": "true z" if k == 0 else "estimated z",
                 "mean_reward": reward,
+                "z_mse_before_fit": unseen,
                 "z_mse_after_fit": loss,
+                "z_variance": float(np.mean(np.var(z, axis=0))),
                 "env_steps": n_envs * steps,
                 "seconds": round(time.monotonic() - t0, 1),
             }
@@ -361,8 +378,10 @@ def train_student(
         if progress:
             say(
                 f"rollout {k + 1}/{iterations}: mean reward {reward:.4f} "
-                f"({'true' if k == 0 else 'estimated'} z), z error {loss:.4f} after the fit, "
-                f"{time.monotonic() - t0:.0f} s"
+                f"({'true' if k == 0 else 'estimated'} z), z error "
+                + ("" if unseen is None else f"{unseen:.4f} on it before the fit, ")
+                + f"{loss:.4f} after (z variance {record['rollouts'][-1]['z_variance']:.4f}), "
+                + f"{time.monotonic() - t0:.0f} s"
             )
     venv.close()
     student_steps = sum(r["env_steps"] for r in record["rollouts"])
@@ -415,8 +434,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--out", required=True, help="the student's folder (resumed if it holds an unfinished run)"
     )
-    parser.add_argument("--iterations", type=int, default=8, help="rollouts (default 8)")
-    parser.add_argument("--n-envs", type=int, default=32, help="envs per rollout (default 32)")
+    parser.add_argument("--iterations", type=int, default=10, help="rollouts (default 10)")
+    parser.add_argument("--n-envs", type=int, default=48, help="envs per rollout (default 48)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)

@@ -129,10 +129,11 @@ def test_the_window_holds_the_last_observations_and_the_actions_taken_before_the
 
 def test_the_module_fit_recovers_a_known_map():
     rng = np.random.default_rng(0)
-    module = adaptation.AdaptationModule(5, 2, 3, history=4, hidden=(64,))
-    windows = rng.normal(size=(4000, 4, 7)).astype(np.float32)
-    w = rng.normal(size=(28, 3)) * 0.3
-    targets = np.tanh(windows.reshape(4000, -1) @ w).astype(np.float32)
+    module = adaptation.AdaptationModule(5, 2, 3, history=32, width=16)
+    windows = rng.normal(size=(4000, 32, 7)).astype(np.float32)
+    w = rng.normal(size=(7, 3)) * 0.5
+    # z from the window's mean over its last 16 steps, a map the convolutions can express
+    targets = np.tanh(windows[:, -16:].mean(axis=1) @ w * 4).astype(np.float32)
     before = float(np.mean(targets**2))
     loss = adaptation._fit(module, windows, targets, epochs=60, seed=0)
     assert loss < 0.05 * before
