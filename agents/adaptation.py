@@ -19,8 +19,10 @@ interrupted run resumes from its last finished rollout.
 from __future__ import annotations
 
 import argparse
+import copy
 import datetime
 import json
+import math
 import pickle
 import shutil
 import time
@@ -264,14 +266,23 @@ def _error(module: AdaptationModule, windows: np.ndarray, targets: np.ndarray) -
         return float(torch.nn.functional.mse_loss(module(torch.as_tensor(windows)), torch.as_tensor(targets)))
 
 
-def _fit(module: AdaptationModule, windows: np.ndarray, targets: np.ndarray, epochs: int, seed: int) -> float:
-    """Adam on the mean squared error of ``z``; returns the last epoch's loss."""
+VALIDATION = 0.2  # the share of each rollout's episodes the fit holds out to stop on
+
+
+def _fit(
+    module: AdaptationModule, windows: np.ndarray, targets: np.ndarray, epochs: int, seed: int, n_envs: int
+) -> tuple[float, float]:
+    """Adam on the mean squared error of ``z``, stopped early: the last :data:`VALIDATION` of each
+    rollout's episodes (window ``i`` is of episode ``i % n_envs``) are held out, and the module
+    keeps the weights of the epoch with the lowest error on them. Returns ``(training error,
+    held-out error)`` of those weights."""
     torch.manual_seed(seed)
-    module.train()
+    held = np.arange(len(windows)) % n_envs >= n_envs - max(1, int(round(VALIDATION * n_envs)))
+    x, y = torch.as_tensor(windows[~held]), torch.as_tensor(targets[~held])
     optimizer = torch.optim.Adam(module.parameters(), lr=1e-3, weight_decay=1e-4)
-    x, y = torch.as_tensor(windows), torch.as_tensor(targets)
-    loss_value = float("nan")
+    best = (math.inf, math.inf, None)
     for _ in range(epochs):
+        module.train()
         order = torch.randperm(len(x))
         total = 0.0
         for i in range(0, len(x), 512):
@@ -281,9 +292,13 @@ def _fit(module: AdaptationModule, windows: np.ndarray, targets: np.ndarray, epo
             loss.backward()
             optimizer.step()
             total += float(loss.detach()) * len(idx)
-        loss_value = total / len(x)
+        module.eval()
+        error = _error(module, windows[held], targets[held])
+        if error < best[1]:
+            best = (total / len(x), error, copy.deepcopy(module.state_dict()))
+    module.load_state_dict(best[2])
     module.eval()
-    return loss_value
+    return best[0], best[1]
 
 
 def train_student(
@@ -360,7 +375,9 @@ def train_student(
         unseen = _error(module, w, z) if k > 0 else None
         windows.append(w)
         targets.append(z)
-        loss = _fit(module, np.concatenate(windows), np.concatenate(targets), epochs, seed + k)
+        loss, held_out = _fit(
+            module, np.concatenate(windows), np.concatenate(targets), epochs, seed + k, n_envs
+        )
         _save_module(out_dir, module)
         record["rollouts"].append(
             {
@@ -369,6 +386,7 @@ def train_student(
                 "mean_reward": reward,
                 "z_mse_before_fit": unseen,
                 "z_mse_after_fit": loss,
+                "z_mse_held_out": held_out,
                 "z_variance": float(np.mean(np.var(z, axis=0))),
                 "env_steps": n_envs * steps,
                 "seconds": round(time.monotonic() - t0, 1),
@@ -380,7 +398,8 @@ def train_student(
                 f"rollout {k + 1}/{iterations}: mean reward {reward:.4f} "
                 f"({'true' if k == 0 else 'estimated'} z), z error "
                 + ("" if unseen is None else f"{unseen:.4f} on it before the fit, ")
-                + f"{loss:.4f} after (z variance {record['rollouts'][-1]['z_variance']:.4f}), "
+                + f"{loss:.4f} after, {held_out:.4f} on its held-out episodes "
+                + f"(z variance {record['rollouts'][-1]['z_variance']:.4f}), "
                 + f"{time.monotonic() - t0:.0f} s"
             )
     venv.close()

@@ -135,8 +135,25 @@ def test_the_module_fit_recovers_a_known_map():
     # z from the window's mean over its last 16 steps, a map the convolutions can express
     targets = np.tanh(windows[:, -16:].mean(axis=1) @ w * 4).astype(np.float32)
     before = float(np.mean(targets**2))
-    loss = adaptation._fit(module, windows, targets, epochs=60, seed=0)
-    assert loss < 0.05 * before
+    loss, held_out = adaptation._fit(module, windows, targets, epochs=60, seed=0, n_envs=10)
+    assert loss < 0.05 * before and held_out < 0.05 * before
+
+
+def test_the_fit_stops_where_its_held_out_episodes_say():
+    """z unrelated to the windows: fitting learns only noise, so the weights kept are those of the
+    epoch that does best on the held-out episodes, which is no worse than the best epoch seen."""
+    rng = np.random.default_rng(1)
+    windows = rng.normal(size=(2000, 32, 7)).astype(np.float32)
+    targets = rng.uniform(-1, 1, size=(2000, 3)).astype(np.float32)
+    held = np.arange(2000) % 10 >= 8
+    errors = []
+    for epochs in range(1, 6):  # the same start and the same first epochs, then more of them
+        torch.manual_seed(0)
+        module = adaptation.AdaptationModule(5, 2, 3, history=32, width=16)
+        _, held_out = adaptation._fit(module, windows, targets, epochs=epochs, seed=0, n_envs=10)
+        assert held_out == pytest.approx(adaptation._error(module, windows[held], targets[held]), rel=1e-6)
+        errors.append(held_out)
+    assert errors == sorted(errors, reverse=True)  # more epochs: as good or better on them
 
 
 def test_an_interrupted_student_resumes_to_the_same_module(teacher_and_student, tmp_path):
