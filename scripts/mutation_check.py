@@ -458,6 +458,12 @@ LAYERS: dict[str, Mutation] = {
     "rma: a resumed fit starts from a fresh module": _privileged(
         ("agents/adaptation.py", "                module.load_state_dict(torch.load(out_dir / MODULE_FILE, weights_only=True)[\"state_dict\"])\n",
          "                pass\n")),
+    # -- the dual-arm description (dualarm_gym/description.py)
+    "description: joints in any order": _layer(("tests/test_description.py",),
+        ("dualarm_gym/description.py", "if last >= 0 and (body == last and k > 0 or not _below(model, body, last)):",
+         "if False:")),
+    "description: an actuator on another joint passes": _layer(("tests/test_description.py",),
+        ("dualarm_gym/description.py", " or model.actuator_trnid[a, 0] != j:", ":")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS
