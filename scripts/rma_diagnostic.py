@@ -1,19 +1,21 @@
 """Where the RMA route stops: per case, the best fixed row (the student's own analytic controller),
 the teacher told the true conditions (its encoding z of them: an upper bound of what any student
 of it can do) and its student (z estimated from 32 steps of history), on training conditions
-(seeds 500-529) and on the held-out seeds split by the command delay (training saw 1 and 2); and
+(seeds 500-509) and on the held-out seeds split by the command delay (training saw 1 and 2); and
 how well the student estimates z: the mean squared error of z_hat against the teacher's z
-over each episode, on the held-out and on the training conditions (seeds 500-529), beside the
+over each episode, on the held-out and on the training conditions (seeds 500-509), beside the
 spread of z itself on the training conditions (its variance per entry: the error of a student that
 always guessed the mean). docs/heldout.md quotes its output.
 
-    .venv/bin/python scripts/rma_diagnostic.py [SEEDS]   (default: the held-out table's 1000-1029)
+    .venv/bin/python scripts/rma_diagnostic.py [CASE ...]   (default: all four; held-out seeds
+    1000-1029 as the table's, training seeds 500-509)
 """
 
 import sys
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 import dualarm_gym  # noqa: F401  (registers the envs)
 from dualarm_gym import agents
@@ -82,15 +84,15 @@ def _fixed(student, split: str, seeds) -> np.ndarray:
 
 
 def main(argv: list[str]) -> int:
-    seeds = [int(s) for s in argv] or list(SEEDS)
-    train_seeds = range(500, 500 + len(seeds))
+    torch.set_num_threads(1)  # per-step inference: more threads only contend (docs/training.md)
+    seeds, train_seeds = list(SEEDS), range(500, 510)
     print(
         "| case | force RMSE (N), training conditions: best fixed / teacher, true z / student | "
         "held-out, delay 0: same three | held-out, delay 3: same three | "
         "z error of the student, training / held-out | z variance (training) |"
     )
     print("|---|---|---|---|---|---|")
-    for case in CASES:
+    for case in argv or CASES:
         folder = agents.PRETRAINED_DIR / "heldout" / f"{case}_best_rma"
         if not folder.is_dir():
             print(f"| {case} | no student at {folder} | | | | |")

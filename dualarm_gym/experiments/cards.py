@@ -152,8 +152,7 @@ def card_text(
             else ""
         )
         + f", seed {meta.get('seed', 0)}",
-        f"- hyperparameters: `{Path(config.get('hyperparams_file', 'train/hyperparams/heldout.yml')).name}` "
-        "(in `dualarm_gym/train/hyperparams/`)",
+        f"- hyperparameters: `{hyper}` (in `dualarm_gym/train/hyperparams/`)",
         "",
     ]
     lines += evaluation_lines(row, case, report, labels, METRICS_FILE)
