@@ -28,5 +28,6 @@ for task in table cabinet; do
     $py -m dualarm_gym.agents.adaptation --teacher "$teacher" --out "$student" --seed 0
     mkdir -p "$dest/${task}_${jac}_best_rma"
     cp "$student"/{model.zip,vecnormalize.pkl,agent.json,adaptation.pt,config.json} "$dest/${task}_${jac}_best_rma/"
+    cp "$teacher/config.json" "$dest/${task}_${jac}_best_rma/teacher_config.json"  # its sessions and seeds
   done
 done

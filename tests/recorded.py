@@ -39,7 +39,7 @@ SHIPPED_HELDOUT = (
     *(f"{case}_best_privileged" for case in ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")),
     *(f"{case}_best_recurrent" for case in ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")),
     *(f"{case}_best_asymmetric" for case in ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")),
-    *(f"{case}_best_rma" for case in ("table_JR", "table_JR_prime", "cabinet_JR")),  # cabinet J'_R: not yet
+    *(f"{case}_best_rma" for case in ("table_JR", "table_JR_prime", "cabinet_JR", "cabinet_JR_prime")),
 )
 # the distilled oracles (dualarm_gym.experiments.distill), files with their cards beside them
 SHIPPED_DISTILLED = tuple(

@@ -618,6 +618,12 @@ def test_the_agent_evaluations_default_seeds_are_none_that_training_used(monkeyp
     for meta_path in PRETRAINED_DIR.rglob("agent.json"):
         meta = json.loads(meta_path.read_text())
         config_path = meta_path.parent / "config.json"
+        if meta.get("algo") == "RMA":  # a student: its own rollouts' seeds, then its teacher's run
+            record = json.loads(config_path.read_text())
+            first = record["seed"] + 50_000  # adaptation.train_student's rollout seeds
+            rollouts = set(range(first, first + record["n_envs"] * len(record["rollouts"])))
+            assert not scored & rollouts, meta_path
+            config_path = meta_path.parent / "teacher_config.json"
         if config_path.is_file():
             run = json.loads(config_path.read_text())
             n_envs, starts = run["n_envs"], [s["from_timesteps"] for s in run["sessions"]]
