@@ -539,9 +539,9 @@ def _training_seeds(seed: int, n_envs: int, session_starts) -> set[int]:
     """docs/training.md's rule: env ``rank`` of the first session resets with ``seed + rank``, of a
     resumed session that starts at ``num_timesteps`` T with ``seed + 1000000 + T + rank``; the
     evaluation env with ``seed + 10000``."""
-    return {
-        seed + (1_000_000 + t if t else 0) + rank for t in session_starts for rank in range(n_envs)
-    } | {seed + 10_000}
+    return {seed + (1_000_000 + t if t else 0) + rank for t in session_starts for rank in range(n_envs)} | {
+        seed + 10_000
+    }
 
 
 def test_training_seeds_its_envs_as_documented(tmp_path, monkeypatch):

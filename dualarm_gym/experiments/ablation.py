@@ -166,9 +166,7 @@ def run(
             per = {}
             for j, task, proj, jac, c in cases:
                 if j == i and proj == projector:
-                    per[f"{task}_{jac}"] = [
-                        load_metrics(out_dir, c, s, settle_seconds) for s in seeds
-                    ]
+                    per[f"{task}_{jac}"] = [load_metrics(out_dir, c, s, settle_seconds) for s in seeds]
             rows.append(
                 {
                     "row": label,
