@@ -14,14 +14,16 @@ ENV_ID = "DualArmTable-v0"
 ENV_KWARGS = {"gains": "paper", "jacobian": "JR"}  # the configuration every number here is for
 
 
-def make_env(control_hz: float = 125, robot: str = "ideal"):
+def make_env(control_hz: float = 125, robot: str = "ideal", robot_model: str = "lwr"):
     """``gym.make`` of the benchmarked configuration (module level, so subprocess workers can
-    unpickle it), with the ideal robot side or another (``robot``)."""
+    unpickle it), with the ideal robot side or another (``robot``), on the LWR pair or another
+    dual-arm (``robot_model``, docs/robots.md)."""
     import gymnasium as gym
 
     import dualarm_gym  # noqa: F401  (registers the env ids)
 
-    return gym.make(ENV_ID, control_hz=control_hz, robot=robot, **ENV_KWARGS)
+    extra = {} if robot_model == "lwr" else {"robot_model": robot_model}
+    return gym.make(ENV_ID, control_hz=control_hz, robot=robot, **ENV_KWARGS, **extra)
 
 
 def time_per_call_us(fn: Callable[[], object], calls: int, repeats: int) -> float:

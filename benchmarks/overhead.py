@@ -81,12 +81,19 @@ def replay_deviation(model, states, n_physics) -> float:
 
 
 def measure(
-    control_hz: float, n_steps: int, warmup: int, repeats: int, seed: int = 0, robot: str = "ideal"
+    control_hz: float,
+    n_steps: int,
+    warmup: int,
+    repeats: int,
+    seed: int = 0,
+    robot: str = "ideal",
+    robot_model: str = "lwr",
 ) -> dict:
     """Env step vs its bare physics at ``control_hz``, through ``env.unwrapped`` and ``gym.make``'s
     wrappers; medians over ``repeats`` interleaved repeats. The bare physics is the env's own model
-    (with ``robot="fri"`` its joint friction too) replaying the env's trajectory."""
-    env = make_env(control_hz, robot)
+    (with ``robot="fri"`` its joint friction too) replaying the env's trajectory; ``robot_model``:
+    the dual-arm (docs/robots.md)."""
+    env = make_env(control_hz, robot, robot_model)
     u = env.unwrapped
     variants = {"unwrapped": (u.step, u.reset), "wrapped": (env.step, env.reset)}
     samples: dict[str, dict[str, list]] = {
@@ -114,6 +121,7 @@ def measure(
     result = {
         "control_hz": control_hz,
         "robot": robot,
+        "robot_model": robot_model,
         "physics_steps_per_env_step": physics_per_step,
         "n_steps": n_steps,
         "repeats": repeats,

@@ -1,9 +1,10 @@
 """Measure dualarm_gym's costs as ratios, in one run, and print them next to their targets.
 
-    python -m benchmarks.run [--quick] [--skip-robosuite] [--out results.json]
+    python -m benchmarks.run [--quick] [--skip-robosuite] [--only SECTION ...] [--out results.json]
     python benchmarks/run.py ...           (the same)
 
-Sections: (1) env step vs the bare ``mj_step`` calls it contains, at 125 Hz and 1 kHz;
+Sections: (1) env step vs the bare ``mj_step`` calls it contains, at 125 Hz and 1 kHz, and on the
+other dual-arms (Panda, iiwa, UR5e pairs) at 125 Hz;
 (2) the controller update and its stages; (3) vector envs and PPO with 1 and 2 workers;
 (4) robosuite's TwoArmLift at the same control rate, in a virtual environment of its own that this
 script creates once (robosuite 1.5 needs mujoco < 3.9); (5) resident memory over many steps;
@@ -119,6 +120,7 @@ TARGETS = {
     "overhead_125_issue3": Target("env overhead at 125 Hz (issue 3)", "<=", 1.5),
     "overhead_1k": Target("env overhead at 1 kHz", "<=", 3.0),
     "overhead_125_fri": Target("env overhead at 125 Hz, robot=fri", "<=", 1.5),
+    "overhead_125_robots": Target("env overhead at 125 Hz, the other dual-arms (issue 23)", "<=", 1.25),
     "controller_us": Target("controller update", "<=", 30.0, " us"),
     "vector_2_over_1": Target("2 workers vs 1", ">=", 1.7),
     "ours_over_robosuite": Target("ours / robosuite", ">=", 10.0),
@@ -176,13 +178,17 @@ def run_overhead(rep: Report, sizes: Sizes) -> None:
 
     out = {}
     rep.line(f"   {'rate':<8}{'env':<11}{'env step':>11}{'bare mj_step x n':>22}{'ratio':>9}   target")
-    for label, hz, robot, (n, warm, reps), keys in (
-        ("125 Hz", 125, "ideal", sizes.overhead_125, ("overhead_125", "overhead_125_issue3")),
-        ("1 kHz", 1000, "ideal", sizes.overhead_1k, ("overhead_1k",)),
-        ("fri 125", 125, "fri", sizes.overhead_125, ("overhead_125_fri",)),
-    ):
-        r = overhead.measure(hz, n, warm, reps, robot=robot)
-        out[str(hz) if robot == "ideal" else f"{hz}_{robot}"] = r
+    cases = [
+        ("125 Hz", 125, "ideal", "lwr", sizes.overhead_125, ("overhead_125", "overhead_125_issue3")),
+        ("1 kHz", 1000, "ideal", "lwr", sizes.overhead_1k, ("overhead_1k",)),
+        ("fri 125", 125, "fri", "lwr", sizes.overhead_125, ("overhead_125_fri",)),
+    ]
+    for arm in ("panda", "iiwa", "ur5e", "iiwa_ur5e"):  # robots.ARM_MODELS and the mixed pair
+        cases.append((f"{arm} 125", 125, "ideal", arm, sizes.overhead_125, ("overhead_125_robots",)))
+    for label, hz, robot, robot_model, (n, warm, reps), keys in cases:
+        r = overhead.measure(hz, n, warm, reps, robot=robot, robot_model=robot_model)
+        name = str(hz) if robot == "ideal" else f"{hz}_{robot}"
+        out[name if robot_model == "lwr" else f"{hz}_{robot_model}"] = r
         k = r["physics_steps_per_env_step"]
         for variant in ("unwrapped", "wrapped"):
             v = r[variant]
@@ -449,6 +455,9 @@ def run_batch(rep: Report, sizes: Sizes) -> None:
 
 
 # -- entry point -------------------------------------------------------------------------------
+SECTIONS = ("overhead", "controller", "vector", "robosuite", "memory", "batch")
+
+
 def parse_args(argv: list[str] | None):
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -461,6 +470,13 @@ def parse_args(argv: list[str] | None):
     parser.add_argument("--robosuite-venv", default=str(DEFAULT_ROBOSUITE_VENV), help="its location")
     parser.add_argument("--robosuite-install-timeout", type=float, default=1800, help="[s]")
     parser.add_argument("--out", help="write the results as JSON to this file")
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        choices=SECTIONS,
+        metavar="SECTION",
+        help=f"run these sections alone: {', '.join(SECTIONS)}",
+    )
     args = parser.parse_args(argv)
     if args.sizes is None:
         args.sizes = "quick" if args.quick else "full"
@@ -494,22 +510,22 @@ def main(argv: list[str] | None = None) -> int:
             " processes skew these timings, scaling over workers most"
         )
     cfg = ", ".join(f"{k}={v}" for k, v in common.ENV_KWARGS.items())
-    rep.section(
-        "overhead",
-        f"1. Env overhead: {common.ENV_ID} ({cfg}, zero action) step / its bare mj_step calls",
-        lambda: run_overhead(rep, sizes),
-    )
-    rep.section(
-        "controller", "2. Controller update on a state in contact", lambda: run_controller(rep, sizes)
-    )
-    rep.section("vector", "3. Vectorised throughput", lambda: run_vector(rep, sizes))
-    rep.section(
-        "robosuite",
-        "4. Against robosuite TwoArmLift (OSC), env steps/s at 125 Hz control",
-        lambda: run_robosuite(rep, sizes, args),
-    )
-    rep.section("memory", "5. Memory", lambda: run_memory(rep, sizes))
-    rep.section("batch", "6. Batched native vector env and PPO in minutes", lambda: run_batch(rep, sizes))
+    sections = {
+        "overhead": (
+            f"1. Env overhead: {common.ENV_ID} ({cfg}, zero action) step / its bare mj_step calls",
+            lambda: run_overhead(rep, sizes),
+        ),
+        "controller": ("2. Controller update on a state in contact", lambda: run_controller(rep, sizes)),
+        "vector": ("3. Vectorised throughput", lambda: run_vector(rep, sizes)),
+        "robosuite": (
+            "4. Against robosuite TwoArmLift (OSC), env steps/s at 125 Hz control",
+            lambda: run_robosuite(rep, sizes, args),
+        ),
+        "memory": ("5. Memory", lambda: run_memory(rep, sizes)),
+        "batch": ("6. Batched native vector env and PPO in minutes", lambda: run_batch(rep, sizes)),
+    }
+    for key in args.only or SECTIONS:
+        rep.section(key, *sections[key])
 
     rep.line()
     met = sum(c["met"] is True for c in rep.checks)

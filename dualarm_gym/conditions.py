@@ -27,7 +27,7 @@ import numpy as np
 
 from dualarm_gym.errors import ConfigError, choice_error, parse_settings
 from dualarm_gym.layout import MAX_DELAY_CYCLES
-from dualarm_gym.model import ArmIndices
+from dualarm_gym.model import ArmIndices, tip_geom
 from dualarm_gym.robot import set_joint_friction
 from dualarm_gym.tasks import Task
 
@@ -350,7 +350,7 @@ class Randomizer:
         conditions.check_split(split)
         self.conditions, self.split, self.cols = conditions, split, cols
         c = conditions
-        self.tip = model.geom(f"{task.tool}_tip").id
+        self.tip = tip_geom(model, task.tool)
         self.surfaces = np.array([model.geom(name).id for name in task.surfaces])
         self.contact_geoms = np.concatenate([[self.tip], self.surfaces])
         self.solref0 = model.geom_solref[self.contact_geoms].copy()

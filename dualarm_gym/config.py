@@ -24,6 +24,8 @@ from dualarm_gym.errors import (
 )
 from dualarm_gym.layout import ACTION_MODES, REWARD_FORCES, action_map
 from dualarm_gym.robot import RobotConfig
+from dualarm_gym.robots import LWR, robot_models
+from dualarm_gym.robots import task_for as get_task_for_robot
 from dualarm_gym.tasks import TASKS, RewardWeights
 
 BACKENDS = ("auto", "native", "numpy")
@@ -59,6 +61,7 @@ class EnvConfig:
     target_scale: tuple[float, float] = (0.02, 0.05)
     force_target_scale: float = 0.25
     reward_force: str = "reading"
+    robot_model: str = "lwr"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -124,6 +127,16 @@ class EnvConfig:
         set_(self, "target_scale", scale)
         force_target_scale = check_number("force_target_scale", self.force_target_scale, 0.0, 2.0)
         set_(self, "force_target_scale", force_target_scale)
+        set_(self, "robot_model", plain_name(self.robot_model))
+        if not isinstance(self.robot_model, str) or self.robot_model not in robot_models():
+            raise choice_error("robot_model", self.robot_model, robot_models())
+        if self.robot_model != LWR:
+            if self.robot.friction_scale > 0 or self.conditions.friction_scale is not None:
+                raise ConfigError(
+                    f"robot_model={self.robot_model!r}: the joint friction figures are the KUKA LWR "
+                    "4+'s; pass robot={'friction_scale': 0, ...} and conditions without friction_scale"
+                )
+            get_task_for_robot(TASKS[self.task], self.robot_model)  # it has start poses there
 
     def action_map(self, task_force: float) -> np.ndarray:
         """The (N_EFFECTS, n_action) matrix from a clipped action to its effects

@@ -8,21 +8,25 @@ user's MJCF, :class:`DualArmDescription` pairs two arms (of any sizes: 7 + 7, 6 
 :func:`by_convention` describes a model that uses dualarm_gym's own names (``<side>_j1`` ...,
 ``envs_assets/robot.xml`` and :func:`dualarm_gym.robots.dual_arm_model`).
 
-This is the first part of "any dual-arm robot": the controller, the tasks and the compiled step
-still take 7 joints per arm from :data:`dualarm_gym.model.N_ARM_JOINTS`.
+The controller, the tasks, the observation layout and the compiled step take each arm's parts and
+size from the model's description: the one given to :func:`register` for that model, else
+:func:`by_convention`'s (:func:`of`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import weakref
 from collections.abc import Sequence
 
 import mujoco
 
 from dualarm_gym.errors import DualArmError, choice_error
+from dualarm_gym.layout import MAX_ARM_JOINTS
 
 SIDES = ("left", "right")
 MIN_JOINTS = 3  # fewer cannot hold a pose of one's own; the pair must give J_R 6 columns at least
+MAX_JOINTS = MAX_ARM_JOINTS  # the compiled step's per-arm arrays
 
 
 class DescriptionError(DualArmError):
@@ -41,6 +45,8 @@ class ArmDescription:
         ft_site: the F/T sensor's site, below the last joint.
         force_sensor, torque_sensor: a ``force`` and a ``torque`` sensor on ``ft_site``.
         tool_body: the body whose subtree the F/T sensor weighs (it holds ``ft_site``).
+        tip_geom: the geom that touches the task's surfaces (the stylus tip), below the last
+            joint; ``""``: none (the arm holds, it does not press).
     """
 
     joints: tuple[str, ...]
@@ -51,6 +57,7 @@ class ArmDescription:
     force_sensor: str
     torque_sensor: str
     tool_body: str
+    tip_geom: str = ""
 
     def __post_init__(self):
         for name in ("joints", "actuators"):
@@ -65,6 +72,8 @@ class ArmDescription:
         for name in ("base_body", "ee_site", "ft_site", "force_sensor", "torque_sensor", "tool_body"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise DescriptionError(f"{name} must be a name, got {getattr(self, name)!r}")
+        if not isinstance(self.tip_geom, str):
+            raise DescriptionError(f"tip_geom must be a name or '', got {self.tip_geom!r}")
 
     @property
     def n_joints(self) -> int:
@@ -130,6 +139,8 @@ def _arm_problems(model: mujoco.MjModel, arm: ArmDescription) -> list[str]:
     problems: list[str] = []
     if arm.n_joints < MIN_JOINTS:
         problems.append(f"{arm.n_joints} joints; an arm needs {MIN_JOINTS} at least")
+    if arm.n_joints > MAX_JOINTS:
+        problems.append(f"{arm.n_joints} joints; the compiled step takes {MAX_JOINTS} per arm at most")
     if len(arm.actuators) != arm.n_joints:
         problems.append(f"{len(arm.actuators)} actuators for {arm.n_joints} joints; give one motor per joint")
     base = _id(model, obj.mjOBJ_BODY, arm.base_body, "base body", problems)
@@ -162,6 +173,10 @@ def _arm_problems(model: mujoco.MjModel, arm: ArmDescription) -> list[str]:
         s = _id(model, obj.mjOBJ_SITE, site, what, problems)
         if s >= 0 and last >= 0 and not _below(model, int(model.site_bodyid[s]), last):
             problems.append(f"{what} {site!r} is not below the last joint {arm.joints[-1]!r}")
+    if arm.tip_geom:
+        g = _id(model, obj.mjOBJ_GEOM, arm.tip_geom, "tip geom", problems)
+        if g >= 0 and last >= 0 and not _below(model, int(model.geom_bodyid[g]), last):
+            problems.append(f"tip geom {arm.tip_geom!r} is not below the last joint {arm.joints[-1]!r}")
     tool = _id(model, obj.mjOBJ_BODY, arm.tool_body, "tool body", problems)
     ft = mujoco.mj_name2id(model, obj.mjOBJ_SITE, arm.ft_site)
     if tool >= 0 and ft >= 0 and int(model.site_bodyid[ft]) != tool:
@@ -203,7 +218,42 @@ def by_convention(model: mujoco.MjModel) -> DualArmDescription:
             force_sensor=f"{side}_ft_force",
             torque_sensor=f"{side}_ft_torque",
             tool_body=f"{side}_tool",
+            tip_geom=f"{side}_tip"
+            if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_tip") >= 0
+            else "",
         )
     description = DualArmDescription(**arms)
     description.check(model)
+    return description
+
+
+_REGISTERED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def register(model: mujoco.MjModel, description: DualArmDescription) -> None:
+    """Make ``description`` the one :func:`of` returns for ``model`` (checked against it first).
+
+    Register it before anything looks ``model``'s arms up (an env, ``ArmIndices``,
+    ``arm_index``): those are computed once per model.
+
+    Raises:
+        DescriptionError: the description does not fit the model (every problem listed).
+    """
+    if not isinstance(description, DualArmDescription):
+        raise DescriptionError(f"a DualArmDescription is needed, got {type(description).__name__}")
+    description.check(model)
+    _REGISTERED[model] = description
+
+
+def of(model: mujoco.MjModel) -> DualArmDescription:
+    """The description of ``model``: the one :func:`register` gave it, else :func:`by_convention`'s.
+
+    Raises:
+        DescriptionError: no description was registered and the model's names do not follow the
+            convention (every missing part listed).
+    """
+    if model in _REGISTERED:
+        return _REGISTERED[model]
+    description = by_convention(model)
+    _REGISTERED[model] = description
     return description

@@ -97,7 +97,8 @@ def arm_jacobian(model: mujoco.MjModel, data: mujoco.MjData, arm: str) -> np.nda
         arm: ``"left"`` or ``"right"``.
 
     Returns:
-        (6, 7) ``[linear; angular]`` Jacobian over that arm's joints j1..j7, in base coordinates.
+        (6, n_joints) ``[linear; angular]`` Jacobian over that arm's joints (j1..j7 on the LWR),
+        in base coordinates.
     """
     check_data(model, data)
     idx = arm_index(model, arm)
@@ -210,7 +211,7 @@ def relative_jacobian(
         wrench_transform: include ``²Ψ₃`` (``J_R``) or not (``J'_R``).
 
     Returns:
-        (6, 14) Jacobian; columns are the reference arm's j1..j7, then the tool arm's j1..j7.
+        (6, n) Jacobian; columns are the reference arm's joints, then the tool arm's (n = 14 on the LWR pair).
     """
     check_data(model, data)
     jac = relative_state(model, data, ArmIndices(model, reference), wrench_transform).jac_full
@@ -223,7 +224,7 @@ def relative_jacobian_joints(model: mujoco.MjModel, reference: str = "left") -> 
 
 
 def relative_dofs(model: mujoco.MjModel, reference: str = "left") -> np.ndarray:
-    """(14,) dof addresses in the column order of :func:`relative_jacobian`."""
+    """(n,) dof addresses in the column order of :func:`relative_jacobian`."""
     return np.concatenate(
         [arm_index(model, reference).dof_adr, arm_index(model, other_arm(reference)).dof_adr]
     )

@@ -20,7 +20,8 @@ from collections import OrderedDict
 
 import numpy as np
 
-MAX_COLUMNS = 20  # controlled columns: 14, or 20 with mobile bases
+MAX_COLUMNS = 20  # controlled columns: 14 for the LWR pair, or 20 with mobile bases
+MAX_ARM_JOINTS = 7  # joints per arm that the compiled step holds (a dual-arm description's limit)
 MAX_SURFACES = 8  # surfaces a task's stylus may touch
 # columns of the random block a sensor reading draws from: force/torque noise (6), F/T bias
 # random-walk steps (6), command jitter in physics steps (1)
@@ -247,6 +248,7 @@ def c_header() -> str:
         "#ifndef DUALARM_LAYOUT_H",
         "#define DUALARM_LAYOUT_H",
         f"#define DAG_MAXN {MAX_COLUMNS}",
+        f"#define DAG_MAXARM {MAX_ARM_JOINTS}",
         f"#define DAG_MAXSURF {MAX_SURFACES}",
         f"#define DAG_MAXOBS {max_observation_size()}",
         f"#define DAG_NOBS_ENTRIES {len(OBSERVATION)}",

@@ -9,11 +9,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from dualarm_gym import description as _description
 from dualarm_gym.envs_assets import ASSETS_DIR
 from dualarm_gym.errors import DualArmError, choice_error
 
 ARMS = ("left", "right")
-N_ARM_JOINTS = 7
+LWR_ARM_JOINTS = 7  # the KUKA LWR 4+'s; other arms take theirs from the model's description
 # a mobile base's joints under each arm, in their dof order: <arm>_base_x, _y (slides along world
 # x, y) and _yaw (a hinge about world z)
 BASE_JOINT_SUFFIXES = ("x", "y", "yaw")
@@ -57,15 +58,20 @@ class ArmIndex:
 
     side: str
     joint_names: tuple[str, ...]
-    qpos_adr: np.ndarray  # (7,) int
-    dof_adr: np.ndarray  # (7,) int
-    actuator_ids: np.ndarray  # (7,) int
+    qpos_adr: np.ndarray  # (n_joints,) int
+    dof_adr: np.ndarray  # (n_joints,) int
+    actuator_ids: np.ndarray  # (n_joints,) int
     base_body: int
     ee_site: int
     ft_site: int
     tool_body: int
     force_adr: int  # sensordata address of the 3-D force reading
     torque_adr: int  # sensordata address of the 3-D torque reading
+    tip_geom: int = -1  # the geom that touches the task's surfaces (-1: none)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
 
 
 def _lookup(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str) -> int:
@@ -81,33 +87,49 @@ _BASE_DOF_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def arm_index(model: mujoco.MjModel, side: str) -> ArmIndex:
-    """The :class:`ArmIndex` of ``side`` (``"left"`` or ``"right"``), computed once per model."""
+    """The :class:`ArmIndex` of ``side`` (``"left"`` or ``"right"``), computed once per model from
+    its description (:func:`dualarm_gym.description.of`: a registered one, else our names)."""
     if side not in ARMS:
         raise choice_error("arm", side, ARMS)
     per_model = _INDEX_CACHE.setdefault(model, {})
     if side in per_model:
         return per_model[side]
     obj = mujoco.mjtObj
-    names = tuple(f"{side}_j{i}" for i in range(1, N_ARM_JOINTS + 1))
-    jids = [_lookup(model, obj.mjOBJ_JOINT, n) for n in names]
-    aids = [_lookup(model, obj.mjOBJ_ACTUATOR, f"{side}_a{i}") for i in range(1, N_ARM_JOINTS + 1)]
-    force_id = _lookup(model, obj.mjOBJ_SENSOR, f"{side}_ft_force")
-    torque_id = _lookup(model, obj.mjOBJ_SENSOR, f"{side}_ft_torque")
+    arm = _description.of(model).arm(side)
+    jids = [_lookup(model, obj.mjOBJ_JOINT, n) for n in arm.joints]
+    aids = [_lookup(model, obj.mjOBJ_ACTUATOR, n) for n in arm.actuators]
+    force_id = _lookup(model, obj.mjOBJ_SENSOR, arm.force_sensor)
+    torque_id = _lookup(model, obj.mjOBJ_SENSOR, arm.torque_sensor)
     index = ArmIndex(
         side=side,
-        joint_names=names,
+        joint_names=arm.joints,
         qpos_adr=np.array([model.jnt_qposadr[j] for j in jids]),
         dof_adr=np.array([model.jnt_dofadr[j] for j in jids]),
         actuator_ids=np.array(aids),
-        base_body=_lookup(model, obj.mjOBJ_BODY, f"{side}_base"),
-        ee_site=_lookup(model, obj.mjOBJ_SITE, f"{side}_ee"),
-        ft_site=_lookup(model, obj.mjOBJ_SITE, f"{side}_ft"),
-        tool_body=_lookup(model, obj.mjOBJ_BODY, f"{side}_tool"),
+        base_body=_lookup(model, obj.mjOBJ_BODY, arm.base_body),
+        ee_site=_lookup(model, obj.mjOBJ_SITE, arm.ee_site),
+        ft_site=_lookup(model, obj.mjOBJ_SITE, arm.ft_site),
+        tool_body=_lookup(model, obj.mjOBJ_BODY, arm.tool_body),
         force_adr=int(model.sensor_adr[force_id]),
         torque_adr=int(model.sensor_adr[torque_id]),
+        tip_geom=_lookup(model, obj.mjOBJ_GEOM, arm.tip_geom) if arm.tip_geom else -1,
     )
     per_model[side] = index
     return index
+
+
+def tip_geom(model: mujoco.MjModel, side: str) -> int:
+    """The geom id of ``side``'s tip, the geom that touches a task's surfaces.
+
+    Raises:
+        DualArmError: the arm's description names no tip geom.
+    """
+    geom = arm_index(model, side).tip_geom
+    if geom < 0:
+        raise DualArmError(
+            f"the {side} arm has no tip geom (ArmDescription.tip_geom): the arm that presses needs one"
+        )
+    return geom
 
 
 def check_data(model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -176,7 +198,7 @@ class ArmIndices:
 
     The controlled columns are the reference side's, then the tool side's. On a model with mobile
     bases (``load_model("mobile_table")``) each side's columns are its base (x, y, yaw) then its arm
-    (j1..j7), as in :func:`dualarm_gym.kinematics.relative_jacobian_mobile`, and the controller uses
+    (j1..jN), as in :func:`dualarm_gym.kinematics.relative_jacobian_mobile`, and the controller uses
     ``J_RT`` (eq. 4).
 
     Attributes:
@@ -184,7 +206,7 @@ class ArmIndices:
         ref, tool: the two arms' :class:`~dualarm_gym.model.ArmIndex`.
         force_axis: the relative axis that is force-controlled (1: ``y_R``).
         mobile: whether the arms ride on mobile bases.
-        n: controlled columns (14, or 20 with mobile bases).
+        n: controlled columns (the two arms' joints: 14 on the LWR pair, or 20 with mobile bases).
         dofs, actuators, qpos: (n,) model dof, actuator and qpos address of each column.
         ref_dofs: slice of the model dofs of the reference side (contiguous).
         tool_base_dofs: model dofs of the tool side's base (empty without mobile bases).
@@ -218,7 +240,8 @@ class ArmIndices:
         self.actuators = np.array(actuators, dtype=int)
         self.n = len(self.dofs)
         self.qpos = model.jnt_qposadr[model.dof_jntid[self.dofs]]
-        ref_dofs = self.dofs[: self.n // 2]
+        n_ref = len(ref.dof_adr) + (3 if self.mobile else 0)
+        ref_dofs = self.dofs[:n_ref]
         if not np.array_equal(ref_dofs, np.arange(ref_dofs[0], ref_dofs[0] + len(ref_dofs))):
             raise DualArmError(f"the reference side's dofs must be contiguous, got {ref_dofs}")
         self.ref_dofs = slice(int(ref_dofs[0]), int(ref_dofs[-1]) + 1)
@@ -227,6 +250,7 @@ class ArmIndices:
         self.base_qpos = model.jnt_qposadr[model.dof_jntid[self.base_dofs]]
         self.base_home = np.zeros(len(self.base_dofs))
         self.weight = float(model.body_subtreemass[tool.tool_body]) * model.opt.gravity
-        # each arm's 7 joints: their model dofs and their places among the columns
-        self.arm_dofs = np.array([ref.dof_adr, tool.dof_adr])
-        self.arm_cols = np.array([[list(self.dofs).index(d) for d in arm] for arm in self.arm_dofs])
+        # each arm's joints (7 for the LWR; any number up to description.MAX_JOINTS): their model
+        # dofs and their places among the columns, reference arm first
+        self.arm_dofs = (np.asarray(ref.dof_adr), np.asarray(tool.dof_adr))
+        self.arm_cols = tuple(np.array([list(self.dofs).index(d) for d in arm]) for arm in self.arm_dofs)

@@ -149,6 +149,15 @@ LWR_FRICTION = {
 }
 
 
+def _check_lwr_joints(cols: ArmIndices) -> None:
+    sizes = [len(dofs) for dofs in cols.arm_dofs]
+    if sizes != [7, 7]:
+        raise ConfigError(
+            f"the joint friction figures are the KUKA LWR 4+'s (7 joints per arm); these arms have "
+            f"{sizes[0]} + {sizes[1]}: use friction_scale=0 (and no friction_scale condition)"
+        )
+
+
 def add_joint_friction(model: mujoco.MjModel, cols: ArmIndices, scale: float) -> None:
     """Put the LWR's joint friction (times ``scale``) into ``model``: the breakaway torque as
     MuJoCo's ``frictionloss`` (a constraint: it holds a static load below it exactly and lets go
@@ -162,6 +171,7 @@ def add_joint_friction(model: mujoco.MjModel, cols: ArmIndices, scale: float) ->
 def set_joint_friction(model: mujoco.MjModel, cols: ArmIndices, scale: float, damping0: np.ndarray) -> None:
     """:func:`add_joint_friction` from the joints' own damping ``damping0`` (nv,) [Nm s/rad], for
     a friction scale drawn anew each episode (:mod:`dualarm_gym.conditions`)."""
+    _check_lwr_joints(cols)
     for arm in cols.arm_dofs:
         model.dof_frictionloss[arm] = scale * np.array(LWR_FRICTION["breakaway"])
         model.dof_damping[arm] = damping0[arm] + scale * np.array(LWR_FRICTION["viscous"])
@@ -289,7 +299,7 @@ class RobotSide:
         self.switch_at = 0
         self.ft_state: np.ndarray | None = None
         self.ft_bias = start_ft_bias(conditions or {})
-        self.damping = np.zeros((2, 7, 7))
+        self.damping = [np.zeros((len(d), len(d))) for d in self.cols.arm_dofs]
         self.bias_error = np.zeros(n)
         self.noise_i = NOISE_BLOCK  # used up: the first reading draws a fresh block
         self.jitter = 0
@@ -320,10 +330,17 @@ class RobotSide:
         ``robot_command`` and ``sense`` of ``dualarm_step.c``): name -> value(s)."""
         cols, rc = self.cols, self.config
         drop = rc.friction_scale * (np.array(LWR_FRICTION["breakaway"]) - np.array(LWR_FRICTION["coulomb"]))
+        # per arm, padded to the compiled step's layout.MAX_ARM_JOINTS
+        arm_dofs = np.zeros((2, layout.MAX_ARM_JOINTS), int)
+        arm_cols = np.zeros((2, layout.MAX_ARM_JOINTS), int)
+        for arm, (dofs, places) in enumerate(zip(cols.arm_dofs, cols.arm_cols, strict=True)):
+            arm_dofs[arm, : len(dofs)] = dofs
+            arm_cols[arm, : len(places)] = places
         return {
             "arm_site": (cols.ref.ee_site, cols.tool.ee_site),
-            "arm_dofs": cols.arm_dofs,
-            "arm_cols": cols.arm_cols,
+            "arm_n": [len(dofs) for dofs in cols.arm_dofs],
+            "arm_dofs": arm_dofs,
+            "arm_cols": arm_cols,
             "cart_k": self.stiffness,
             "fric_vs": LWR_FRICTION["stribeck_velocity"],
             "delay": rc.delay_cycles,

@@ -12,18 +12,133 @@ that :func:`dualarm_gym.model.arm_index` finds the same names in them:
 - sites ``<side>_flange``, ``<side>_ft`` (the F/T sensor frame, at the flange) and ``<side>_ee``
   (the stylus tip sphere's centre); sensors ``<side>_ft_force`` and ``<side>_ft_torque``.
 
-Only the two stylus tips collide, as in robot.xml. The models hold the robot alone, no scene.
+Only the two stylus tips collide, as in robot.xml. :func:`dual_arm_model` holds the robot alone;
+:func:`scene_model` puts it in one of the tasks' scenes (the table or the cabinet, where the LWR
+pair stands), and :func:`task_for` gives a task its start poses on that robot (:data:`START_POSES`).
 """
 
 from __future__ import annotations
 
-import mujoco
+import dataclasses
+import re
+from collections.abc import Mapping, Sequence
 
+import mujoco
+import numpy as np
+
+from dualarm_gym import description as _description
+from dualarm_gym.description import DualArmDescription
 from dualarm_gym.envs_assets import ASSETS_DIR
-from dualarm_gym.errors import choice_error
+from dualarm_gym.errors import ConfigError, choice_error
+from dualarm_gym.model import arm_index, load_model, scene_path
+from dualarm_gym.tasks import Task, get_task
 
 ARM_MODELS = ("panda", "iiwa", "ur5e")
+LWR = "lwr"  # the KUKA LWR 4+ pair of envs_assets/robot.xml, the paper's robot
+ROBOT_MODELS = (LWR, *ARM_MODELS)  # the shipped robot_model names (robot_models(): with yours)
 ROBOTS_DIR = ASSETS_DIR / "robots"
+_ROBOT_INCLUDE = '<include file="robot.xml"/>'  # how the tasks' scenes take in the LWR pair
+
+# Start joint positions [rad] per arm model and task: each arm's end-effector (the stylus tip
+# site) at the LWR pair's start pose of the task, the same world position and orientation
+# (solve_start_pose from many starts, keeping a solution away from the joint limits and from
+# singularities; tests/test_robots.py checks the poses). Per task, "left" and "right" arms.
+START_POSES: dict[str, dict[str, dict[str, tuple[float, ...]]]] = {
+    "panda": {
+        "table": {
+            "left": (
+                -0.4086128945,
+                1.3960804430,
+                0.9227602204,
+                -1.8752531871,
+                -0.8994803382,
+                2.3141930663,
+                -2.4458299027,
+            ),
+            "right": (
+                -0.7025959671,
+                0.6293728018,
+                0.3994129927,
+                -1.8335480768,
+                1.5437962325,
+                2.5654868904,
+                1.6643018922,
+            ),
+        },
+        "cabinet": {
+            "left": (
+                -0.4996898464,
+                1.0451941720,
+                0.9561992848,
+                -1.6954558959,
+                1.7845348186,
+                2.5230312132,
+                0.4984634935,
+            ),
+            "right": (
+                0.3321608800,
+                1.5711356665,
+                -1.4238069831,
+                -1.1141251737,
+                1.0028760383,
+                1.5527192067,
+                2.6555658959,
+            ),
+        },
+    },
+    "iiwa": {
+        "table": {
+            "left": (
+                -1.9987310257,
+                -1.6533768496,
+                2.0740851568,
+                -1.3523853046,
+                1.6920167264,
+                1.5661982980,
+                1.8316854652,
+            ),
+            "right": (
+                0.1824529314,
+                1.3818324820,
+                1.9603172901,
+                1.4815169393,
+                -0.7848719755,
+                1.5309817082,
+                1.2103878294,
+            ),
+        },
+        "cabinet": {
+            "left": (
+                0.8332344660,
+                1.5719842782,
+                1.9656334652,
+                1.4022409692,
+                -0.0806731041,
+                1.6004928461,
+                0.6144088273,
+            ),
+            "right": (
+                -0.0468645484,
+                1.5398691479,
+                1.9585043011,
+                0.5893381529,
+                0.7590043893,
+                -1.6247470162,
+                -1.0898762281,
+            ),
+        },
+    },
+    "ur5e": {
+        "table": {
+            "left": (3.9105845334, -4.1787395992, 1.9382981755, 3.6539703393, 2.0724174429, 1.2521807877),
+            "right": (2.9034830928, -3.9361154033, 1.7576192005, -1.6365378860, 2.2114722386, 1.1627064204),
+        },
+        "cabinet": {
+            "left": (-2.7148796411, -3.6312413565, 1.4655071445, 2.1657801985, -2.1912280375, -2.1378236591),
+            "right": (-3.2963158934, 2.7508333660, 1.2432526686, 3.4373175328, 1.2516644926, 0.9615312263),
+        },
+    },
+}
 
 # The torso and the two base frames of envs_assets/robot.xml (degrees, as there; its eulerseq is
 # MJCF's default "xyz"), its simulation options and the geoms' defaults (no contacts, no mass).
@@ -111,24 +226,43 @@ def arm_spec(arm: str) -> mujoco.MjSpec:
     return spec
 
 
-def dual_arm_spec(arm: str) -> mujoco.MjSpec:
+def dual_arm_spec(arm: str, scene: str | None = None, right: str | None = None) -> mujoco.MjSpec:
     """Two ``arm`` arms on our torso, with our names, F/T sensors and tools (module docstring).
 
     Args:
-        arm: one of :data:`ARM_MODELS`.
+        arm: one of :data:`ARM_MODELS`: the left arm, and the right one unless ``right`` is given.
+        scene: ``None`` (the robot alone), or a scene whose MJCF takes in the robot by
+            ``<include file="robot.xml"/>`` (``"table"``, ``"cabinet"``, or a path): the robot
+            stands there in the LWR pair's place.
+        right: another of :data:`ARM_MODELS` for the right arm (a mixed pair, e.g. 7 + 6 joints).
 
     Returns:
-        The uncompiled ``mujoco.MjSpec`` (add a scene to it, or compile it with ``.compile()``).
+        The uncompiled ``mujoco.MjSpec`` (compile it with ``.compile()``).
 
     Raises:
-        ConfigError: ``arm`` is not one of :data:`ARM_MODELS`.
+        ConfigError: ``arm`` is not one of :data:`ARM_MODELS`, or the scene does not include
+            ``robot.xml`` (the mobile-base scene takes in ``robot_mobile.xml``).
     """
-    if arm not in ARM_MODELS:
-        raise choice_error("arm model", arm, ARM_MODELS)
-    spec = mujoco.MjSpec.from_string(_MOUNT_XML.format(arm=arm))
-    for side in ("left", "right"):
+    right = arm if right is None else right
+    for name in (arm, right):
+        if name not in ARM_MODELS:
+            raise choice_error("arm model", name, ARM_MODELS)
+    mount = _MOUNT_XML.format(arm=arm if right == arm else f"{arm}_{right}")
+    if scene is not None:
+        text = scene_path(scene).read_text()
+        if text.count(_ROBOT_INCLUDE) != 1:
+            raise ConfigError(
+                f"scene {scene!r} does not take in the robot by {_ROBOT_INCLUDE}: it cannot hold the "
+                f"{arm} pair (the mobile-base scene is the LWR pair's alone)"
+            )
+        # the scene's elements after the mount's, as robot.xml's include puts them
+        body = re.search(r"<mujoco[^>]*>(.*)</mujoco>", mount, re.S)
+        assert body is not None
+        mount = text.replace(_ROBOT_INCLUDE, body.group(1))
+    spec = mujoco.MjSpec.from_string(mount)
+    for side, name in (("left", arm), ("right", right)):
         # each side gets its own copy: attaching moves the child's elements into the parent
-        spec.attach(arm_spec(arm), prefix=f"{side}_", frame=spec.frame(f"{side}_mount"))
+        spec.attach(arm_spec(name), prefix=f"{side}_", frame=spec.frame(f"{side}_mount"))
         flange = spec.body(f"{side}_flange")
         spec.attach(mujoco.MjSpec.from_string(_TOOL_XML), prefix=f"{side}_", frame=flange.add_frame())
     return spec
@@ -148,3 +282,220 @@ def dual_arm_model(arm: str) -> mujoco.MjModel:
         ConfigError: ``arm`` is not one of :data:`ARM_MODELS`.
     """
     return dual_arm_spec(arm).compile()
+
+
+@dataclasses.dataclass(frozen=True)
+class DualArmRobot:
+    """A dual-arm robot the envs run (``gym.make(..., robot_model=name)``), one of ours or yours.
+
+    Attributes:
+        name: its ``robot_model`` name.
+        scenes: per scene a task runs in (``"table"``, ``"cabinet"``, a registered task's
+            scene), the MJCF file of the robot in that scene: the task's surfaces (and its grasp
+            weld) under the names the task uses (:data:`dualarm_gym.tasks.TASKS`).
+        start_poses: per task name, ``{"left": q, "right": q}``, each arm's start joint positions
+            [rad] (:func:`solve_start_pose` finds them; the stylus should start just off its
+            surface, as the LWR pair's does).
+        description: which parts of the model make each arm
+            (:class:`~dualarm_gym.description.DualArmDescription`); ``None``: our names
+            (:func:`~dualarm_gym.description.by_convention`).
+    """
+
+    name: str
+    scenes: Mapping[str, str]
+    start_poses: Mapping[str, Mapping[str, Sequence[float]]]
+    description: DualArmDescription | None = None
+
+    def model(self, scene: str) -> mujoco.MjModel:
+        """The robot compiled in ``scene``, its description registered on the model."""
+        if scene not in self.scenes:
+            raise ConfigError(
+                f"robot_model {self.name!r} has no scene {scene!r}; its scenes: {sorted(self.scenes)}"
+            )
+        model = mujoco.MjModel.from_xml_path(str(scene_path(self.scenes[scene])))
+        if self.description is not None:
+            _description.register(model, self.description)
+        return model
+
+
+class _ShippedPair(DualArmRobot):
+    """Arms of :data:`ARM_MODELS` on our torso, built by :func:`dual_arm_spec` (the name
+    ``"<left>_<right>"`` for a mixed pair)."""
+
+    def model(self, scene: str) -> mujoco.MjModel:
+        arms = self.name.split("_")
+        return dual_arm_spec(arms[0], scene, right=arms[-1]).compile()
+
+
+def _shipped(left: str, right: str) -> _ShippedPair:
+    poses = {
+        task: {"left": START_POSES[left][task]["left"], "right": START_POSES[right][task]["right"]}
+        for task in ("table", "cabinet")
+    }
+    name = left if left == right else f"{left}_{right}"
+    return _ShippedPair(name, {"table": "table", "cabinet": "cabinet"}, poses)
+
+
+# A mixed pair, the iiwa (7 joints) on the left and the UR5e (6) on the right: every arm's start
+# poses reach the same end-effector poses from the same mount, so they combine.
+MIXED_PAIRS = ("iiwa_ur5e",)
+# robot_model name -> robot; the LWR pair's scenes are load_model's
+ROBOTS: dict[str, DualArmRobot] = {
+    **{arm: _shipped(arm, arm) for arm in ARM_MODELS},
+    **{name: _shipped(*name.split("_")) for name in MIXED_PAIRS},
+}
+
+
+def robot_models() -> tuple[str, ...]:
+    """The ``robot_model`` names: ``"lwr"``, the shipped pairs, then the registered ones."""
+    return (LWR, *ROBOTS)
+
+
+def register_robot(robot: DualArmRobot, *, replace: bool = False) -> None:
+    """Make ``robot`` a ``robot_model`` of every env (docs/robots.md, "Bring your own dual-arm").
+
+    Each scene is compiled and checked now: the description against the model (every part it
+    lacks or has wrong, :meth:`~dualarm_gym.description.DualArmDescription.check`), each task's
+    surfaces, grasp and tip, and each start pose's length and joint ranges.
+
+    Like a registered task, a registered robot lives in this process: register it again where
+    another process (a subprocess vector env worker) makes envs.
+
+    Raises:
+        ConfigError: the name is taken (and not ``replace``), or a scene, a task or a start pose
+            does not fit.
+    """
+    if not isinstance(robot, DualArmRobot):
+        raise ConfigError(f"register_robot takes a DualArmRobot, got {type(robot).__name__}")
+    if not isinstance(robot.name, str) or not robot.name:
+        raise ConfigError(f"a robot's name must be a non-empty string, got {robot.name!r}")
+    if robot.name == LWR or (robot.name in ROBOTS and not replace):
+        raise ConfigError(f"robot_model {robot.name!r} exists; pass replace=True to replace it")
+    for task_name, poses in robot.start_poses.items():
+        task = get_task(task_name)
+        model = robot.model(task.scene)
+        problems = []
+        for geom in task.surfaces:
+            if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, geom) < 0:
+                problems.append(f"no surface geom {geom!r}")
+        if task.grasp is not None and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, task.grasp) < 0:
+            problems.append(f"no grasp weld {task.grasp!r}")
+        if arm_index(model, task.tool).tip_geom < 0:
+            problems.append(f"the {task.tool} arm's description names no tip_geom (the arm that presses)")
+        for side in ("left", "right"):
+            idx = arm_index(model, side)
+            q = np.asarray(poses.get(side, ()), dtype=float)
+            if q.shape != (idx.n_joints,):
+                problems.append(f"start pose {side!r} has {q.size} angles, the arm {idx.n_joints} joints")
+                continue
+            lo, hi = model.jnt_range[model.dof_jntid[idx.dof_adr]].T
+            limited = model.jnt_limited[model.dof_jntid[idx.dof_adr]].astype(bool)
+            if np.any(limited & ((q < lo) | (q > hi))) or not np.all(np.isfinite(q)):
+                problems.append(f"start pose {side!r} is not finite and inside the joint ranges")
+        if problems:
+            raise ConfigError(
+                f"robot {robot.name!r}, task {task_name!r} (scene {robot.scenes[task.scene]!r}): "
+                + "; ".join(problems)
+            )
+    ROBOTS[robot.name] = robot
+
+
+def get_robot(robot_model: str) -> DualArmRobot | None:
+    """The registered robot named ``robot_model``; ``None`` for ``"lwr"``.
+
+    Raises:
+        ConfigError: an unknown name (the known ones listed).
+    """
+    if robot_model == LWR:
+        return None
+    if robot_model not in ROBOTS:
+        raise choice_error("robot_model", robot_model, robot_models())
+    return ROBOTS[robot_model]
+
+
+def scene_model(robot_model: str, scene: str) -> mujoco.MjModel:
+    """The compiled ``scene`` with ``robot_model`` in it: :func:`dualarm_gym.load_model` for
+    ``"lwr"``, else that robot's (:class:`DualArmRobot`; the shipped pairs by
+    :func:`dual_arm_spec`).
+
+    Raises:
+        ConfigError: an unknown ``robot_model``, or a scene it cannot stand in.
+    """
+    robot = get_robot(robot_model)
+    return load_model(scene) if robot is None else robot.model(scene)
+
+
+def task_for(task: Task, robot_model: str) -> Task:
+    """``task`` with its start poses on ``robot_model`` (:attr:`DualArmRobot.start_poses`; the
+    LWR's are the task's own).
+
+    Raises:
+        ConfigError: an unknown ``robot_model``, or no start poses of that task on it.
+    """
+    robot = get_robot(robot_model)
+    if robot is None:
+        return task
+    if task.name not in robot.start_poses:
+        raise ConfigError(
+            f"task {task.name!r} has no start poses on robot_model {robot_model!r}; tasks with them: "
+            f"{sorted(robot.start_poses)} (robots.solve_start_pose finds a task's poses on an arm)"
+        )
+    q = robot.start_poses[task.name]
+    return dataclasses.replace(task, q_reference=tuple(q[task.reference]), q_tool=tuple(q[task.tool]))
+
+
+def solve_start_pose(
+    model: mujoco.MjModel,
+    side: str,
+    position: np.ndarray,
+    rotation: np.ndarray,
+    q0: np.ndarray,
+    iterations: int = 300,
+    tolerance: float = 1e-10,
+) -> np.ndarray:
+    """Joint positions that put ``side``'s end-effector site at ``position`` and ``rotation``.
+
+    Damped least squares on the site's world Jacobian, from ``q0``, each step clipped to the
+    joint ranges (the other joints of the model stay at ``qpos0``).
+
+    Args:
+        model: a dual-arm model (its description names the arm, :func:`dualarm_gym.description.of`).
+        side: ``"left"`` or ``"right"``.
+        position: (3,) world position [m]; rotation: (3, 3) world orientation.
+        q0: (n_joints,) the start of the search [rad].
+        iterations: the most steps; tolerance: the pose error norm to stop at.
+
+    Returns:
+        (n_joints,) the joint positions [rad].
+
+    Raises:
+        ConfigError: ``q0`` has the wrong size, or no solution within ``tolerance`` was found
+            (try another ``q0``).
+    """
+    idx = arm_index(model, side)
+    q = np.array(q0, dtype=float)
+    if q.shape != (idx.n_joints,):
+        raise ConfigError(f"q0 must hold {idx.n_joints} joint angles, got shape {q.shape}")
+    data = mujoco.MjData(model)
+    joints = model.dof_jntid[idx.dof_adr]
+    lo, hi = model.jnt_range[joints].T
+    jac_pos, jac_rot = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    error, quat = np.zeros(6), np.zeros(4)
+    for _ in range(iterations):
+        data.qpos[idx.qpos_adr] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        error[:3] = np.asarray(position) - data.site_xpos[idx.ee_site]
+        mujoco.mju_mat2Quat(
+            quat, (np.asarray(rotation) @ data.site_xmat[idx.ee_site].reshape(3, 3).T).ravel()
+        )
+        mujoco.mju_quat2Vel(error[3:], quat, 1.0)
+        if np.linalg.norm(error) < tolerance:
+            return q
+        mujoco.mj_jacSite(model, data, jac_pos, jac_rot, idx.ee_site)
+        jac = np.vstack([jac_pos[:, idx.dof_adr], jac_rot[:, idx.dof_adr]])
+        q = np.clip(q + jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(6), error), lo, hi)
+    raise ConfigError(
+        f"no joint positions of the {side} arm reach the pose within {tolerance} from this q0 "
+        f"(last error {np.linalg.norm(error):.3g}); try another start"
+    )

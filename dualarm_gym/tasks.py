@@ -34,7 +34,7 @@ import numpy as np
 from dualarm_gym import layout
 from dualarm_gym.controller import Target
 from dualarm_gym.errors import ConfigError, check_number, choice_error
-from dualarm_gym.model import ARMS, arm_index, other_arm, scene_path
+from dualarm_gym.model import ARMS, arm_index, other_arm, scene_path, tip_geom
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,7 +110,8 @@ class Task:
         trajectory: the kind of relative trajectory, a name of
             :data:`dualarm_gym.layout.TRAJECTORIES` (``"eq15"`` or ``"hold"``).
         reference: reference arm (its end-effector is S2).
-        q_reference, q_tool: (7,) start joint positions [rad] of the reference and tool arms.
+        q_reference, q_tool: start joint positions [rad] of the reference and tool arms, one per
+            joint (7 each on the LWR pair; :mod:`dualarm_gym.robots` has the other arms').
         force: desired normal force along ``y_R`` [N] (negative presses).
         amplitude: A of eq. (15) [m]; omega: ω [rad/s]; phase_lag: φ [rad].
         null_amplitude: B, the reference end-effector's travel along ``y_R`` [m] (0: hold).
@@ -149,9 +150,10 @@ class Task:
             raise choice_error(f"task {self.name!r}: trajectory", self.trajectory, layout.TRAJECTORIES)
         for name in ("q_reference", "q_tool"):
             value = getattr(self, name)
-            if len(value) != 7 or not all(math.isfinite(float(v)) for v in value):
+            if len(value) == 0 or not all(math.isfinite(float(v)) for v in value):
                 raise ConfigError(
-                    f"task {self.name!r}: {name} must be 7 finite joint angles [rad], got {value!r}"
+                    f"task {self.name!r}: {name} must be finite joint angles [rad], one per joint of "
+                    f"the arm, got {value!r}"
                 )
         for name in ("force", "amplitude", "omega", "phase_lag", "null_amplitude"):
             check_number(f"task {self.name!r}: {name}", getattr(self, name))
@@ -182,9 +184,15 @@ class Task:
         tool = arm_index(model, self.tool)
         q_ref = np.array(self.q_reference)
         q_tool = np.array(self.q_tool)
+        for name, q, idx in (("q_reference", q_ref, ref), ("q_tool", q_tool, tool)):
+            if len(q) != idx.n_joints:
+                raise ConfigError(
+                    f"task {self.name!r}: {name} has {len(q)} joint angles, the {idx.side} arm has "
+                    f"{idx.n_joints} joints"
+                )
         if rng is not None and joint_noise > 0:
-            q_ref = q_ref + rng.uniform(-joint_noise, joint_noise, 7)
-            q_tool = q_tool + rng.uniform(-joint_noise, joint_noise, 7)
+            q_ref = q_ref + rng.uniform(-joint_noise, joint_noise, len(q_ref))
+            q_tool = q_tool + rng.uniform(-joint_noise, joint_noise, len(q_tool))
         data.qpos[ref.qpos_adr] = q_ref
         data.qpos[tool.qpos_adr] = q_tool
         mujoco.mj_forward(model, data)
@@ -206,7 +214,7 @@ class Task:
             r_rel0=r_2.T @ data.site_xmat[tool.ee_site].reshape(3, 3),
             p_null0=p_2,
             r_null0=r_2,
-            tool_geom=model.geom(f"{self.tool}_tip").id,
+            tool_geom=tip_geom(model, self.tool),
             surface_geoms=np.array([model.geom(name).id for name in self.surfaces]),
         )
 
@@ -370,6 +378,13 @@ def register_task(task: Task, *, replace: bool = False) -> None:
     missing = [name for kind, name in wanted if mujoco.mj_name2id(model, kind, name) < 0]
     if missing:
         raise ConfigError(f"task {task.name!r}: the scene {task.scene!r} has no {missing}")
+    for name, side in (("q_reference", task.reference), ("q_tool", task.tool)):
+        joints = arm_index(model, side).n_joints
+        if len(getattr(task, name)) != joints:
+            raise ConfigError(
+                f"task {task.name!r}: {name} has {len(getattr(task, name))} joint angles, the {side} "
+                f"arm of scene {task.scene!r} has {joints} joints"
+            )
     TASKS[task.name] = task
     SCENES[task.name] = task.scene
     if task.env_id is not None:

@@ -464,6 +464,20 @@ LAYERS: dict[str, Mutation] = {
          "if False:")),
     "description: an actuator on another joint passes": _layer(("tests/test_description.py",),
         ("dualarm_gym/description.py", " or model.actuator_trnid[a, 0] != j:", ":")),
+    # -- the other arms (docs/robots.md): the compiled step's per-arm sizes, the start poses, the
+    # description a copied env keeps, the reference side's columns
+    "robots: the compiled damping matrix strides 7 joints on any arm": _layer(("tests/test_robot_envs.py",),
+        ("dualarm_gym/native/dualarm_step.c", "jac[(3 * blk + row) * na + j] = acc;",
+         "jac[(3 * blk + row) * DAG_MAXARM + j] = acc;")),
+    "robots: the start poses of the two arms swapped": _layer(("tests/test_robot_envs.py",),
+        ("dualarm_gym/robots.py", "q_reference=tuple(q[task.reference]), q_tool=tuple(q[task.tool])",
+         "q_reference=tuple(q[task.tool]), q_tool=tuple(q[task.reference])")),
+    "robots: a copied env forgets the model's description": _layer(("tests/test_robot_envs.py",),
+        ("dualarm_gym/envs/dual_arm_env.py", "        description.register(self.model, self._description)\n",
+         "        pass\n")),
+    "robots: the reference side's columns are half of them (7 + 6)": _layer(("tests/test_robot_envs.py",),
+        ("dualarm_gym/model.py", "        n_ref = len(ref.dof_adr) + (3 if self.mobile else 0)\n",
+         "        n_ref = self.n // 2\n")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS

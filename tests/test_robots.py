@@ -270,14 +270,16 @@ def test_dual_arm_compiles_with_our_names(arm):
     assert model.ncam == 0  # robosuite's cameras are left out
 
 
-@pytest.mark.parametrize("arm", ["panda", "iiwa"])
+@pytest.mark.parametrize("arm", ARM_MODELS)
 def test_arm_index_finds_both_arms(arm):
     model = _model(arm)
+    n = 6 if arm == "ur5e" else 7
     for side in SIDES:
         idx = arm_index(model, side)
-        assert idx.joint_names == tuple(f"{side}_j{i}" for i in range(1, 8))
+        assert idx.joint_names == tuple(f"{side}_j{i}" for i in range(1, n + 1))
         assert [model.joint(j).name for j in model.dof_jntid[idx.dof_adr]] == list(idx.joint_names)
-        assert [model.actuator(a).name for a in idx.actuator_ids] == [f"{side}_a{i}" for i in range(1, 8)]
+        assert [model.actuator(a).name for a in idx.actuator_ids] == [f"{side}_a{i}" for i in range(1, n + 1)]
+        assert model.geom(idx.tip_geom).name == f"{side}_tip"
         assert model.body(idx.base_body).name == f"{side}_base"
         assert model.site(idx.ee_site).name == f"{side}_ee" and model.site(idx.ft_site).name == f"{side}_ft"
         assert model.body(idx.tool_body).name == f"{side}_tool"
@@ -449,7 +451,7 @@ def test_gravity_compensation_holds_and_gravity_pulls(arm):
 
 
 @pytest.mark.parametrize("reference", SIDES)
-@pytest.mark.parametrize("arm", ["panda", "iiwa"])
+@pytest.mark.parametrize("arm", ARM_MODELS)
 def test_relative_jacobian_matches_finite_differences(arm, reference):
     """J_R (kinematics.relative_jacobian) against central differences of relative_pose, per column."""
     model = _model(arm)
@@ -459,8 +461,9 @@ def test_relative_jacobian_matches_finite_differences(arm, reference):
     for _ in range(5):
         q = _random_qpos(model, rng)
         jac = kinematics.relative_jacobian(model, _forwarded(model, q), reference)
-        assert jac.shape == (6, 14)
-        fd = np.zeros((6, 14))
+        n = len(dofs)
+        assert jac.shape == (6, n) and n == (12 if arm == "ur5e" else 14)
+        fd = np.zeros((6, n))
         for col, dof in enumerate(dofs):
             poses = []
             for sign in (1, -1):
@@ -477,7 +480,7 @@ def test_relative_jacobian_matches_finite_differences(arm, reference):
                 0.5 * np.array([dr[2, 1] - dr[1, 2], dr[0, 2] - dr[2, 0], dr[1, 0] - dr[0, 1]]) / (2 * h)
             )
         np.testing.assert_allclose(jac, fd, atol=1e-6, rtol=0)
-        assert np.abs(jac[:, :7]).max() > 0.1 and np.abs(jac[:, 7:]).max() > 0.1
+        assert np.abs(jac[:, : n // 2]).max() > 0.1 and np.abs(jac[:, n // 2 :]).max() > 0.1
 
 
 # --- the vendored meshes ------------------------------------------------------------------------

@@ -92,6 +92,7 @@ def test_a_scene_given_as_a_path_is_compiled_from_it(registry):
         ({"grasp": "no_such_weld"}, "no_such_weld"),
         ({"name": "table", "env_id": None}, "exists"),
         ({"env_id": "DualArmTable-v0"}, "taken"),
+        ({"q_tool": (0.0,) * 6}, "q_tool has 6 joint angles, the right arm .* has 7 joints"),
     ],
 )
 def test_register_task_names_what_is_wrong(registry, changes, message):
@@ -105,7 +106,8 @@ def test_register_task_names_what_is_wrong(registry, changes, message):
     [
         ({"trajectory": "spiral"}, "trajectory"),
         ({"reference": "middle"}, "reference"),
-        ({"q_tool": (0.0,) * 6}, "q_tool"),
+        ({"q_tool": ()}, "q_tool"),
+        ({"q_tool": (0.0, float("inf"))}, "q_tool"),
         ({"force": float("nan")}, "force"),
         ({"motion_scale": 0.0}, "motion_scale"),
     ],

@@ -103,6 +103,13 @@ def build_parser(prog: str = "dualarm-eval") -> argparse.ArgumentParser:
     sweep.add_argument("--jacobians", nargs="+", help="default: JR JR_prime")
     sweep.add_argument("--rates", nargs="+", type=int, help="control rates [Hz], default 125 1000")
     sweep.add_argument("--gains", nargs="+", help="gain presets, default paper tuned")
+    sweep.add_argument(
+        "--robot",
+        nargs="+",
+        metavar="MODEL",
+        help="dual-arm robots (lwr panda iiwa ur5e, docs/robots.md), default lwr; the other arms "
+        "run the table and the cabinet",
+    )
     sweep.add_argument("--video", action="store_true", help="also render one MP4 per case (headless)")
     running = parser.add_argument_group("running")
     running.add_argument(
@@ -129,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
     seeds = tuple(range(seed_start, seed_start + n_seeds))
     settle = SETTLE_SECONDS if args.settle_seconds is None else args.settle_seconds
     try:
+        if args.robot is not None and (args.heldout or args.ablation):
+            raise DualArmError(
+                "--robot applies to the J_R/J'_R comparison; --heldout and --ablation model the "
+                "KUKA LWR under FRI (docs/fri.md) and run the LWR pair"
+            )
         if args.heldout:
             if agent_mode or args.ablation:
                 raise DualArmError("--heldout scores its own rows; give no --agent or --ablation")
@@ -166,7 +178,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"results in {out}/")
         elif agent_mode:
             given = [
-                f"--{k}" for k in ("tasks", "jacobians", "rates", "gains") if getattr(args, k) is not None
+                f"--{k}"
+                for k in ("tasks", "jacobians", "rates", "gains", "robot")
+                if getattr(args, k) is not None
             ]
             if args.video:
                 given.append("--video")
@@ -191,9 +205,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"results in {out}/")
         else:
             out = args.out or Path("results/eval")
+            robot_models = tuple(args.robot or ("lwr",))
+            only_lwr = robot_models == ("lwr",)
             comparison.evaluate(
                 out,
-                args.tasks or ("table", "cabinet", "mobile_table"),
+                args.tasks or (("table", "cabinet", "mobile_table") if only_lwr else ("table", "cabinet")),
                 args.jacobians or ("JR", "JR_prime"),
                 args.rates or (125, 1000),
                 args.gains or ("paper", "tuned"),
@@ -203,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.video,
                 settle_seconds=settle,
                 ray_address=args.ray,
+                robot_models=robot_models,
             )
             print(f"results in {out}/")
     except DualArmError as err:

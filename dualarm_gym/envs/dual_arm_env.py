@@ -38,7 +38,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from dualarm_gym import kinematics, layout, native
+from dualarm_gym import description, kinematics, layout, native, robots
 from dualarm_gym.conditions import Conditions, Randomizer
 from dualarm_gym.config import EnvConfig
 from dualarm_gym.controller import (
@@ -53,7 +53,7 @@ from dualarm_gym.envs.rendering import human_render_problem, make_camera, make_r
 from dualarm_gym.envs.step_info import step_info
 from dualarm_gym.errors import InvalidAction, RenderError, StateError
 from dualarm_gym.kinematics import RelativeState, relative_state
-from dualarm_gym.model import load_model
+from dualarm_gym.model import tip_geom
 from dualarm_gym.robot import RobotConfig, RobotSide, add_joint_friction
 from dualarm_gym.step_spec import StepSpec
 from dualarm_gym.tasks import RewardWeights, TaskState, get_task
@@ -129,6 +129,11 @@ class DualArmEnv(gym.Env):
         reward_force: the force the reward's force term scores: ``"reading"`` (the F/T reading,
             what the robot senses) or ``"contact"`` (MuJoCo's contact force, ``info``'s
             ``contact_normal_force``: a privileged training signal; the observation is the same).
+        robot_model: the dual-arm robot (:data:`dualarm_gym.robots.ROBOT_MODELS`): ``"lwr"``
+            (the paper's KUKA LWR 4+ pair), ``"panda"``, ``"iiwa"`` (the LBR iiwa 7 R800) or
+            ``"ur5e"`` (6 joints per arm), each mounted in the LWR pair's place (docs/robots.md);
+            the table and the cabinet tasks. The joint friction of ``robot="fri"`` is the
+            LWR's, so the other arms take the FRI robot side without it.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -156,6 +161,7 @@ class DualArmEnv(gym.Env):
         target_scale: tuple[float, float] = (0.02, 0.05),
         force_target_scale: float = 0.25,
         reward_force: str = "reading",
+        robot_model: str = "lwr",
     ):
         self._config = config = EnvConfig(
             task=task,
@@ -179,9 +185,12 @@ class DualArmEnv(gym.Env):
             target_scale=target_scale,
             force_target_scale=force_target_scale,
             reward_force=reward_force,
+            robot_model=robot_model,
         )
         self.render_mode = config.render_mode
-        self.model = load_model(get_task(config.task).scene)
+        self.model = robots.scene_model(config.robot_model, get_task(config.task).scene)
+        # which parts make each arm; kept so that a copy's model (a new MjModel) gets it too
+        self._description = description.of(self.model)
         self.data = mujoco.MjData(self.model)
         self.step_spec = spec = StepSpec.build(self.model, config)
         self.cols = spec.cols
@@ -211,7 +220,7 @@ class DualArmEnv(gym.Env):
             model_kin = copy.deepcopy(self.model)
             self._kin = (model_kin, mujoco.MjData(model_kin))
         self.obs_layout = spec.obs_layout
-        self._friction_geoms = [self.model.geom(f"{self.task.tool}_tip").id] + [
+        self._friction_geoms = [tip_geom(self.model, self.task.tool)] + [
             self.model.geom(name).id for name in self.task.surfaces
         ]
         joints = (
@@ -295,6 +304,7 @@ class DualArmEnv(gym.Env):
     def __setstate__(self, state: dict[str, Any]) -> None:
         snapshot = state.pop("_native_snapshot", None)
         self.__dict__.update(state)
+        description.register(self.model, self._description)
         self._camera = make_camera()
         if snapshot is not None:
             self._native = nat = self._make_native("native")

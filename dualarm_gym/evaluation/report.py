@@ -55,7 +55,7 @@ def format_tables(rows, comparison) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r['task']} | {r['gains']} | {r['control_hz']} Hz | {jacobian_name(r['jacobian'])} | "
+            f"| {_task_label(r)} | {r['gains']} | {r['control_hz']} Hz | {jacobian_name(r['jacobian'])} | "
             f"{r['force_mean']:.1f} [{r['force_p5']:.1f}, {r['force_p95']:.1f}] | "
             f"{r['force_rmse']:.2f} ± {_half(r, 'force_rmse'):.2f} | {r['reading_rmse']:.2f} | "
             f"{100 * r['out_of_contact']:.1f} % | "
@@ -70,13 +70,19 @@ def format_tables(rows, comparison) -> str:
     ]
     for c in comparison:
         lines.append(
-            f"| {c['task']} | {c['gains']} | {c['control_hz']} Hz | "
+            f"| {_task_label(c)} | {c['gains']} | {c['control_hz']} Hz | "
             f"{c['d_force_rmse']:+.2f} [{c['d_force_rmse_ci_lo']:+.2f}, {c['d_force_rmse_ci_hi']:+.2f}] | "
             f"{100 * c['d_out_of_contact']:+.1f} | "
             f"{1e3 * c['d_err_x']:+.1f} [{1e3 * c['d_err_x_ci_lo']:+.1f}, {1e3 * c['d_err_x_ci_hi']:+.1f}] | "
             f"{1e3 * c['d_err_z']:+.1f} [{1e3 * c['d_err_z_ci_lo']:+.1f}, {1e3 * c['d_err_z_ci_hi']:+.1f}] |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _task_label(row) -> str:
+    """The task, with the robot where it is not the paper's LWR pair."""
+    robot = row.get("robot_model", "lwr")
+    return row["task"] if robot == "lwr" else f"{row['task']} ({robot})"
 
 
 def _half(r, k) -> float:

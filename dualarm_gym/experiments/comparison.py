@@ -38,6 +38,8 @@ from dualarm_gym.evaluation.metrics import (
 from dualarm_gym.evaluation.report import csv_text, format_tables, jacobian_name
 from dualarm_gym.evaluation.runner import Contender, contender_settings, load_metrics, run_all, run_contender
 from dualarm_gym.evaluation.store import LOCK_FILE, fingerprint, read_episode, results_folder, write_results
+from dualarm_gym.robots import LWR, task_for
+from dualarm_gym.robots import robot_models as known_robots
 from dualarm_gym.storage import claim_results_folder
 from dualarm_gym.tasks import TASKS
 
@@ -48,14 +50,18 @@ class Case:
     jacobian: str
     control_hz: int
     gains: str
+    robot_model: str = LWR
 
     @property
     def name(self) -> str:
-        return f"{self.task}_{self.gains}_{self.jacobian}_{self.control_hz}hz"
+        robot = "" if self.robot_model == LWR else f"{self.robot_model}_"
+        return f"{robot}{self.task}_{self.gains}_{self.jacobian}_{self.control_hz}hz"
 
     def contender(self, duration: float) -> Contender:
         env_id = next(i for i, task in ENV_IDS.items() if task == self.task)
-        kwargs = dict(jacobian=self.jacobian, control_hz=self.control_hz, gains=self.gains)
+        kwargs: dict = dict(jacobian=self.jacobian, control_hz=self.control_hz, gains=self.gains)
+        if self.robot_model != LWR:  # the LWR's settings (and so its fingerprints) as they were
+            kwargs["robot_model"] = self.robot_model
         return Contender(self.name, self.name, "analytic", env_id, {**kwargs, "episode_seconds": duration})
 
 
@@ -72,8 +78,12 @@ def evaluate(
     progress: bool = True,
     settle_seconds: float = SETTLE_SECONDS,
     ray_address: str | None = None,
+    robot_models=(LWR,),
 ) -> dict:
     """Run (or resume) the J_R/J'_R evaluation and write its tables and plots; returns the summary.
+
+    ``robot_models``: the dual-arm robots (:data:`dualarm_gym.robots.ROBOT_MODELS`), each task on
+    each of them.
 
     ``out_dir`` is a results folder of kind ``"eval"``
     (:func:`~dualarm_gym.evaluation.store.results_folder`: a folder of other
@@ -85,13 +95,20 @@ def evaluate(
         ("task", tasks, TASKS),
         ("jacobian", jacobians, [m.value for m in JacobianMode]),
         ("gains preset", gains, GAIN_PRESETS),
+        ("robot model", robot_models, known_robots()),
     ):
         for v in values:
             if v not in allowed:
                 raise DualArmError(f"unknown {name} {v!r}; valid choices: {sorted(allowed)}")
     duration = check_duration(duration)
     settle_seconds = check_settle_seconds(settle_seconds, duration)  # numpy's too; JSON needs plain
-    cases = [Case(t, j, int(r), g) for t, g, r, j in itertools.product(tasks, gains, rates, jacobians)]
+    for robot in robot_models:
+        for task in tasks:
+            task_for(TASKS[task], robot)  # a task the robot has start poses for
+    cases = [
+        Case(t, j, int(r), g, m)
+        for m, t, g, r, j in itertools.product(robot_models, tasks, gains, rates, jacobians)
+    ]
     contenders = [c.contender(duration) for c in cases]
     with results_folder(out_dir, "eval") as out_dir:
         keys = {c.name: fingerprint(contender_settings(c)) for c in contenders}
@@ -100,6 +117,7 @@ def evaluate(
             "jacobians": list(jacobians),
             "rates": [int(r) for r in rates],
             "gains": list(gains),
+            "robot_models": list(robot_models),
             "seeds": [int(s) for s in seeds],
             "duration": duration,
             "settle_seconds": settle_seconds,
@@ -151,12 +169,12 @@ def summarize(
         per_case[case.name] = row
 
     comparison = []
-    for task, gains, hz in sorted({(c.task, c.gains, c.control_hz) for c in cases}):
-        a = per_case.get(Case(task, "JR", hz, gains).name)
-        b = per_case.get(Case(task, "JR_prime", hz, gains).name)
+    for robot, task, gains, hz in sorted({(c.robot_model, c.task, c.gains, c.control_hz) for c in cases}):
+        a = per_case.get(Case(task, "JR", hz, gains, robot).name)
+        b = per_case.get(Case(task, "JR_prime", hz, gains, robot).name)
         if a is None or b is None:
             continue
-        row = {"task": task, "gains": gains, "control_hz": hz}
+        row = {"task": task, "gains": gains, "control_hz": hz, "robot_model": robot}
         for k in ("force_rmse", "out_of_contact", "err_x", "err_y", "err_z"):
             diffs = [ea[k] - eb[k] for ea, eb in zip(a["per_seed"], b["per_seed"], strict=True)]
             mean, lo, hi = stats.mean_ci(diffs)
@@ -183,10 +201,12 @@ def plot(out_dir: Path, cases, seed: int) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    groups = sorted({(c.task, c.gains, c.control_hz) for c in cases})
+    groups = sorted({(c.robot_model, c.task, c.gains, c.control_hz) for c in cases})
     figures: dict[str, bytes] = {}
-    for task, gains, hz in groups:
-        pair = [c for c in cases if (c.task, c.gains, c.control_hz) == (task, gains, hz)]
+    for robot, task, gains, hz in groups:
+        pair = [
+            c for c in cases if (c.robot_model, c.task, c.gains, c.control_hz) == (robot, task, gains, hz)
+        ]
         pair.sort(key=lambda c: c.jacobian)
         logs = {
             c.jacobian: read_episode(Path(out_dir) / "episodes" / f"{c.name}_s{seed}.npz", None, c.name, seed)
@@ -205,7 +225,8 @@ def plot(out_dir: Path, cases, seed: int) -> None:
                     for i, axis in enumerate("xyz"):
                         ax.plot(log[:, 0], log[:, 5 + i], lw=0.8, label=f"${axis}_R$")
                     ax.set_ylabel("relative position error [m]")
-                ax.set_title(f"{letter}: {jacobian_name(c.jacobian)}  ({task}, {gains} gains, {hz} Hz)")
+                on = "" if robot == LWR else f"{robot}, "
+                ax.set_title(f"{letter}: {jacobian_name(c.jacobian)}  ({on}{task}, {gains} gains, {hz} Hz)")
                 ax.set_xlabel("time [s]")
                 ax.grid(alpha=0.3)
                 ax.legend(loc="best", fontsize=8)
@@ -213,5 +234,6 @@ def plot(out_dir: Path, cases, seed: int) -> None:
             buffer = io.BytesIO()
             fig.savefig(buffer, format="png", dpi=110)
             plt.close(fig)
-            figures[f"fig_{kind}_{task}_{gains}_{hz}hz.png"] = buffer.getvalue()
+            prefix = "" if robot == LWR else f"{robot}_"
+            figures[f"fig_{kind}_{prefix}{task}_{gains}_{hz}hz.png"] = buffer.getvalue()
     write_results(out_dir, "eval", figures)

@@ -67,12 +67,13 @@
   X(I, int, delay, 1)          /* command delay [control cycles] */                            \
   X(I, int, fric_on, 1)        /* the Stribeck term of the joint friction */                   \
   X(I, int, arm_site, 2)       /* each arm's tool-centre-point site */                         \
-  X(I, int, arm_dofs, 14)      /* each arm's 7 model dofs */                                   \
-  X(I, int, arm_cols, 14)      /* their places among the columns */                            \
+  X(I, int, arm_n, 2)          /* each arm's joints (7 for the LWR), at most DAG_MAXARM */     \
+  X(I, int, arm_dofs, 2 * DAG_MAXARM) /* each arm's model dofs, DAG_MAXARM apart */            \
+  X(I, int, arm_cols, 2 * DAG_MAXARM) /* their places among the columns */                     \
   X(D, double, cart_xi, 1)     /* Cartesian damping ratio; 0: off */                           \
   X(D, double, cart_k, 6)      /* the stiffness the damping design uses */                     \
   X(D, double, ft_alpha, 1)    /* F/T low-pass filter coefficient per physics step; 0: off */  \
-  X(D, double, fric_drop, 7)   /* breakaway minus Coulomb friction per arm joint [Nm] */       \
+  X(D, double, fric_drop, DAG_MAXARM) /* breakaway minus Coulomb friction per arm joint [Nm] */ \
   X(D, double, fric_vs, 1)     /* Stribeck velocity [rad/s] */                                 \
   X(D, double, ft_bias0, 6)    /* the F/T bias at the start (a randomised condition), S2 */    \
   X(I, int, bias_on, 1)        /* add the bias to readings that have no random parts */        \
@@ -152,7 +153,7 @@
   X(D, double, ft_bias, 6)     /* the F/T bias (a random walk), S2 coordinates */              \
   X(I, int, tare_count, 1)     /* readings the tare has taken in so far */                     \
   X(D, double, tare_sum, 6)    /* their sum, S2 coordinates */                                 \
-  X(D, double, damp_mat, 98)   /* per arm the 7x7 J^T D J of this cycle */                     \
+  X(D, double, damp_mat, 2 * DAG_MAXARM * DAG_MAXARM) /* per arm its na x na J^T D J */      \
   X(D, double, bias_err, DAG_MAXN) /* the robot model's bias error of this cycle */            \
   X(D, double, wrench, 6)      /* measured tool wrench, S2 coordinates */                      \
   X(D, double, t_p_rel, 3)     /* the target */                                                \
@@ -634,26 +635,27 @@ static void cartesian_damping_matrices(dag_ctx* c) {
   double* jd = c->jd[0];
   mj_fullM(m, d, mass);
   for (int arm = 0; arm < 2; arm++) {
-    const int* dofs = c->arm_dofs + 7 * arm;
+    const int* dofs = c->arm_dofs + DAG_MAXARM * arm;
+    int na = c->arm_n[arm];
     int site = c->arm_site[arm];
     mj_jacSite(m, d, jd, jd + 3 * nv, site);
     const double* r = d->site_xmat + 9 * site;
-    double jac[42], ma[49], x[42], lam_inv[36], gain[6];
+    double jac[6 * DAG_MAXARM], ma[DAG_MAXARM * DAG_MAXARM], x[6 * DAG_MAXARM], lam_inv[36], gain[6];
     for (int blk = 0; blk < 2; blk++)
       for (int row = 0; row < 3; row++)
-        for (int j = 0; j < 7; j++) {
+        for (int j = 0; j < na; j++) {
           double acc = 0.0;
           for (int k = 0; k < 3; k++) acc += r[3 * k + row] * jd[(3 * blk + k) * nv + dofs[j]];
-          jac[(3 * blk + row) * 7 + j] = acc;
+          jac[(3 * blk + row) * na + j] = acc;
         }
-    for (int i = 0; i < 7; i++)
-      for (int j = 0; j < 7; j++) ma[7 * i + j] = mass[dofs[i] * nv + dofs[j]];
-    mju_cholFactor(ma, 7, 0.0);
-    for (int row = 0; row < 6; row++) mju_cholSolve(x + 7 * row, ma, jac + 7 * row, 7);
+    for (int i = 0; i < na; i++)
+      for (int j = 0; j < na; j++) ma[na * i + j] = mass[dofs[i] * nv + dofs[j]];
+    mju_cholFactor(ma, na, 0.0);
+    for (int row = 0; row < 6; row++) mju_cholSolve(x + na * row, ma, jac + na * row, na);
     for (int i = 0; i < 6; i++)
       for (int j = 0; j < 6; j++) {
         double acc = 0.0;
-        for (int k = 0; k < 7; k++) acc += jac[7 * i + k] * x[7 * j + k];
+        for (int k = 0; k < na; k++) acc += jac[na * i + k] * x[na * j + k];
         lam_inv[6 * i + j] = acc;
       }
     mju_cholFactor(lam_inv, 6, 0.0);
@@ -663,12 +665,12 @@ static void cartesian_damping_matrices(dag_ctx* c) {
       mju_cholSolve(col, lam_inv, e, 6); /* column i of Lambda */
       gain[i] = 2.0 * c->cart_xi[0] * sqrt(c->cart_k[i] * col[i]);
     }
-    double* b = c->damp_mat + 49 * arm;
-    for (int i = 0; i < 7; i++)
-      for (int j = 0; j < 7; j++) {
+    double* b = c->damp_mat + DAG_MAXARM * DAG_MAXARM * arm;
+    for (int i = 0; i < na; i++)
+      for (int j = 0; j < na; j++) {
         double acc = 0.0;
-        for (int k = 0; k < 6; k++) acc += jac[7 * k + i] * (gain[k] * jac[7 * k + j]);
-        b[7 * i + j] = acc;
+        for (int k = 0; k < 6; k++) acc += jac[na * k + i] * (gain[k] * jac[na * k + j]);
+        b[na * i + j] = acc;
       }
   }
 }
@@ -683,10 +685,10 @@ static void robot_cycle_terms(dag_ctx* c) {
 static void stribeck(dag_ctx* c, double* extra) {
   const mjData* d = c->d[0];
   for (int arm = 0; arm < 2; arm++)
-    for (int j = 0; j < 7; j++) {
-      double v = d->qvel[c->arm_dofs[7 * arm + j]], u = v / c->fric_vs[0];
+    for (int j = 0; j < c->arm_n[arm]; j++) {
+      double v = d->qvel[c->arm_dofs[DAG_MAXARM * arm + j]], u = v / c->fric_vs[0];
       double sign = (double)((v > 0) - (v < 0));
-      extra[c->arm_cols[7 * arm + j]] += c->fric_drop[j] * (1.0 - exp(-(u * u))) * sign;
+      extra[c->arm_cols[DAG_MAXARM * arm + j]] += c->fric_drop[j] * (1.0 - exp(-(u * u))) * sign;
     }
 }
 
@@ -719,11 +721,12 @@ static void robot_side(dag_ctx* c, int substep) {
     for (int i = 0; i < n; i++) t[i] = t[i] + c->bias_err[i];
   if (c->cart_xi[0] > 0)
     for (int arm = 0; arm < 2; arm++) {
-      const double* b = c->damp_mat + 49 * arm;
-      for (int i = 0; i < 7; i++) {
+      const double* b = c->damp_mat + DAG_MAXARM * DAG_MAXARM * arm;
+      int na = c->arm_n[arm];
+      for (int i = 0; i < na; i++) {
         double acc = 0.0;
-        for (int j = 0; j < 7; j++) acc += b[7 * i + j] * d->qvel[c->arm_dofs[7 * arm + j]];
-        int col = c->arm_cols[7 * arm + i];
+        for (int j = 0; j < na; j++) acc += b[na * i + j] * d->qvel[c->arm_dofs[DAG_MAXARM * arm + j]];
+        int col = c->arm_cols[DAG_MAXARM * arm + i];
         t[col] = t[col] - acc;
       }
     }
