@@ -82,10 +82,14 @@ def test_mobile_null_space_and_jacobian(mode):
         assert np.linalg.norm(accel[2] - accel[0]) < 1e-8 * np.linalg.norm(accel[1] - accel[0])
 
 
+@pytest.mark.parametrize("robot_model", ["lwr", "panda", "iiwa", "ur5e", "iiwa_ur5e"])
 @pytest.mark.parametrize("task", ["table", "cabinet"])
-def test_ft_reading_agrees_with_mujoco_contact_forces(task):
-    """In steady contact, the gravity-compensated F/T normal force matches MuJoCo's contacts (5 %)."""
-    env = DualArmEnv(task=task, gains="tuned", control_hz=1000, force_noise=0.0, episode_seconds=4)
+def test_ft_reading_agrees_with_mujoco_contact_forces(task, robot_model):
+    """In steady contact, the gravity-compensated F/T normal force matches MuJoCo's contacts (5 %),
+    on the LWR pair and on each other pair (docs/robots.md)."""
+    env = DualArmEnv(
+        task=task, gains="tuned", control_hz=1000, force_noise=0.0, episode_seconds=4, robot_model=robot_model
+    )
     env.reset(seed=0)
     checked = 0
     for i in range(4000):

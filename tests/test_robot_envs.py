@@ -3,8 +3,9 @@
 Each robot pair is checked as the LWR pair is: the start poses against the LWR pair's own
 end-effector poses, the env checkers, the applied torque against the paper's law through the
 library's Jacobian, the null-space torque against ``J_R M⁻¹ Δτ = 0`` (a 6-dimensional null space
-on the UR5e pair), the compiled step against the numpy reference over whole episodes, the F/T
-reading against MuJoCo's contact forces, and the tuned preset's force tracking on the table.
+on the UR5e pair), the compiled step against the numpy reference over whole episodes, and the
+tuned preset's force tracking on the table; the F/T reading against MuJoCo's contact forces is
+``test_control.py``'s test, run on every pair.
 """
 
 import dataclasses
@@ -173,25 +174,6 @@ def test_compiled_episode_equals_the_numpy_reference(arm, task):
         assert f1 == pytest.approx(f2, rel=1e-9, abs=1e-9)
         assert c1 == c2
     assert any(c for *_, c in runs["native"])  # the stylus touched
-
-
-@pytest.mark.parametrize("task", ENVS)
-@pytest.mark.parametrize("arm", ARMS)
-def test_ft_reading_agrees_with_mujoco_contact_forces(arm, task):
-    """In steady contact the gravity-compensated F/T normal force matches MuJoCo's contacts (5 %)."""
-    env = _env(arm, task, gains="tuned", control_hz=1000, force_noise=0.0, episode_seconds=4)
-    env.reset(seed=0)
-    checked = 0
-    for i in range(4000):
-        _, _, _, trunc, info = env.step(np.zeros(6, np.float32))
-        if i > 2000 and i % 50 == 0:
-            assert info["in_contact"]
-            truth = info["contact_normal_force"]
-            assert abs(info["normal_force"] - truth) <= 0.05 * abs(truth)
-            checked += 1
-        if trunc:
-            break
-    assert checked > 10
 
 
 @pytest.mark.parametrize("arm", ARMS)
