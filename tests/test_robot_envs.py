@@ -146,9 +146,10 @@ def test_null_space_torque_causes_no_relative_acceleration(arm, jacobian):
 @pytest.mark.parametrize("task", ENVS)
 @pytest.mark.parametrize("arm", ARMS)
 def test_compiled_episode_equals_the_numpy_reference(arm, task):
-    """A 2 s episode of random actions on the FRI robot side (no joint friction) and randomised
-    tool mass: the compiled step and the numpy reference agree at every step (float32 rounding
-    of the observation; the reward and the contact force to 1e-9 relative)."""
+    """A whole episode (3 s, to its truncation) of random actions on the FRI robot side (no joint
+    friction) and randomised tool mass: the compiled step and the numpy reference agree at every
+    step (float32 rounding of the observation; the reward and the contact force to 1e-9
+    relative)."""
     runs = {}
     for backend in ("native", "numpy"):
         env = _env(
@@ -158,15 +159,16 @@ def test_compiled_episode_equals_the_numpy_reference(arm, task):
             backend=backend,
             robot=FRI_NO_FRICTION,
             conditions={"tool_mass": (-0.2, 0.2)},
+            episode_seconds=3.0,
         )
         assert env.unwrapped.backend == backend
         env.reset(seed=4)
         rng = np.random.default_rng(0)
         rows = []
-        for _ in range(250):
+        for k in range(375):
             obs, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
             rows.append((obs, reward, info["contact_normal_force"], info["in_contact"]))
-            assert not (term or trunc)
+            assert not term and trunc == (k == 374)
         runs[backend] = rows
     for (o1, r1, f1, c1), (o2, r2, f2, c2) in zip(runs["native"], runs["numpy"], strict=True):
         np.testing.assert_allclose(o1, o2, rtol=1e-5, atol=1e-6)
