@@ -24,7 +24,7 @@ from dualarm_gym.errors import (
 )
 from dualarm_gym.layout import ACTION_MODES, REWARD_FORCES, action_map
 from dualarm_gym.robot import RobotConfig
-from dualarm_gym.robots import LWR, robot_models
+from dualarm_gym.robots import LWR, DualArmRobot, ensure_registered, robot_models
 from dualarm_gym.robots import task_for as get_task_for_robot
 from dualarm_gym.tasks import TASKS, RewardWeights
 
@@ -61,7 +61,7 @@ class EnvConfig:
     target_scale: tuple[float, float] = (0.02, 0.05)
     force_target_scale: float = 0.25
     reward_force: str = "reading"
-    robot_model: str = "lwr"
+    robot_model: Any = "lwr"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -127,6 +127,8 @@ class EnvConfig:
         set_(self, "target_scale", scale)
         force_target_scale = check_number("force_target_scale", self.force_target_scale, 0.0, 2.0)
         set_(self, "force_target_scale", force_target_scale)
+        if isinstance(self.robot_model, DualArmRobot):  # a robot object: registered, then by name
+            set_(self, "robot_model", ensure_registered(self.robot_model))
         set_(self, "robot_model", plain_name(self.robot_model))
         if not isinstance(self.robot_model, str) or self.robot_model not in robot_models():
             raise choice_error("robot_model", self.robot_model, robot_models())

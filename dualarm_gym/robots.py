@@ -284,7 +284,7 @@ def dual_arm_model(arm: str) -> mujoco.MjModel:
     return dual_arm_spec(arm).compile()
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # one robot is one object (its poses may be arrays)
 class DualArmRobot:
     """A dual-arm robot the envs run (``gym.make(..., robot_model=name)``), one of ours or yours.
 
@@ -398,6 +398,17 @@ def register_robot(robot: DualArmRobot, *, replace: bool = False) -> None:
                 + "; ".join(problems)
             )
     ROBOTS[robot.name] = robot
+
+
+def ensure_registered(robot: DualArmRobot) -> str:
+    """``robot``'s name, registering it first unless this very object is registered under it.
+
+    Raises:
+        ConfigError: another robot holds the name, or ``robot`` does not fit (:func:`register_robot`).
+    """
+    if ROBOTS.get(robot.name) is not robot:
+        register_robot(robot)
+    return robot.name
 
 
 def get_robot(robot_model: str) -> DualArmRobot | None:

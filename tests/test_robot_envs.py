@@ -416,3 +416,18 @@ def test_the_shipped_panda_residual_is_30_percent_below_the_analytic_jr():
                 forces.append(info["contact_normal_force"])
         rmse[name] = float(np.sqrt(np.mean((np.array(forces) + 20.0) ** 2)))
     assert rmse["residual"] <= 0.7 * rmse["analytic"], rmse
+
+
+def test_a_robot_object_is_registered_and_then_named(own_robot):
+    """``gym.make(..., robot_model=DualArmRobot(...))``: the env registers the robot (once) and
+    runs it as its name does; another robot under a taken name is refused."""
+    robot = robots.get_robot("toy_pair")
+    named = gym.make("DualArmTable-v0", robot_model="toy_pair", episode_seconds=0.2)
+    again = dataclasses.replace(robot, name="toy_pair_2")
+    given = gym.make("DualArmTable-v0", robot_model=again, episode_seconds=0.2)
+    assert given.unwrapped.config.robot_model == "toy_pair_2" and robots.get_robot("toy_pair_2") is again
+    obs = [env.reset(seed=3)[0] for env in (named, given)]
+    np.testing.assert_array_equal(obs[0], obs[1])
+    gym.make("DualArmTable-v0", robot_model=again)  # the same robot again: fine
+    with pytest.raises(ConfigError, match="exists"):
+        gym.make("DualArmTable-v0", robot_model=dataclasses.replace(again, start_poses={}))

@@ -129,11 +129,13 @@ class DualArmEnv(gym.Env):
         reward_force: the force the reward's force term scores: ``"reading"`` (the F/T reading,
             what the robot senses) or ``"contact"`` (MuJoCo's contact force, ``info``'s
             ``contact_normal_force``: a privileged training signal; the observation is the same).
-        robot_model: the dual-arm robot (:data:`dualarm_gym.robots.ROBOT_MODELS`): ``"lwr"``
-            (the paper's KUKA LWR 4+ pair), ``"panda"``, ``"iiwa"`` (the LBR iiwa 7 R800) or
-            ``"ur5e"`` (6 joints per arm), each mounted in the LWR pair's place (docs/robots.md);
-            the table and the cabinet tasks. The joint friction of ``robot="fri"`` is the
-            LWR's, so the other arms take the FRI robot side without it.
+        robot_model: the dual-arm robot (:func:`dualarm_gym.robots.robot_models`): ``"lwr"``
+            (the paper's KUKA LWR 4+ pair), ``"panda"``, ``"iiwa"`` (the LBR iiwa 7 R800),
+            ``"ur5e"`` (6 joints per arm) or ``"iiwa_ur5e"`` (7 + 6), each mounted in the LWR
+            pair's place (docs/robots.md); the table and the cabinet tasks. The joint friction
+            of ``robot="fri"`` is the LWR's, so the other arms take the FRI robot side without
+            it. A :class:`~dualarm_gym.robots.DualArmRobot` of your own is registered
+            (:func:`~dualarm_gym.robots.register_robot`) and then named by its ``name``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -161,7 +163,7 @@ class DualArmEnv(gym.Env):
         target_scale: tuple[float, float] = (0.02, 0.05),
         force_target_scale: float = 0.25,
         reward_force: str = "reading",
-        robot_model: str = "lwr",
+        robot_model: str | robots.DualArmRobot = "lwr",
     ):
         self._config = config = EnvConfig(
             task=task,
