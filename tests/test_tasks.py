@@ -62,3 +62,12 @@ def test_force_ramps_in():
 def test_info_summary_prints_the_mounting():
     text = summary("table")
     assert "1R4" in text and "-7.3575  4.2479  4.905" in text
+
+
+def test_info_summary_of_another_arm_pair_prints_its_own_limits():
+    """``dualarm-info --robot ur5e``: six joints per arm, the UR5e's torque limits (150 N m at
+    the shoulder and elbow, 28 N m at the wrist, its datasheet's), the same mounting."""
+    text = summary("cabinet", "ur5e")
+    assert text.startswith("robot 'ur5e', scene 'cabinet': nq=14")
+    assert text.count("torque limits [Nm] [150. 150. 150.  28.  28.  28.]") == 2
+    assert "-7.3575  4.2479  4.905" in text

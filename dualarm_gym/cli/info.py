@@ -7,17 +7,21 @@ import argparse
 import mujoco
 import numpy as np
 
-from dualarm_gym import kinematics, native
-from dualarm_gym.model import ARMS, arm_index, load_model
+from dualarm_gym import kinematics, native, robots
+from dualarm_gym.model import ARMS, arm_index
 from dualarm_gym.tasks import SCENES
 
 
-def summary(scene: str = "table") -> str:
-    """A text summary of the compiled model: mounting (eqs. 7-10), arms, limits, masses."""
-    model = load_model(scene)
+def summary(scene: str = "table", robot_model: str = robots.LWR) -> str:
+    """A text summary of the compiled model: mounting (eqs. 7-10), arms, limits, masses; of the
+    LWR pair, or of another ``robot_model`` (docs/robots.md) in that scene."""
+    model = robots.scene_model(robot_model, scene)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    lines = [f"scene {scene!r}: nq={model.nq} nv={model.nv} nu={model.nu} timestep={model.opt.timestep} s"]
+    lines = [
+        f"robot {robot_model!r}, scene {scene!r}: nq={model.nq} nv={model.nv} nu={model.nu} "
+        f"timestep={model.opt.timestep} s"
+    ]
     _, r_1 = kinematics.base_pose(model, data, "left")
     p_1, _ = kinematics.base_pose(model, data, "left")
     p_4, r_4 = kinematics.base_pose(model, data, "right")
@@ -48,8 +52,11 @@ def main(argv: list[str] | None = None) -> None:
         prog="dualarm-info", description="Load the robot and print its kinematic summary."
     )
     parser.add_argument("--scene", default="table", choices=sorted(set(SCENES.values())))
+    parser.add_argument(
+        "--robot", default=robots.LWR, choices=robots.robot_models(), help="the dual-arm (docs/robots.md)"
+    )
     args = parser.parse_args(argv)
-    print(summary(args.scene))
+    print(summary(args.scene, args.robot))
 
 
 if __name__ == "__main__":
