@@ -451,10 +451,11 @@ def test_gravity_compensation_holds_and_gravity_pulls(arm):
 
 
 @pytest.mark.parametrize("reference", SIDES)
-@pytest.mark.parametrize("arm", ARM_MODELS)
+@pytest.mark.parametrize("arm", [*ARM_MODELS, "iiwa_ur5e"])
 def test_relative_jacobian_matches_finite_differences(arm, reference):
-    """J_R (kinematics.relative_jacobian) against central differences of relative_pose, per column."""
-    model = _model(arm)
+    """J_R (kinematics.relative_jacobian) against central differences of relative_pose, per column,
+    on each pair and the mixed 7 + 6 one."""
+    model = _model(arm) if arm in ARM_MODELS else dual_arm_spec("iiwa", right="ur5e").compile()
     dofs = kinematics.relative_dofs(model, reference)
     rng = np.random.default_rng(11)
     h = 1e-6
@@ -462,7 +463,7 @@ def test_relative_jacobian_matches_finite_differences(arm, reference):
         q = _random_qpos(model, rng)
         jac = kinematics.relative_jacobian(model, _forwarded(model, q), reference)
         n = len(dofs)
-        assert jac.shape == (6, n) and n == (12 if arm == "ur5e" else 14)
+        assert jac.shape == (6, n) and n == {"ur5e": 12, "iiwa_ur5e": 13}.get(arm, 14)
         fd = np.zeros((6, n))
         for col, dof in enumerate(dofs):
             poses = []
@@ -480,7 +481,8 @@ def test_relative_jacobian_matches_finite_differences(arm, reference):
                 0.5 * np.array([dr[2, 1] - dr[1, 2], dr[0, 2] - dr[2, 0], dr[1, 0] - dr[0, 1]]) / (2 * h)
             )
         np.testing.assert_allclose(jac, fd, atol=1e-6, rtol=0)
-        assert np.abs(jac[:, : n // 2]).max() > 0.1 and np.abs(jac[:, n // 2 :]).max() > 0.1
+        n_ref = arm_index(model, reference).n_joints
+        assert np.abs(jac[:, :n_ref]).max() > 0.1 and np.abs(jac[:, n_ref:]).max() > 0.1
 
 
 # --- the vendored meshes ------------------------------------------------------------------------
