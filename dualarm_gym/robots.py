@@ -318,13 +318,15 @@ class DualArmRobot:
         return model
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
 class _ShippedPair(DualArmRobot):
-    """Arms of :data:`ARM_MODELS` on our torso, built by :func:`dual_arm_spec` (the name
-    ``"<left>_<right>"`` for a mixed pair)."""
+    """Arms of :data:`ARM_MODELS` on our torso, built by :func:`dual_arm_spec`."""
+
+    left_arm: str = ""
+    right_arm: str = ""
 
     def model(self, scene: str) -> mujoco.MjModel:
-        arms = self.name.split("_")
-        return dual_arm_spec(arms[0], scene, right=arms[-1]).compile()
+        return dual_arm_spec(self.left_arm, scene, right=self.right_arm).compile()
 
 
 def _shipped(left: str, right: str) -> _ShippedPair:
@@ -333,16 +335,16 @@ def _shipped(left: str, right: str) -> _ShippedPair:
         for task in ("table", "cabinet")
     }
     name = left if left == right else f"{left}_{right}"
-    return _ShippedPair(name, {"table": "table", "cabinet": "cabinet"}, poses)
+    return _ShippedPair(name, {"table": "table", "cabinet": "cabinet"}, poses, left_arm=left, right_arm=right)
 
 
 # A mixed pair, the iiwa (7 joints) on the left and the UR5e (6) on the right: every arm's start
 # poses reach the same end-effector poses from the same mount, so they combine.
-MIXED_PAIRS = ("iiwa_ur5e",)
+MIXED_PAIRS = {"iiwa_ur5e": ("iiwa", "ur5e")}
 # robot_model name -> robot; the LWR pair's scenes are load_model's
 ROBOTS: dict[str, DualArmRobot] = {
     **{arm: _shipped(arm, arm) for arm in ARM_MODELS},
-    **{name: _shipped(*name.split("_")) for name in MIXED_PAIRS},
+    **{name: _shipped(*arms) for name, arms in MIXED_PAIRS.items()},
 }
 
 
