@@ -84,7 +84,7 @@ class BatchedVecEnv(VecEnv):
         zero = np.zeros((self.num_envs, *self.action_space.shape))
         for k in range(int(ahead.max())):
             venv.step_batch(zero, k < ahead)
-            for i in map(int, np.flatnonzero(venv.truncations & (k < ahead))):  # diverged: start over
+            for i in map(int, np.flatnonzero(venv.terminations & (k < ahead))):  # diverged: start over
                 self.reset_infos[i] = venv.reset_env(i)
                 ahead[i] = 0
 
@@ -96,10 +96,12 @@ class BatchedVecEnv(VecEnv):
         venv.step_batch(self._actions)
         obs = venv.observations.copy()
         rewards = venv.rewards.astype(np.float32)
-        dones = venv.truncations.copy()  # the envs never terminate: done = truncated
+        truncated = venv.truncations
+        dones = truncated | venv.terminations
         infos = [venv.env_info(i) for i in range(self.num_envs)]
         for i, info in enumerate(infos):
-            info["TimeLimit.truncated"] = bool(dones[i])
+            # SB3 bootstraps the value of a time limit's last state, not of a terminated one
+            info["TimeLimit.truncated"] = bool(truncated[i])
         for i in map(int, np.flatnonzero(dones)):
             infos[i]["terminal_observation"] = obs[i].copy()
             self.reset_infos[i] = venv.reset_env(i)

@@ -8,7 +8,11 @@ nothing is drawn, so the random stream, and every episode, is that of an env wit
 
 A ``split`` picks a part of each range: ``"train"`` draws from its inner part, ``"heldout"`` from
 its two outer parts (each ``heldout_fraction / 2`` of the range's width; in log space for the
-conditions drawn log-uniformly), ``None`` from the whole range. For an integer condition the
+conditions drawn log-uniformly), ``None`` from the whole range. ``"indist"``, the in-distribution
+test split, draws from the training part too, but from a stream of its own (:data:`INDIST_STREAM`,
+mixed with the episode's seed), so that no seed of a training, search or selection run on
+``"train"`` gives one of its conditions: it scores what the learners saw, the extrapolation split
+``"heldout"`` what they did not. For an integer condition the
 held-out values are the two ends of its range and the training values those between. The two
 splits never share a value, so a policy trained on ``"train"`` is scored on conditions it has not
 seen. docs/conditions.md gives each condition's range, its source and what it changes.
@@ -31,7 +35,10 @@ from dualarm_gym.model import ArmIndices, tip_geom
 from dualarm_gym.robot import set_joint_friction
 from dualarm_gym.tasks import Task
 
-SPLITS = ("train", "heldout")
+SPLITS = ("train", "indist", "heldout")
+# the in-distribution split's own stream: its draws come from a generator seeded with this and a
+# number from the episode's generator, never from the episode's generator itself
+INDIST_STREAM = 0x1D157
 SCALES = ("linear", "log", "integer")
 FT_MOMENT_ARM = 0.05  # [m]: a moment axis's F/T bias is this times its draw (as the drift's)
 
@@ -151,6 +158,9 @@ class Conditions:
         """One value of each enabled condition from ``rng``, in the order of :data:`CONDITIONS`:
         a float (an int for an integer condition) or, for a vector condition, an array."""
         drawn: dict[str, Any] = {}
+        if split == "indist":  # the training part, from a stream that no "train" episode draws
+            rng = np.random.default_rng([INDIST_STREAM, int(rng.integers(2**63))])
+            split = "train"
         for cond in CONDITIONS:
             value = getattr(self, cond.name)
             if value is not None:
@@ -247,7 +257,7 @@ class Condition:
                     f"conditions.{self.name}: a split holds out the two ends of the range and "
                     f"trains on the values between, so it needs at least 3 values, got {value!r}"
                 )
-            return values[1:-1] if split == "train" else [values[0], values[-1]]
+            return values[1:-1] if split in ("train", "indist") else [values[0], values[-1]]
         if split is not None and not hi > lo:
             raise ConfigError(
                 f"conditions.{self.name}: a split needs a range of positive width, got {value!r}"
@@ -257,7 +267,7 @@ class Condition:
             [(0.0, 1.0)]
             if split is None
             else [(h, 1.0 - h)]
-            if split == "train"
+            if split in ("train", "indist")
             else [(0.0, h), (1.0 - h, 1.0)]
         )
         return [(self._map(lo, hi, a), self._map(lo, hi, b)) for a, b in unit]
@@ -274,7 +284,7 @@ class Condition:
         h = 0.5 * fraction
         if split is None:
             v = rng.uniform(0.0, 1.0, size)
-        elif split == "train":
+        elif split in ("train", "indist"):
             v = rng.uniform(h, 1.0 - h, size)
         else:  # the outer parts [0, h) and (1 - h, 1]
             u = rng.uniform(0.0, 2.0 * h, size)

@@ -182,6 +182,10 @@ STEP_OUTPUTS: tuple[tuple[str, int], ...] = (
     ("desired_force", 1),
     ("contact_normal_force", 1),  # MuJoCo's contact force along y_R [N]
     ("rel_pos_error", 3),
+    # the objective's ending (tasks.Objective): the penalty of the steps an ended episode no
+    # longer has, and 1 at the step that ends it by a loss of contact
+    ("reward_end", 1),
+    ("contact_lost", 1),
 )
 
 # The reward's weighted terms, in the order of the weights vector handed to C.
@@ -258,6 +262,7 @@ def c_header() -> str:
         f"#define DAG_NREWARD {len(REWARD_TERMS)}",
         f"#define DAG_MAXACTION {MAX_ACTION}",
         f"#define DAG_NEFFECT {N_EFFECTS}",
+        f"#define DAG_IN_CONTACT_FORCE ({IN_CONTACT_FORCE!r})",
     ]
     lines += [f"#define DAG_{name} {i}" for i, name in enumerate(STATUS)]
     lines += [f"#define TRAJ_{name.upper()} {i}" for i, name in enumerate(TRAJECTORIES)]

@@ -98,6 +98,16 @@ class StepSpec:
     def n_action(self) -> int:
         return self.action_map.shape[1]
 
+    @property
+    def loss_steps(self) -> int:
+        """Steps out of contact in the scored window that end an episode (0: never)."""
+        return self.config.reward.loss_steps(self.dt)
+
+    @property
+    def end_penalty(self) -> float:
+        """The reward of each step an ended episode no longer has (:meth:`Objective.end_penalty`)."""
+        return self.config.reward.end_penalty(self.task, self.config.reward_weights, self.n_action)
+
     def context_fields(self) -> dict[str, Any]:
         """The compiled step's settings that this spec fixes: C field name -> value(s)."""
         cols, g, task, obs = self.cols, self.gains, self.task, self.obs_layout
@@ -170,6 +180,11 @@ class StepSpec:
             "motion_scale": task.motion_scale,
             "reward_weights": self.config.reward_weights.as_tuple(),
             "reward_contact": int(self.config.reward_force == "contact"),
+            "reward_after": self.config.reward.reward_after(task),
+            "force_unit": self.config.reward.force_scale(task),
+            "force_cap": self.config.reward.force_cap(task),
+            "loss_steps": self.loss_steps,
+            "end_penalty": self.end_penalty,
             "tool_geom": self.tool_geom,
             "n_surface": len(self.surface_geoms),
             "surface_geoms": self.surface_geoms,

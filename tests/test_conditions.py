@@ -484,7 +484,7 @@ REJECTED = [
     ({"split": "train"}, r"split='train' needs randomised conditions"),
     ({"conditions": "most"}, r"unknown conditions 'most'.*\['all', 'none'\]"),
     ({"conditions": {"friction": (0.1, 0.8)}}, r"unknown conditions \['friction'\]; valid names"),
-    ({"conditions": "all", "split": "test"}, r"unknown split 'test'.*\['heldout', 'train'\]"),
+    ({"conditions": "all", "split": "test"}, r"unknown split 'test'.*\['heldout', 'indist', 'train'\]"),
     ({"conditions": {"surface_friction": (0.8, 0.1)}}, r"conditions\.surface_friction .*low <= high"),
     ({"conditions": {"surface_friction": 0.3}}, r"conditions\.surface_friction must be \(low, high\)"),
     ({"conditions": {"surface_stiffness": (0.0, 2.0)}}, r"surface_stiffness is drawn log-uniformly"),

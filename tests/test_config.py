@@ -18,7 +18,8 @@ REJECTED = [
     ({"reward_weights": {"force": NAN}}, r"reward_weights\.force .*finite.*got nan"),
     ({"reward_weights": {"motion": INF}}, r"reward_weights\.motion .*finite.*got inf"),
     ({"reward_weights": {"action": -INF}}, r"reward_weights\.action .*finite.*got -inf"),
-    ({"reward_weights": {"motion": -1.0}}, r"reward_weights\.motion .*>= 0.*got -1\.0"),
+    ({"reward_weights": {"motion": -1.0}}, r"reward_weights\.motion .*in \[0\.0, 1000000\.0\].*got -1\.0"),
+    ({"reward_weights": {"force": 1e308}}, r"reward_weights\.force .*in \[0\.0, 1000000\.0\].*got 1e\+308"),
     ({"reward_weights": {"force": "1"}}, r"reward_weights\.force .*number.*got '1'"),
     ({"reward_weights": {"force": True}}, r"reward_weights\.force .*number.*got True"),
     ({"reward_weights": {"force": None}}, r"reward_weights\.force .*number.*got None"),
@@ -66,7 +67,7 @@ def test_a_wrong_setting_is_rejected_naming_it(settings, message, backend):
 def test_reward_weights_are_checked_when_made_directly():
     with pytest.raises(ConfigError, match=r"reward_weights\.force .*got nan"):
         RewardWeights(force=NAN)
-    with pytest.raises(ConfigError, match=r"reward_weights\.action .*>= 0.*got -0\.01"):
+    with pytest.raises(ConfigError, match=r"reward_weights\.action .*in \[0\.0, 1000000\.0\].*got -0\.01"):
         RewardWeights(action=-0.01)
 
 

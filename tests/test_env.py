@@ -62,7 +62,7 @@ def test_env_contract(env_id, jacobian):
         assert INFO_KEYS <= info.keys()
         assert info["rel_pos_error"].shape == (3,)
         terms = [v for k, v in info.items() if k.startswith("reward_")]
-        assert len(terms) == 3
+        assert len(terms) == 4  # force, motion, action and the end penalty
         assert reward == pytest.approx(sum(terms), abs=1e-12)
         previous = obs
         if terminated or truncated:
@@ -145,9 +145,13 @@ def test_divergence_ends_the_episode_cleanly(backend):
         obs, reward, terminated, truncated, info = env.step(np.ones(6, np.float32))
         assert np.all(np.isfinite(obs)) and np.isfinite(reward)
         assert all(np.all(np.isfinite(v)) for v in info.values() if isinstance(v, (float, np.ndarray)))
-        if truncated:
+        if terminated or truncated:
             break
-    assert truncated and info["diverged"] and not terminated
+    # divergence ends the episode (Gymnasium's terminated: no value to bootstrap), the step that
+    # diverged paying every step the episode no longer has at its worst
+    assert terminated and info["diverged"] and not truncated
+    worst = -(1.0 * 4.0 + 1.0 * 4.0 + 0.01 * 6)  # the dense objective's caps at its default weights
+    assert reward == pytest.approx(worst * (env.max_steps - env._step_count + 1))
     np.testing.assert_array_equal(obs, last_obs)  # the last good observation
 
 

@@ -56,10 +56,10 @@ from dualarm_gym.kinematics import RelativeState, relative_state
 from dualarm_gym.model import tip_geom
 from dualarm_gym.robot import RobotConfig, RobotSide, add_joint_friction
 from dualarm_gym.step_spec import StepSpec
-from dualarm_gym.tasks import RewardWeights, TaskState, get_task
+from dualarm_gym.tasks import Objective, RewardWeights, TaskState, get_task
 
-DIVERGED_REWARD = -10.0
 _OUT_REWARD = layout.OUT["reward"].start  # index into the step outputs, resolved once
+_OUT_CONTACT_LOST = layout.OUT["contact_lost"].start
 _FALLBACK_WARNED = False
 
 
@@ -136,6 +136,13 @@ class DualArmEnv(gym.Env):
             of ``robot="fri"`` is the LWR's, so the other arms take the FRI robot side without
             it. A :class:`~dualarm_gym.robots.DualArmRobot` of your own is registered
             (:func:`~dualarm_gym.robots.register_robot`) and then named by its ``name``.
+        reward: what the return counts (:data:`dualarm_gym.tasks.OBJECTIVES`): ``"dense"``
+            (every step: force error in units of ``|F_des|``, motion and action terms) or
+            ``"score"`` (the evaluation's score: the squared force error [N²] after the 1 s
+            force ramp only, no other term, and a contact lost for 0.25 s ends the episode;
+            pair it with ``reward_force="contact"`` to score what the metrics score), or an
+            :class:`~dualarm_gym.tasks.Objective`. Either way a diverged simulation ends the
+            episode (``terminated``) with every missing step at its worst reward.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -164,6 +171,7 @@ class DualArmEnv(gym.Env):
         force_target_scale: float = 0.25,
         reward_force: str = "reading",
         robot_model: str | robots.DualArmRobot = "lwr",
+        reward: str | Objective = "dense",
     ):
         self._config = config = EnvConfig(
             task=task,
@@ -188,6 +196,7 @@ class DualArmEnv(gym.Env):
             force_target_scale=force_target_scale,
             reward_force=reward_force,
             robot_model=robot_model,
+            reward=reward,
         )
         self.render_mode = config.render_mode
         self.model = robots.scene_model(config.robot_model, get_task(config.task).scene)
@@ -240,6 +249,7 @@ class DualArmEnv(gym.Env):
         self._target: Target | None = None
         self._tau = np.zeros(self.cols.n)
         self._step_count = 0
+        self._loss_count = 0  # the numpy step's steps out of contact in the scored window
         self._fresh = False
         self._rel: RelativeState | None = None
         self._last_obs = np.zeros(self.obs_layout.size, dtype=np.float32)
@@ -355,6 +365,7 @@ class DualArmEnv(gym.Env):
         self._fresh = True
         self.controller.reset()
         self._step_count = 0
+        self._loss_count = 0
         info = {"friction": friction, "diverged": False, **drawn}
         if rz is not None:
             info["conditions"] = {
@@ -382,11 +393,18 @@ class DualArmEnv(gym.Env):
         else:
             reward, diverged, out = self._step_numpy(action)
             obs = self._last_obs.copy()
-        truncated = diverged or self._step_count >= self.max_steps
+        terminated = diverged or bool(out[_OUT_CONTACT_LOST])
+        truncated = not terminated and self._step_count >= self.max_steps
         info = self._info(out, diverged)
         if self.render_mode == "human" and not diverged:
             self.render()
-        return obs, reward, False, truncated, info
+        return obs, reward, terminated, truncated, info
+
+    def diverged_reward(self) -> float:
+        """The reward of a step that diverged (after it was counted): the objective's
+        :meth:`~dualarm_gym.tasks.Objective.end_penalty` for it and each step the episode no
+        longer has."""
+        return self.step_spec.end_penalty * (self.max_steps - self._step_count + 1)
 
     def _step_native(self, action: np.ndarray) -> tuple[float, bool, np.ndarray]:
         """One step through the compiled step; returns ``(reward, diverged, step outputs)``."""
@@ -408,7 +426,7 @@ class DualArmEnv(gym.Env):
             raise InvalidAction(f"action must be finite, got {nat.action}")
         self._step_count += 1
         if status == layout.DIVERGED:
-            return DIVERGED_REWARD, True, nat.out
+            return self.diverged_reward(), True, nat.out
         return float(nat.out[_OUT_REWARD]), False, nat.out
 
     def _step_numpy(self, action: np.ndarray) -> tuple[float, bool, np.ndarray]:
@@ -452,7 +470,7 @@ class DualArmEnv(gym.Env):
         )
         if diverged:
             out[layout.OUT["desired_force"]] = self._target.force
-            return DIVERGED_REWARD, True, out
+            return self.diverged_reward(), True, out
 
         # MuJoCo's contact force of the last physics step, read while its constraint forces are
         # current (the next mj_step1 rebuilds the contacts and leaves efc_force stale), in that
@@ -471,9 +489,19 @@ class DualArmEnv(gym.Env):
         rel_err = self._target.p_rel - self._rel.p_rel
         normal = float(self._wrench[self.cols.force_axis])
         scored = contact_normal if self.config.reward_force == "contact" else normal
-        reward, terms = self.task.reward(self.reward_weights, self._target.force - scored, rel_err, action)
+        objective = self.config.reward
+        reward, terms = self.task.reward(
+            self.reward_weights, self._target.force - scored, rel_err, action, objective, self.time
+        )
         for name, value in terms.items():
             out[layout.OUT[name]] = value
+        spec = self.step_spec
+        if spec.loss_steps > 0 and self.time > objective.reward_after(self.task):
+            self._loss_count = 0 if contact_normal < layout.IN_CONTACT_FORCE else self._loss_count + 1
+            if self._loss_count >= spec.loss_steps:  # the episode ends, its missing steps at worst
+                out[_OUT_CONTACT_LOST] = 1.0
+                out[layout.OUT["reward_end"]] = spec.end_penalty * (self.max_steps - self._step_count)
+                reward = reward + out[layout.OUT["reward_end"]]
         out[layout.OUT["reward"]] = reward
         out[layout.OUT["normal_force"]] = normal
         out[layout.OUT["desired_force"]] = self._target.force

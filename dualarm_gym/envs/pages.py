@@ -23,14 +23,22 @@ from pathlib import Path
 from dualarm_gym import layout, tasks
 from dualarm_gym.config import EnvConfig
 from dualarm_gym.envs import ENV_IDS
-from dualarm_gym.envs.dual_arm_env import DIVERGED_REWARD, DualArmEnv
+from dualarm_gym.envs.dual_arm_env import DualArmEnv
 from dualarm_gym.errors import choice_error
 from dualarm_gym.model import load_model
 from dualarm_gym.step_spec import MAX_JOINT_SPEED
 from dualarm_gym.tasks import RewardWeights
 
 # What changed in each version of every id (a new entry with each new version).
-VERSION_HISTORY: dict[str, str] = {"v0": "first release (dualarm_gym 0.1.0)"}
+VERSION_HISTORY: dict[str, tuple[str, ...]] = {
+    "v0": (
+        "first release (dualarm_gym 0.1.0)",
+        "a diverged simulation ends the episode as `terminated` (it was `truncated`), its reward "
+        'every missing step at its worst (it was -10); `reward="score"`, the evaluation\'s own '
+        "score as the return, whose loss of contact ends the episode (`terminated`, "
+        '`info["contact_lost"]`); truncation is only the time limit',
+    )
+}
 
 _EFFECT_MEANING = {
     "log2_kp": "motion stiffness on relative axis {axis} (its damping follows with the square root)",
@@ -164,8 +172,12 @@ def _reward_section(task: tasks.Task, config: EnvConfig) -> list[str]:
         "",
         f"F_err is the desired minus the measured force along `y_R` (here F_des = {task.force:g} N "
         f"after a {task.force_ramp:g} s ramp); (e_x, e_z) the relative position error, "
-        f"scaled by {task.motion_scale:g} m in this task. A diverged step's reward is "
-        f"{DIVERGED_REWARD:g}.",
+        f'scaled by {task.motion_scale:g} m in this task. This is the `reward="dense"` '
+        'objective (the default); `reward="score"` is the evaluation\'s score: the squared force '
+        "error in N² (capped at twice the desired force) at t > the force ramp only, no motion or "
+        "action term by default, and a contact lost for 0.25 s ends the episode. An episode that "
+        "ends before its time limit (a loss of contact, a diverged simulation) gets, at its last "
+        "step, every step it no longer has at its worst reward (`reward_end`).",
         "",
     ]
 
@@ -244,10 +256,13 @@ def env_page(env_id: str) -> str:
         *_start_section(task, config),
         "## Episode End",
         "",
-        "The episode is never terminated (`terminated` is always False). It is truncated after "
+        "The episode is truncated after "
         f"`episode_seconds × control_hz` steps ({steps} by default: {config.episode_seconds:g} s at "
-        f"{config.control_hz:g} Hz), or at once when the simulation diverges (a joint speed above "
-        f'{MAX_JOINT_SPEED:g} rad/s or a non-finite state; then `info["diverged"]` is True).',
+        f"{config.control_hz:g} Hz). It is terminated when the simulation diverges (a joint speed "
+        f'above {MAX_JOINT_SPEED:g} rad/s or a non-finite state; then `info["diverged"]` is True) '
+        'and, with `reward="score"`, when the stylus has lost contact for 0.25 s after the force '
+        'ramp (`info["contact_lost"]`). The task has no success to reach: `info` has no '
+        "`is_success`.",
         "",
         "## Arguments",
         "",
@@ -261,7 +276,7 @@ def env_page(env_id: str) -> str:
         default = f'`"{task.name}"` (set by the id)' if field.name == "task" else _default(field)
         lines.append(f"| `{field.name}` | {_cell(default)} | {_cell(args[field.name])} |")
     lines += ["", "## Version History", ""]
-    lines += [f"* {v}: {text}" for v, text in VERSION_HISTORY.items() if v == version]
+    lines += [f"* {v}: {text}" for v, texts in VERSION_HISTORY.items() if v == version for text in texts]
     return "\n".join(lines) + "\n"
 
 

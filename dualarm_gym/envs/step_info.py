@@ -15,11 +15,13 @@ _NORMAL = layout.OUT["normal_force"].start
 _DESIRED = layout.OUT["desired_force"].start
 _CONTACT = layout.OUT["contact_normal_force"].start
 _REL_ERR = layout.OUT["rel_pos_error"]
-REWARD_TERM_KEYS = tuple(f"reward_{t}" for t in layout.REWARD_TERMS)
+# the weighted terms, then the objective's end penalty (nonzero at the step that ends an episode)
+REWARD_TERM_KEYS = (*(f"reward_{t}" for t in layout.REWARD_TERMS), "reward_end")
 _REWARD_TERM_COLUMNS = tuple(layout.OUT[key].start for key in REWARD_TERM_KEYS)
 # every step's keys, in their order; the reward terms follow where the step did not diverge
 INFO_KEYS = ("normal_force", "desired_force", "force_error", "contact_normal_force", "in_contact",
-             "rel_pos_error", "time", "diverged")  # fmt: skip
+             "rel_pos_error", "time", "diverged", "contact_lost")  # fmt: skip
+_CONTACT_LOST = layout.OUT["contact_lost"].start
 
 
 def _info(column: Callable[[Any], Any], measured: Callable[[Any], Any], time: Any, diverged: Any) -> dict:
@@ -38,6 +40,7 @@ def _info(column: Callable[[Any], Any], measured: Callable[[Any], Any], time: An
         "rel_pos_error": measured(column(_REL_ERR)),
         "time": time,
         "diverged": diverged,
+        "contact_lost": measured(column(_CONTACT_LOST)) > 0,
         **{key: column(j) for key, j in zip(REWARD_TERM_KEYS, _REWARD_TERM_COLUMNS, strict=True)},
     }
 

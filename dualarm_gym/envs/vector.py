@@ -6,7 +6,7 @@ settings. A step hands all N actions to :class:`dualarm_gym.native.BatchStep`, o
 Python that releases the GIL, in which native threads take the envs one at a time and run each
 one's compiled step. What follows a step is exactly what :meth:`DualArmEnv.step` does, per env:
 a used-up sensor-noise block is refilled from that env's own generator and its step made again, a
-diverged env is truncated with ``info["diverged"]``. Resets stay in Python, each env's own
+diverged env is terminated with ``info["diverged"]``. Resets stay in Python, each env's own
 :meth:`~DualArmEnv.reset` with its own seed, so env ``i`` of the batch produces the episodes of
 ``gym.make(env_id, **env_kwargs)`` reset with the same seed and given the same actions.
 
@@ -33,12 +33,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from dualarm_gym import layout, native
-from dualarm_gym.envs.dual_arm_env import DIVERGED_REWARD, DualArmEnv
+from dualarm_gym.envs.dual_arm_env import DualArmEnv
 from dualarm_gym.envs.step_info import INFO_KEYS, REWARD_TERM_KEYS
 from dualarm_gym.envs.step_info import step_infos as batch_infos
 from dualarm_gym.errors import ConfigError, InvalidAction, StateError, choice_error
 
 _REWARD = layout.OUT["reward"].start
+_CONTACT_LOST = layout.OUT["contact_lost"].start
 
 
 def usable_cpus() -> int:
@@ -142,7 +143,7 @@ class DualArmVectorEnv(VectorEnv):
         self._actions = np.zeros((num_envs, *(first.action_space.shape or ())))
         self._rewards = np.zeros(num_envs)
         self._truncations = np.zeros(num_envs, dtype=bool)
-        self._terminations = np.zeros(num_envs, dtype=bool)  # the envs never terminate
+        self._terminations = np.zeros(num_envs, dtype=bool)  # divergence, a loss of contact
         self._diverged = np.zeros(num_envs, dtype=bool)
         self._times = np.zeros(num_envs)
         self._step_counts = np.zeros(num_envs, dtype=np.int64)  # each env's _step_count, mirrored
@@ -182,7 +183,7 @@ class DualArmVectorEnv(VectorEnv):
         for i in np.flatnonzero(mask):
             infos = self._add_info(infos, self.reset_env(int(i), seeds[i], options), int(i))
         self._autoreset_envs[mask] = False
-        self._truncations[mask] = False
+        self._truncations[mask] = self._terminations[mask] = False
         return self._obs.copy(), infos
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
@@ -307,7 +308,9 @@ class DualArmVectorEnv(VectorEnv):
                 self._obs[i] = env._last_obs
         self._step_counts[stepped] += 1
         np.multiply(self._step_counts, self._dt, out=self._times)  # DualArmEnv.time, env by env
-        self._truncations[stepped] = (diverged | (self._step_counts >= self._max_steps))[stepped]
+        ended = diverged | (self._out[:, _CONTACT_LOST] > 0)
+        self._terminations[stepped] = ended[stepped]
+        self._truncations[stepped] = (~ended & (self._step_counts >= self._max_steps))[stepped]
 
     def reset_env(
         self, i: int, seed: int | None = None, options: dict[str, Any] | None = None
@@ -317,7 +320,7 @@ class DualArmVectorEnv(VectorEnv):
         self._obs[i] = obs
         self._step_counts[i] = 0
         self._was_reset[i] = True
-        self._truncations[i] = self._diverged[i] = False
+        self._truncations[i] = self._terminations[i] = self._diverged[i] = False
         return info
 
     def env_info(self, i: int) -> dict[str, Any]:
@@ -358,14 +361,21 @@ class DualArmVectorEnv(VectorEnv):
 
     @property
     def rewards(self) -> np.ndarray:
-        """(num_envs,) float64: each env's reward of its last step (``DIVERGED_REWARD`` = -10
-        for a diverged one)."""
+        """(num_envs,) float64: each env's reward of its last step (for a diverged one,
+        :meth:`DualArmEnv.diverged_reward`)."""
         return self._rewards
 
     @property
     def truncations(self) -> np.ndarray:
-        """(num_envs,) bool: the last step ended the episode (time limit or divergence)."""
+        """(num_envs,) bool: the last step reached the time limit and did not end the episode
+        otherwise."""
         return self._truncations
+
+    @property
+    def terminations(self) -> np.ndarray:
+        """(num_envs,) bool: the last step ended the episode: the simulation diverged, or the
+        objective's loss of contact (``info["contact_lost"]``)."""
+        return self._terminations
 
     @property
     def diverged(self) -> np.ndarray:
@@ -381,4 +391,4 @@ class DualArmVectorEnv(VectorEnv):
             self.close()
 
 
-__all__ = ["DIVERGED_REWARD", "DualArmVectorEnv", "default_threads", "resolve_threads", "usable_cpus"]
+__all__ = ["DualArmVectorEnv", "default_threads", "resolve_threads", "usable_cpus"]

@@ -75,7 +75,8 @@ HELDOUT_ENV: dict[str, Any] = {
     "conditions": "all",
     "split": "heldout",
 }
-NOT_EPISODE = ("reward_weights", "reward_force")  # env kwargs that change the reward only, not what happens
+# env kwargs that change the reward only, not what happens (the episodes run on the default objective)
+NOT_EPISODE = ("reward_weights", "reward_force", "reward")
 # row -> (label, kind); the learned rows' folders are <task>_<jacobian><suffix>
 _CONTACT = "residual PPO on the best analytic row, contact-force reward"
 ROWS: dict[str, tuple[str, str]] = {
@@ -514,8 +515,10 @@ def build_parser(prog: str = "python -m dualarm_gym.experiments.heldout") -> arg
     p.add_argument(
         "--split",
         default="heldout",
-        choices=["heldout", "train"],
-        help="the conditions the episodes draw (train: in distribution, without the oracle)",
+        choices=["heldout", "indist", "train"],
+        help="the conditions the episodes draw: heldout (the extrapolation split), indist (the "
+        "in-distribution test split: the training ranges from a stream of their own) or train "
+        "(the training conditions themselves); the oracle where one was searched on that split",
     )
     p.add_argument(
         "--diagnostic",

@@ -23,7 +23,7 @@
  * come from the tables in dualarm_gym/layout.py, which writes this header at build time. */
 #include "dualarm_layout.h"
 
-#define DAG_ABI 3
+#define DAG_ABI 4
 
 /* X(kind, type, name, count): kind P pointer, I int, D double, F float */
 #define DAG_FIELDS(X)                                                                            \
@@ -104,6 +104,12 @@
   X(D, double, reward_weights, DAG_NREWARD)                                                    \
   X(D, double, motion_scale, 1) /* relative error that costs one unit of motion reward [m] */  \
   X(I, int, reward_contact, 1) /* 1: the reward scores MuJoCo's contact force, 0: the reading */ \
+  /* the objective (tasks.Objective, resolved by StepSpec.context_fields) */                   \
+  X(D, double, reward_after, 1) /* the force and motion terms count at t > this [s] */         \
+  X(D, double, force_unit, 1)  /* the force error's unit [N] */                                \
+  X(D, double, force_cap, 1)   /* the cap of the squared force error, in force_unit^2 */       \
+  X(I, int, loss_steps, 1)     /* steps out of contact in the window that end it; 0: never */  \
+  X(D, double, end_penalty, 1) /* the reward of each step an ended episode no longer has */    \
   X(D, double, kp, 6)                                                                          \
   X(D, double, kd, 6)                                                                          \
   X(D, double, kf, 1)                                                                          \
@@ -133,6 +139,7 @@
   X(I, int, step_count, 1)                                                                     \
   X(I, int, fresh, 1)          /* kinematics of mj_step1 are current for this state */         \
   X(I, int, noise_i, 1)                                                                        \
+  X(I, int, loss_count, 1)     /* consecutive steps out of contact in the scored window */     \
   X(D, double, integral, 1)                                                                    \
   X(D, double, null_integral, 6)                                                               \
   X(D, double, aim_phi, 1)     /* the adaptive impedance's Phi (AdaptiveImpedanceLaw.phi) */  \
@@ -820,21 +827,31 @@ static double contact_normal(dag_ctx* c) {
   return r2[fa] * total[0] + r2[3 + fa] * total[1] + r2[6 + fa] * total[2];
 }
 
-/* reward terms (tasks.Task.reward) and info values into c->out */
+/* reward terms (tasks.Task.reward) and info values into c->out; the window, the force unit and
+   cap, and the contact-loss ending are the objective's (tasks.Objective) */
 static void score(dag_ctx* c, const double* action, double normal) {
   double* out = c->out;
   int fa = c->force_axis[0];
   const double* e = c->obs64 + c->obs_off[OBS_REL_POS_ERROR];
   double f_err = c->t_force[0] - (c->reward_contact[0] ? normal : c->wrench[fa]);
-  double scale_f = fmax(fabs(c->task_force[0]), 1.0);
   double motion_err = hypot(e[0], e[2]);
   double aa = 0.0;
   for (int i = 0; i < c->n_action[0]; i++) aa += action[i] * action[i];
-  double ef = f_err / scale_f, em = motion_err / c->motion_scale[0];
-  out[OUT_REWARD_FORCE] = -c->reward_weights[W_FORCE] * fmin(ef * ef, 4.0);
-  out[OUT_REWARD_MOTION] = -c->reward_weights[W_MOTION] * fmin(em * em, 4.0);
+  double ef = f_err / c->force_unit[0], em = motion_err / c->motion_scale[0];
+  int scored = c->step_count[0] * c->dt[0] > c->reward_after[0];
+  out[OUT_REWARD_FORCE] = scored ? -c->reward_weights[W_FORCE] * fmin(ef * ef, c->force_cap[0]) : 0.0;
+  out[OUT_REWARD_MOTION] = scored ? -c->reward_weights[W_MOTION] * fmin(em * em, 4.0) : 0.0;
   out[OUT_REWARD_ACTION] = -c->reward_weights[W_ACTION] * aa;
-  out[OUT_REWARD] = out[OUT_REWARD_FORCE] + out[OUT_REWARD_MOTION] + out[OUT_REWARD_ACTION];
+  out[OUT_REWARD_END] = 0.0;
+  out[OUT_CONTACT_LOST] = 0.0;
+  if (c->loss_steps[0] > 0 && scored) {
+    c->loss_count[0] = normal < DAG_IN_CONTACT_FORCE ? 0 : c->loss_count[0] + 1;
+    if (c->loss_count[0] >= c->loss_steps[0]) {
+      out[OUT_CONTACT_LOST] = 1.0;
+      out[OUT_REWARD_END] = c->end_penalty[0] * (c->max_steps[0] - c->step_count[0]);
+    }
+  }
+  out[OUT_REWARD] = out[OUT_REWARD_FORCE] + out[OUT_REWARD_MOTION] + out[OUT_REWARD_ACTION] + out[OUT_REWARD_END];
   out[OUT_NORMAL_FORCE] = c->wrench[fa];
   out[OUT_DESIRED_FORCE] = c->t_force[0];
   out[OUT_CONTACT_NORMAL_FORCE] = normal;
@@ -848,6 +865,7 @@ void dag_reset(dag_ctx* c) {
   c->aim_phi[0] = 0.0;
   for (int i = 0; i < 6; i++) c->null_integral[i] = 0.0;
   c->step_count[0] = 0;
+  c->loss_count[0] = 0;
   c->fresh[0] = 1;
   /* the robot side forgets its commands; the F/T filter starts settled on the current reading */
   memset(c->tau_active, 0, sizeof(c->tau_active));
