@@ -9,8 +9,17 @@ A run folder holds::
     checkpoints/step_<n>/   model.zip + vecnormalize.pkl + agent.json, every ``checkpoint_every``
                        steps, on Ctrl-C / SIGTERM / SIGHUP and at the end (the newest ``keep_checkpoints``)
     best/              the same three files for the best evaluation so far
+    eval/evaluations.npz   every evaluation's step and episode returns (SB3's EvalCallback log)
     model.zip, vecnormalize.pkl, agent.json   the final model
     .dualarm-train.lock   locked while a session trains the run (a second session is refused)
+
+Every writer and every cleaner of a run folder holds its lock (:func:`holding_run`): a training
+session for its whole length, a sweep's trial while it decides whether to start, resume or clean
+the folder, and each function here that writes or removes something takes it too (a nested hold
+by the same thread is free). So nothing deletes a folder that a live session is training, even
+before its first checkpoint. The kernel releases the lock of a killed session, so a session
+recorded as ``"running"`` in a folder whose lock is free died without recording its end: the
+next one to hold the folder marks it ``"crashed"`` (:func:`mark_crashed_sessions`).
 
 Every file is written atomically (temporary file, then ``os.replace``), and a checkpoint folder is
 renamed into place only once complete, so a killed run never leaves half a checkpoint; the
@@ -21,9 +30,13 @@ next session of the run.
 from __future__ import annotations
 
 import datetime
+import errno
 import json
+import os
 import re
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -31,7 +44,7 @@ from dualarm_gym.agents.agent_files import META_FILE, MODEL_FILE, VECNORM_FILE
 from dualarm_gym.agents.run_config import RunConfig
 from dualarm_gym.console import say
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.storage import atomic_write_json, atomic_write_text, folder_lock
+from dualarm_gym.storage import atomic_write_json, atomic_write_text, folder_lock, temporary_target
 
 CHECKPOINT_PREFIX = "step_"
 CONFIG_FILE = "config.json"
@@ -91,7 +104,7 @@ def check_new_run_folder(run_dir: Path) -> None:
 
 # What a run folder holds (the module's docstring), besides temporary files
 _RUN_ENTRIES = frozenset({CONFIG_FILE, COMMAND_FILE, RUN_LOCK_FILE, MODEL_FILE, VECNORM_FILE, META_FILE,
-                          "tb", "checkpoints", "best"})  # fmt: skip
+                          "tb", "checkpoints", "best", "eval"})  # fmt: skip
 
 
 def _not_run_settings(data: Any) -> str | None:
@@ -107,15 +120,26 @@ def _not_run_settings(data: Any) -> str | None:
 
 
 def _refuse_existing_run(run_dir: Path) -> NoReturn:
+    # a live session's folder: FolderInUse names its pid; else its unrecorded ends are crashes
+    with holding_run(run_dir):
+        crashed = mark_crashed_sessions(run_dir)
     state = "" if checkpoint_dirs(run_dir) else " (stopped before its first checkpoint: it starts again)"
-    raise DualArmError(f"{str(run_dir)!r} already holds a run; continue it with --resume {run_dir}{state}")
+    ended = f"; its session(s) {crashed} had crashed (marked so in its {CONFIG_FILE})" if crashed else ""
+    raise DualArmError(
+        f"{str(run_dir)!r} already holds a run{ended}; continue it with --resume {run_dir}{state}"
+    )
 
 
 def remove_stale_temp_files(run_dir: Path) -> None:
     """Remove what a killed session of the run left mid-write: the temporary files of
     :func:`~dualarm_gym.storage.atomic_write_bytes` and the folders of
     :func:`~dualarm_gym.agents.agent_files.write_agent_folder` (``.<name>.<random>.tmp``) for the names
-    a run writes. Called while the run is held, so none of them is being written."""
+    a run writes. Holds the run, so none of them is being written."""
+    with holding_run(run_dir):
+        _remove_stale_temp_files(run_dir)
+
+
+def _remove_stale_temp_files(run_dir: Path) -> None:
     names = "|".join(re.escape(n) for n in sorted(_RUN_ENTRIES - {RUN_LOCK_FILE, "tb", "checkpoints"}))
     patterns = {run_dir: re.compile(rf"\.({names})\..+\.tmp"),
                 run_dir / "checkpoints": re.compile(rf"\.{CHECKPOINT_PREFIX}\d+\..+\.tmp")}  # fmt: skip
@@ -140,6 +164,94 @@ def holding_run(run_dir: Path):
     :data:`RUN_LOCK_FILE`): a second one would write its checkpoints and config.json beside the
     first's."""
     return folder_lock(run_dir, RUN_LOCK_FILE, "training session")
+
+
+# what a full disk, a read-only or a foreign folder gives a write
+_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG})
+
+
+@contextmanager
+def naming_write_errors(run_dir: Path) -> Iterator[None]:
+    """An ``OSError`` of writing the run folder (a full disk, a read-only folder, one of another
+    user) raised in the block, as a :class:`~dualarm_gym.errors.DualArmError` naming the folder,
+    the file and the system's error; other errors pass as they are."""
+    try:
+        yield
+    except OSError as e:
+        inside = e.filename is not None and os.path.abspath(e.filename).startswith(
+            os.path.join(os.path.abspath(run_dir), "")
+        )
+        if e.errno not in _WRITE_ERRNOS and not inside:
+            raise
+        where = f" ({e.filename})" if e.filename else ""
+        again = (
+            f"; then continue it with: dualarm-train --resume {run_dir}"
+            if (Path(run_dir) / CONFIG_FILE).is_file()
+            else ""
+        )
+        raise DualArmError(
+            f"cannot write the run folder {str(run_dir)!r}: {e.strerror or e}{where}; free space "
+            f"on its disk or give a --run-dir this user can write{again}"
+        ) from e
+
+
+def mark_crashed_sessions(run_dir: Path) -> list[Any]:
+    """Mark the sessions that ``config.json`` records as ``"running"`` as ``"crashed"``; return
+    their ids.
+
+    Holds the run (a live session's folder: :class:`~dualarm_gym.errors.FolderInUse`), so no
+    session of it is running now: a ``"running"`` record is one whose process died (SIGKILL, a
+    power cut, a disk that could not take its last record) before recording its end.
+    """
+    path = Path(run_dir) / CONFIG_FILE
+    with holding_run(Path(run_dir)):
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):  # none yet, or damaged (read_config names it)
+            return []
+        sessions = data.get("sessions") if isinstance(data, dict) else None
+        if not isinstance(sessions, list):
+            return []
+        seen = datetime.datetime.now().isoformat(timespec="seconds")
+        crashed = []
+        for s in sessions:
+            if isinstance(s, dict) and s.get("status") == "running":
+                s.update(status="crashed", crash_seen=seen)
+                crashed.append(s.get("session"))
+        if crashed:
+            atomic_write_json(path, data)
+            say(f"{run_dir}: session(s) {crashed} ended unrecorded (the process died): marked 'crashed'")
+        return crashed
+
+
+def clear_partial_run(run_dir: Path) -> None:
+    """Empty ``run_dir``, a run stopped before its first checkpoint (nothing to resume from), so
+    that it starts again: remove what a run writes (module docstring) and the temporaries of its
+    killed writes, and keep its lock, which the caller holds. Holds the run: a live session's
+    folder is :class:`~dualarm_gym.errors.FolderInUse`, and nothing is removed.
+
+    Raises:
+        DualArmError: the folder holds files that a run does not write (nothing is removed).
+    """
+    with holding_run(run_dir):
+        entries = [p for p in run_dir.iterdir() if p.name != RUN_LOCK_FILE]
+        foreign = sorted(p.name for p in entries if not _is_run_entry(p.name))
+        if foreign:
+            raise DualArmError(
+                f"{str(run_dir)!r} is not a training run folder: it holds {foreign[:8]}, which a training "
+                f"run does not write (a run writes {sorted(_RUN_ENTRIES)}); nothing was removed"
+            )
+        for p in entries:
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+
+
+def _is_run_entry(name: str) -> bool:
+    """A name a run writes at its folder's top, or the temporary file of one."""
+    target = temporary_target(name)
+    return name in _RUN_ENTRIES or (target is not None and target in _RUN_ENTRIES)
 
 
 def read_config(run_dir: str | Path) -> RunConfig:
@@ -173,8 +285,15 @@ def record_session(
     more than the sessions recorded, so ids never repeat) and is added to the record. An entry
     with an id replaces that session's record (its end). A start time cannot tell sessions
     apart: two can start in the same second. ``command`` is added to ``command.txt`` when a
-    running session is recorded.
+    running session is recorded. Holds the run.
     """
+    with holding_run(run_dir):
+        return _record_session(run_dir, config, command, entry)
+
+
+def _record_session(
+    run_dir: Path, config: RunConfig, command: str | None, entry: dict[str, Any]
+) -> dict[str, Any]:
     path = run_dir / CONFIG_FILE
     data = json.loads(path.read_text()) if path.is_file() else {}
     sessions = data.get("sessions", [])

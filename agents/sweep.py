@@ -11,6 +11,10 @@ the same command with a larger ``timesteps`` trains every trial on to it. Tune's
 state (``<root>/_tune``) is restored when it holds the same trials (the same configs); otherwise
 it is started anew, since a restored experiment never runs again a trial it has finished. The run
 folders carry the rest. Needs the ``[ray]`` extra.
+
+One sweep at a time runs on a root (:data:`SWEEP_LOCK_FILE`: a second is refused, naming the
+first), and each trial holds its run folder's lock while it decides and trains
+(:func:`run_trial`): a folder that a live session trains is never cleaned or resumed under it.
 """
 
 from __future__ import annotations
@@ -23,15 +27,16 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from dualarm_gym.agents import training
+from dualarm_gym.agents import run_folder, training
 from dualarm_gym.agents.agent_files import MODEL_FILE
 from dualarm_gym.agents.run_config import check_batch
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.storage import atomic_write_json
+from dualarm_gym.storage import atomic_write_json, folder_lock
 
 SWEEP_FILE = "sweep.json"
 TUNE_DIR = "_tune"
 TRIALS_FILE = "trials.json"  # in TUNE_DIR: the trials of the experiment stored there
+SWEEP_LOCK_FILE = ".dualarm-sweep.lock"  # in the root, held while a sweep runs there
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,16 +111,23 @@ def run_trial(config: training.RunConfig, run_dir: str | Path) -> dict[str, Any]
 
     A run finished short of ``config.total_timesteps`` (a rerun with a larger budget) goes on
     from its newest checkpoint to it; one finished at that budget or beyond is left alone.
+
+    The folder is held (its run lock) from the look at it to the end of its training: a folder
+    that a live session trains (a ``dualarm-train`` in it, another sweep's trial) is
+    :class:`~dualarm_gym.errors.FolderInUse` and left as it is, even before its first
+    checkpoint; a session that crashed is marked so before the folder is cleaned or resumed.
     """
     run_dir = Path(run_dir)
-    status = _status(run_dir, config.total_timesteps)
-    if status == "partial":  # killed before its first checkpoint: nothing to resume from
-        shutil.rmtree(run_dir)
-        status = "new"
-    if status == "new":
-        training.train(config, run_dir, progress=False, command="dualarm-sweep (trial)")
-    elif status == "checkpointed":
-        training.resume(run_dir, config.total_timesteps, progress=False, command="dualarm-sweep (resume)")
+    with run_folder.holding_run(run_dir):
+        run_folder.mark_crashed_sessions(run_dir)
+        status = _status(run_dir, config.total_timesteps)
+        if status == "partial":  # killed before its first checkpoint: nothing to resume from
+            run_folder.clear_partial_run(run_dir)
+            status = "new"
+        if status == "new":
+            training.train(config, run_dir, progress=False, command="dualarm-sweep (trial)")
+        elif status == "checkpointed":
+            training.resume(run_dir, config.total_timesteps, progress=False, command="dualarm-sweep (resume)")
     return _result(run_dir, config.total_timesteps)
 
 
@@ -124,7 +136,8 @@ def _status(run_dir: Path, total_timesteps: int) -> str:
     stopped, or finished short of ``total_timesteps``) or ``"done"`` (finished at
     ``total_timesteps`` or beyond)."""
     if not (run_dir / training.CONFIG_FILE).is_file():
-        return "partial" if run_dir.exists() and any(run_dir.iterdir()) else "new"
+        written = run_dir.is_dir() and any(p.name != training.RUN_LOCK_FILE for p in run_dir.iterdir())
+        return "partial" if written else "new"
     sessions = json.loads((run_dir / training.CONFIG_FILE).read_text()).get("sessions", [])
     finished = bool(sessions) and sessions[-1].get("status") == "done" and (run_dir / MODEL_FILE).is_file()
     if finished and int(sessions[-1].get("to_timesteps", 0)) >= total_timesteps:
@@ -185,12 +198,27 @@ def sweep(
         ray_address: a cluster to join (``"auto"``, ``"ray://host:10001"``); ``None``: an embedded
             local Ray with ``num_cpus`` CPUs (default all), unless one is running already.
         num_cpus: the embedded Ray's CPUs.
+
+    Raises:
+        FolderInUse: another sweep runs on ``root`` (its Tune state and ``sweep.json`` are that
+            sweep's while it runs); the message names its pid.
     """
+    root = Path(root).resolve()
+    with folder_lock(root, SWEEP_LOCK_FILE, "sweep"):
+        return _sweep(trial_list, root, cpus_per_trial, max_concurrent, ray_address, num_cpus)
+
+
+def _sweep(
+    trial_list: Sequence[Trial],
+    root: Path,
+    cpus_per_trial: int,
+    max_concurrent: int | None,
+    ray_address: str | None,
+    num_cpus: int | None,
+) -> list[dict[str, Any]]:
     import ray
     from ray import tune
 
-    root = Path(root).resolve()
-    root.mkdir(parents=True, exist_ok=True)
     specs = []
     for t in trial_list:
         config = t.config

@@ -30,6 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 import dualarm_gym  # noqa: F401  (registers the env ids, also in SubprocVecEnv workers)
+from dualarm_gym.agents import residual_setup
 from dualarm_gym.agents.agent_files import (
     META_FILE,
     MODEL_FILE,
@@ -60,6 +61,8 @@ from dualarm_gym.agents.run_folder import (
     default_run_dir,
     holding_run,
     latest_checkpoint,
+    mark_crashed_sessions,
+    naming_write_errors,
     read_config,
     record_session,
     remove_stale_temp_files,
@@ -165,18 +168,20 @@ def agent_meta(config: RunConfig, model, run_dir: Path, **extra) -> dict[str, An
 
 
 def save_checkpoint(run_dir: Path, config: RunConfig, model, keep: int) -> Path:
-    """Save model + VecNormalize statistics as ``checkpoints/step_<n>``; keep the newest ``keep``."""
+    """Save model + VecNormalize statistics as ``checkpoints/step_<n>``; keep the newest ``keep``.
+    Holds the run (:func:`~dualarm_gym.agents.run_folder.holding_run`)."""
     folder = Path(run_dir) / "checkpoints" / f"{CHECKPOINT_PREFIX}{model.num_timesteps:09d}"
-    write_agent_folder(folder, model, model.get_vec_normalize_env(), agent_meta(config, model, run_dir))
-    for old in checkpoint_dirs(run_dir)[:-keep]:
-        for f in old.iterdir():
-            f.unlink()
-        old.rmdir()
+    with holding_run(Path(run_dir)):
+        write_agent_folder(folder, model, model.get_vec_normalize_env(), agent_meta(config, model, run_dir))
+        for old in checkpoint_dirs(run_dir)[:-keep]:
+            for f in old.iterdir():
+                f.unlink()
+            old.rmdir()
     return folder
 
 
 def _callbacks(config: RunConfig, run_dir: Path, stop: _StopRequest, progress: bool, eval_env):
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     class Progress(BaseCallback):
         """A tqdm bar over the run's total env steps (SB3's own bar needs ``rich``)."""
@@ -222,25 +227,30 @@ def _callbacks(config: RunConfig, run_dir: Path, stop: _StopRequest, progress: b
             meta = agent_meta(
                 config, self.model, run_dir, eval_mean_reward=float(self.parent.best_mean_reward)
             )
-            write_agent_folder(run_dir / "best", self.model, self.model.get_vec_normalize_env(), meta)
+            with holding_run(run_dir):
+                write_agent_folder(run_dir / "best", self.model, self.model.get_vec_normalize_env(), meta)
             return True
 
     class StopOnSignal(BaseCallback):
         def _on_step(self):
             return stop.signum is None
 
-    evaluation = EvalCallback(
+    evaluation = residual_setup.evaluation_callback(
+        config.ppo,
         eval_env,
+        config.seed + EVAL_ENV_SEED_OFFSET,
         n_eval_episodes=config.ppo.n_eval_episodes,
         eval_freq=max(config.ppo.eval_every // config.n_envs, 1),
         deterministic=True,
         callback_on_new_best=SaveBest(),
+        log_path=str(run_dir / "eval"),
         verbose=0,
     )
     best_meta = run_dir / "best" / META_FILE
     if best_meta.is_file():  # a resumed run keeps its best so far
         evaluation.best_mean_reward = _best_so_far(best_meta)
-    return CallbackList([Progress(), Checkpoints(), evaluation, StopOnSignal()])
+    extra = residual_setup.callbacks(config.ppo)
+    return CallbackList([Progress(), Checkpoints(), *extra, evaluation, StopOnSignal()])
 
 
 def _best_so_far(meta_path: Path) -> float:
@@ -335,6 +345,12 @@ def train(
             write (an evaluation's results), is an error.
         progress: show a tqdm progress bar.
         command: the command line to record in ``command.txt``.
+
+    Raises:
+        DualArmError: the folder is not new (a run: continue it with ``--resume``), or it cannot
+            be written (a full disk, a read-only folder; the message names the folder and the
+            system's error, and the session is recorded as ``"failed"`` where it could be).
+        FolderInUse: a live session trains the folder.
     """
     import torch
 
@@ -354,13 +370,14 @@ def train(
             stacklevel=2,
         )
     run_dir = Path(run_dir) if run_dir is not None else default_run_dir(config)
-    check_new_run_folder(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    with holding_run(run_dir):
-        check_new_run_folder(run_dir)  # another session began it meanwhile
-        remove_stale_temp_files(run_dir)
-        model, venv = _new_model(config, run_dir)
-        return _learn(model, venv, config, run_dir, progress, command)
+    with naming_write_errors(run_dir):
+        check_new_run_folder(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        with holding_run(run_dir):
+            check_new_run_folder(run_dir)  # another session began it meanwhile
+            remove_stale_temp_files(run_dir)
+            model, venv = _new_model(config, run_dir)
+            return _learn(model, venv, config, run_dir, progress, command)
 
 
 def algorithm(ppo: PPOSettings):
@@ -409,7 +426,8 @@ def _new_model(config: RunConfig, run_dir: Path):
         n_steps=ppo.n_steps,
         batch_size=ppo.batch_size,
         n_epochs=ppo.n_epochs,
-        learning_rate=ppo.learning_rate,
+        learning_rate=residual_setup.learning_rate(ppo, config.total_timesteps),
+        target_kl=ppo.target_kl,
         gamma=ppo.gamma,
         gae_lambda=ppo.gae_lambda,
         clip_range=ppo.clip_range,
@@ -419,7 +437,7 @@ def _new_model(config: RunConfig, run_dir: Path):
         policy_kwargs=dict(
             net_arch=dict(pi=list(ppo.net_arch), vf=list(ppo.net_arch)),
             activation_fn=_activation(ppo.activation),
-            log_std_init=ppo.log_std_init,
+            log_std_init=residual_setup.log_std_start(ppo),
             **lstm,
             **private,
         ),
@@ -428,6 +446,7 @@ def _new_model(config: RunConfig, run_dir: Path):
         device="cpu",
         verbose=0,
     )
+    residual_setup.initialise(model, ppo)
     return model, venv
 
 
@@ -448,7 +467,8 @@ def resume(
     """Continue a run from its newest checkpoint (model and VecNormalize statistics).
 
     A run that has no checkpoint yet (killed before its first one) is trained again from step 0
-    with its recorded settings.
+    with its recorded settings. A session recorded as ``"running"`` whose process is gone is
+    marked ``"crashed"`` first.
 
     Args:
         run_dir: the run folder.
@@ -458,7 +478,8 @@ def resume(
         command: the command line to record in ``command.txt``.
     """
     read_config(run_dir)  # a missing or broken run folder is an error before anything is made
-    with holding_run(Path(run_dir)):
+    with naming_write_errors(Path(run_dir)), holding_run(Path(run_dir)):
+        mark_crashed_sessions(Path(run_dir))
         return _resume(Path(run_dir), timesteps, n_envs, progress, command)
 
 
@@ -555,6 +576,9 @@ def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, comman
             save_checkpoint(run_dir, config, model, config.ppo.keep_checkpoints)
             if stop.signum is None:
                 write_agent_files(run_dir, model, venv, agent_meta(config, model, run_dir))
+    except BaseException as e:  # a full disk, a second Ctrl-C: the record must not say "running"
+        _record_failure(run_dir, config, entry, int(model.num_timesteps), e)
+        raise
     finally:
         venv.close()
         eval_env.close()
@@ -565,3 +589,15 @@ def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, comman
              "seconds": round(seconds, 1), "steps_per_second": round(rate, 1)}  # fmt: skip
     record_session(run_dir, config, None, entry)
     return TrainResult(run_dir, int(model.num_timesteps), stop.signum, seconds, rate)
+
+
+def _record_failure(
+    run_dir: Path, config: RunConfig, entry: dict[str, Any], steps: int, error: BaseException
+) -> None:
+    """Record the session as ``"aborted"`` (a second Ctrl-C) or ``"failed"``, with the error."""
+    status = "aborted" if isinstance(error, KeyboardInterrupt) else "failed"
+    entry = {**entry, "status": f"{status} ({type(error).__name__}: {error})", "to_timesteps": steps}
+    try:
+        record_session(run_dir, config, None, entry)
+    except (OSError, DualArmError) as e:  # the disk that failed may refuse this record too
+        say(f"cannot record the session's end in {run_dir / CONFIG_FILE} ({e}); the next marks it crashed")

@@ -216,6 +216,7 @@ FILES = "dualarm_gym/storage.py"
 TRAINING = "agents/training.py"
 RUN_FOLDER = "agents/run_folder.py"
 POLICIES = "agents/policies.py"
+SWEEP = "agents/sweep.py"
 
 # the tests of each layer (a catch stops at the first failure, so only a survivor runs them all)
 NUMBERS = "tests/test_eval_numbers.py"
@@ -237,6 +238,7 @@ T_TRAIN = (
     "tests/test_train.py",
 )
 T_AGENTS = ("tests/test_agents.py", "tests/test_agent_defects.py")
+T_SAFETY = ("tests/test_run_safety.py",)  # run folders held, the registry's and the tare's inputs
 # compared with numbers recorded on another CPU: a tolerance of its own, no behaviour's catch
 NOT_RECORDED = "not slow and not recorded"
 
@@ -478,6 +480,27 @@ LAYERS: dict[str, Mutation] = {
     "robots: the reference side's columns are half of them (7 + 6)": _layer(("tests/test_robot_envs.py",),
         ("dualarm_gym/model.py", "        n_ref = len(ref.dof_adr) + (3 if self.mobile else 0)\n",
          "        n_ref = self.n // 2\n")),
+    # -- no job deletes what another holds; a full disk; the best of a resumed run (issue 31)
+    "run lock: a sweep's trial cleans a live run's folder without its lock": _layer(T_SAFETY,
+        (SWEEP, "    with run_folder.holding_run(run_dir):\n        run_folder.mark_crashed_sessions(run_dir)\n"
+         "        status = _status(run_dir, config.total_timesteps)\n"
+         "        if status == \"partial\":  # killed before its first checkpoint: nothing to resume from\n"
+         "            run_folder.clear_partial_run(run_dir)\n",
+         "    if True:\n        status = _status(run_dir, config.total_timesteps)\n"
+         "        if status == \"partial\":\n            shutil.rmtree(run_dir)\n")),
+    "run lock: a plain train into a live run told to --resume, a crash not marked": _layer(T_SAFETY,
+        (RUN_FOLDER, "    with holding_run(run_dir):\n        crashed = mark_crashed_sessions(run_dir)\n",
+         "    crashed: list[int] = []\n")),
+    "run lock: a crashed session left 'running'": _layer(T_SAFETY,
+        (RUN_FOLDER, '                s.update(status="crashed", crash_seen=seen)\n', "                pass\n")),
+    "sweep: a second sweep on a root in use runs": _layer(T_SAFETY,
+        (SWEEP, '    with folder_lock(root, SWEEP_LOCK_FILE, "sweep"):\n', "    if True:\n")),
+    "training: a full disk's OSError unnamed": _layer(T_SAFETY,
+        (RUN_FOLDER, "        if e.errno not in _WRITE_ERRNOS and not inside:\n", "        if True:\n")),
+    "training: a failed session left 'running'": _layer(T_SAFETY,
+        (TRAINING, "        _record_failure(run_dir, config, entry, int(model.num_timesteps), e)\n", "        pass\n")),
+    "resume: the best score forgotten (best/ replaced by a worse model)": _layer(T_SAFETY,
+        (TRAINING, "        evaluation.best_mean_reward = _best_so_far(best_meta)\n", "        pass\n")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS

@@ -163,7 +163,7 @@ def test_a_run_killed_before_its_first_checkpoint_restarts_without_deleting_anyt
     assert "no checkpoint" in resumed.stdout and "step 0" in resumed.stdout
     assert agents.load(run).num_timesteps >= 256
     sessions = json.loads((run / "config.json").read_text())["sessions"]
-    assert [s["status"] for s in sessions] == ["running", "done"]  # the killed one never closed
+    assert [s["status"] for s in sessions] == ["crashed", "done"]  # the killed one, as next seen
     assert sessions[-1]["from_timesteps"] == 0
 
 
