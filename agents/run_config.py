@@ -35,6 +35,10 @@ DEFAULT_HYPERPARAMS = Path(__file__).resolve().parent.parent / "train" / "hyperp
 ENV_KWARG_OPTIONS = ("jacobian", "control_hz", "gains", "episode_seconds")
 VEC_ENVS = ("batch", "subproc", "dummy")
 PRIVILEGED = ("none", "critic", "teacher")  # PPOSettings.privileged
+LR_SCHEDULES = ("constant", "linear")  # PPOSettings.lr_schedule
+# what run folders and hyperparameter files from before these settings ran with
+LEGACY_PPO = {"target_kl": None, "lr_schedule": "constant", "zero_init": False, "critic_burn_in": 0,
+              "fixed_eval_seeds": False}  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,6 +74,21 @@ class PPOSettings:
             policy only what the robot senses); ``"teacher"``, an RMA teacher (the policy sees
             them too, through an encoder, for a student to imitate). Not ``"none"``: randomised
             conditions, and PPO's memoryless MLP (not with ``frame_stack > 1`` or an LSTM).
+        target_kl: PPO's early stop of an update's epochs once the approximate KL divergence
+            from the rollout's policy passes 1.5 times this (``None``: no stop).
+        lr_schedule: ``"constant"``, or ``"linear"``: the learning rate falls linearly to 0 over
+            the run's total env steps (SB3's progress-remaining schedule).
+        zero_init: the policy's last layer at zero (weights and bias), so that the untrained
+            policy's mean is exactly the zero action, the analytic controller (the residual-RL
+            set-up of Silver et al. 2018 and Johannink et al. 2019); the first evaluation is then
+            made at step 0, so that ``best/`` holds the zero action until a policy beats it.
+        critic_burn_in: env steps at the start of a run during which only the critic learns
+            (the policy's parameters frozen), so that its first updates follow a fitted value
+            function instead of a random one; 0: none.
+        log_std_init: also a list of one value per action entry (a smaller exploration on the
+            stiff axes).
+        fixed_eval_seeds: each evaluation runs the same episodes (the evaluation env reseeded
+            before each), so that ``best/`` is chosen on paired episodes, not on fresh draws.
     """
 
     n_timesteps: int
@@ -99,6 +118,11 @@ class PPOSettings:
     frame_stack: int
     lstm_hidden_size: int
     privileged: str
+    target_kl: float | None
+    lr_schedule: str
+    zero_init: bool
+    critic_burn_in: int
+    fixed_eval_seeds: bool
 
     def __post_init__(self):
         # Each field checked and stored as a plain Python value (numpy scalars are accepted; a
@@ -116,9 +140,27 @@ class PPOSettings:
             )
         for name, low, open_low in (("learning_rate", 0, True), ("clip_range", 0, True),
                                     ("vf_coef", 0, True), ("max_grad_norm", 0, True),
-                                    ("clip_obs", 0, True), ("ent_coef", 0, False),
-                                    ("log_std_init", None, False)):  # fmt: skip
+                                    ("clip_obs", 0, True), ("ent_coef", 0, False)):  # fmt: skip
             checked[name] = _float_value(name, getattr(self, name), low, open_low)
+        log_std = self.log_std_init
+        if isinstance(log_std, Sequence) and not isinstance(log_std, (str, bytes)):
+            if not log_std:
+                raise DualArmError("log_std_init must be a number or a non-empty list of numbers, got []")
+            checked["log_std_init"] = tuple(
+                _float_value(f"log_std_init[{i}]", v, None, False) for i, v in enumerate(log_std)
+            )
+        else:
+            checked["log_std_init"] = _float_value("log_std_init", log_std, None, False)
+        checked["target_kl"] = (
+            None if self.target_kl is None else _float_value("target_kl", self.target_kl, 0, True)
+        )
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise choice_error("lr_schedule", self.lr_schedule, LR_SCHEDULES)
+        checked["critic_burn_in"] = _int_value("critic_burn_in", self.critic_burn_in, 0)
+        for name in ("zero_init", "fixed_eval_seeds"):
+            checked[name] = _bool_value(name, getattr(self, name))
+        if checked["zero_init"] and checked["lstm_hidden_size"]:
+            raise DualArmError("zero_init is PPO's MLP policy's: set lstm_hidden_size 0")
         for name in ("gamma", "gae_lambda"):
             checked[name] = _float_value(name, getattr(self, name), 0, True, high=1)
         for name in ("norm_obs", "norm_reward", "stagger_starts"):
@@ -171,6 +213,8 @@ class PPOSettings:
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["net_arch"] = list(self.net_arch)
+        if isinstance(self.log_std_init, tuple):
+            out["log_std_init"] = list(self.log_std_init)
         return out
 
 
@@ -283,6 +327,7 @@ class RunConfig:
             "frame_stack": 1,
             "lstm_hidden_size": 0,
             "privileged": "none",
+            **LEGACY_PPO,
         }
         return cls(
             env_id=d["env_id"],

@@ -238,7 +238,6 @@ def _callbacks(config: RunConfig, run_dir: Path, stop: _StopRequest, progress: b
     evaluation = residual_setup.evaluation_callback(
         config.ppo,
         eval_env,
-        config.seed + EVAL_ENV_SEED_OFFSET,
         n_eval_episodes=config.ppo.n_eval_episodes,
         eval_freq=max(config.ppo.eval_every // config.n_envs, 1),
         deterministic=True,

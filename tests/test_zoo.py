@@ -34,7 +34,7 @@ def test_every_hyperparameter_has_its_place_in_the_zoo_file():
         "log_std_init",
         "lstm_hidden_size",  # the policy's name and its policy_kwargs
     }
-    others = set(zoo.ZOO_CLI_ONLY) | set(zoo.NOT_IN_ZOO) | set(zoo.ZOO_OPTIONAL)
+    others = set(zoo.ZOO_CLI_ONLY) | set(zoo.NOT_IN_ZOO) | set(zoo.ZOO_OPTIONAL) | set(zoo.OURS_ONLY)
     assert fields == mapped | others, "a new PPOSettings field needs a place in zoo_entry"
 
 

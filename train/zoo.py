@@ -23,7 +23,9 @@ shipped file is what ``ppo.yml`` generates.) What maps where:
 * ``stagger_starts`` is ours alone (the batched env's staggered starts); the Zoo's own vector env
   starts every env at the episode's beginning;
 * ``privileged`` is ours alone too (the conditions appended for the critic): a file with it
-  on has no Zoo form, and is an error.
+  on has no Zoo form, and is an error; so are ``lr_schedule: linear``, ``zero_init``,
+  ``critic_burn_in`` and ``fixed_eval_seeds`` (our trainer's), and a per-entry ``log_std_init``;
+  ``target_kl`` is PPO's own and maps as it is.
 """
 
 from __future__ import annotations
@@ -56,8 +58,10 @@ ZOO_CLI_ONLY = ("checkpoint_every", "keep_checkpoints", "eval_every", "n_eval_ep
 # Ours only: the Zoo steps its own vector env (DummyVecEnv or SubprocVecEnv), which cannot start
 # its envs spread over the episode as the batched env does.
 NOT_IN_ZOO = ("stagger_starts", "privileged")
+# Our trainer's alone, with the value a Zoo run has: any other has no Zoo form (an error).
+OURS_ONLY = {"lr_schedule": "constant", "zero_init": False, "critic_burn_in": 0, "fixed_eval_seeds": False}
 # The Zoo's own optional hyperparameters, written only where they differ from its default.
-ZOO_OPTIONAL = {"frame_stack": 1}
+ZOO_OPTIONAL = {"frame_stack": 1, "target_kl": None}
 ACTIVATION_CLASSES = {"tanh": "nn.Tanh", "relu": "nn.ReLU"}
 HEADER = (
     "# RL Baselines3 Zoo hyperparameters of the residual-gain PPO policies, GENERATED from ppo.yml\n"
@@ -73,6 +77,12 @@ def zoo_entry(ppo: PPOSettings, env_kwargs: dict[str, Any]) -> dict[str, Any]:
         raise DualArmError(
             f"privileged {ppo.privileged!r} has no RL Zoo form (the Zoo's env does not append the drawn "
             "conditions for the critic): train it with dualarm-train"
+        )
+    other = {name: getattr(ppo, name) for name, value in OURS_ONLY.items() if getattr(ppo, name) != value}
+    if other or isinstance(ppo.log_std_init, tuple):
+        shown = other or {"log_std_init": list(ppo.log_std_init)}  # type: ignore[arg-type]
+        raise DualArmError(
+            f"{shown} has no RL Zoo form (dualarm-train's own settings): train it with dualarm-train"
         )
     arch = list(ppo.net_arch)
     # an LSTM (lstm_hidden_size > 0) is the Zoo's algo ppo_lstm (sb3-contrib's RecurrentPPO)

@@ -41,6 +41,11 @@ DualArmTable-v0:
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: teacher
+  target_kl: null
+  lr_schedule: constant
+  zero_init: false
+  critic_burn_in: 0
+  fixed_eval_seeds: false
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -71,4 +76,9 @@ DualArmCabinet-v0:
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: teacher
+  target_kl: null
+  lr_schedule: constant
+  zero_init: false
+  critic_burn_in: 0
+  fixed_eval_seeds: false
   torch_threads: 1

@@ -43,6 +43,11 @@ DualArmTable-v0:
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
+  target_kl: null
+  lr_schedule: constant
+  zero_init: false
+  critic_burn_in: 0
+  fixed_eval_seeds: false
 
 DualArmCabinet-v0:
   env_kwargs:
@@ -77,6 +82,11 @@ DualArmCabinet-v0:
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
+  target_kl: null
+  lr_schedule: constant
+  zero_init: false
+  critic_burn_in: 0
+  fixed_eval_seeds: false
 
 DualArmMobileTable-v0:
   env_kwargs:
@@ -111,3 +121,8 @@ DualArmMobileTable-v0:
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
+  target_kl: null
+  lr_schedule: constant
+  zero_init: false
+  critic_burn_in: 0
+  fixed_eval_seeds: false

@@ -42,4 +42,9 @@ DualArmTable-v0:
   frame_stack: 1          # the current observation only (a memoryless policy)
   lstm_hidden_size: 0          # no LSTM (PPO); > 0: sb3-contrib's RecurrentPPO
   privileged: none         # critic: the critic also sees the drawn conditions; teacher: the policy too
+  target_kl: null
+  lr_schedule: constant
+  zero_init: false
+  critic_burn_in: 0
+  fixed_eval_seeds: false
   torch_threads: 1        # 2 torch threads fight the env's threads for the 2 cores (measured: 10x slower)

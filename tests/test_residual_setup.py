@@ -1,0 +1,117 @@
+"""PPO set up for a strong base controller (``agents/residual_setup.py``), trained by the user's
+path (``training.train`` of a YAML) and checked on what it saves and loads:
+
+* ``zero_init``: the untrained policy acts exactly as the analytic controller (an episode of the
+  saved step-0 ``best/`` agent is the zero action's, bit for bit), and ``best/`` is that zero
+  action until a policy beats it on the validation episodes;
+* ``critic_burn_in``: the policy's parameters do not move while the critic learns;
+* a per-entry ``log_std_init``, ``target_kl`` and the linear learning-rate schedule reach PPO;
+* ``fixed_eval_seeds``: every evaluation runs the same episodes.
+"""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import _hyperparams_file
+
+pytest.importorskip("stable_baselines3")
+
+from dualarm_gym import agents  # noqa: E402
+from dualarm_gym.agents import training  # noqa: E402
+from dualarm_gym.agents.policies import AnalyticAgent  # noqa: E402
+from dualarm_gym.agents.run_config import PPOSettings  # noqa: E402
+from dualarm_gym.envs import DualArmEnv  # noqa: E402
+from dualarm_gym.errors import DualArmError  # noqa: E402
+from dualarm_gym.evaluation.runner import run_episode  # noqa: E402
+
+TINY = dict(n_steps=64, batch_size=64, n_epochs=2, checkpoint_every=256, keep_checkpoints=2,
+            eval_every=128, n_eval_episodes=2, n_envs=2)  # fmt: skip
+STRONG = dict(zero_init=True, fixed_eval_seeds=True, target_kl=0.01, lr_schedule="linear",
+              log_std_init=[-2.0, -3.0, -2.0, -3.0, -3.0, -3.0])  # fmt: skip
+
+
+def _train(tmp_path, name, timesteps=256, **ppo):
+    hyper = _hyperparams_file(tmp_path, f"{name}.yml", 0.4, **{**TINY, **ppo})
+    config = training.make_config("DualArmTable-v0", timesteps=timesteps, hyperparams=hyper)
+    training.train(config, tmp_path / name, progress=False)
+    return tmp_path / name, config
+
+
+def _params(model, names):
+    return {k: v.detach().clone() for k, v in model.policy.state_dict().items() if k.startswith(names)}
+
+
+@pytest.fixture(scope="module")
+def burned_in(tmp_path_factory):
+    """A run whose whole budget is the critic's burn-in: its policy never moves."""
+    folder = tmp_path_factory.mktemp("burn_in")
+    return _train(folder, "run", critic_burn_in=10**6, **STRONG)
+
+
+def test_the_zero_initialised_policy_is_the_analytic_controller(burned_in):
+    """The step-0 evaluation saved ``best/``: its deterministic action is exactly zero on any
+    observation, and its episode is the zero action's bit for bit."""
+    run, config = burned_in
+    best = agents.load(run / "best")
+    assert json.loads((run / "best" / "agent.json").read_text())["num_timesteps"] == 0
+    env = DualArmEnv(task="table", episode_seconds=0.4)
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for probe in (obs, rng.uniform(-5, 5, obs.shape).astype(np.float32)):
+        action, _ = best.predict(probe, deterministic=True)
+        np.testing.assert_array_equal(action, np.zeros(6, np.float32))
+    mine = run_episode(best, env, seed=3)
+    zero = run_episode(AnalyticAgent(), env, seed=3)
+    np.testing.assert_array_equal(mine.log, zero.log)
+    assert mine.episode_return == zero.episode_return
+
+
+def test_the_burn_in_leaves_the_policy_where_it_started_and_trains_the_critic(burned_in, tmp_path):
+    run, config = burned_in
+    trained = agents.load(run).model
+    fresh, _ = training._new_model(config, tmp_path / "fresh")
+    actor = ("mlp_extractor.policy_net", "action_net", "log_std")
+    before, after = _params(fresh, actor), _params(trained, actor)
+    for name in before:
+        assert (before[name] == after[name]).all(), name
+    critic = ("mlp_extractor.value_net", "value_net")
+    c0, c1 = _params(fresh, critic), _params(trained, critic)
+    assert any(not (c0[k] == c1[k]).all() for k in c0)
+
+
+def test_the_settings_reach_ppo(burned_in):
+    run, config = burned_in
+    model = agents.load(run).model
+    np.testing.assert_allclose(model.policy.log_std.detach().numpy(), STRONG["log_std_init"])
+    assert model.target_kl == 0.01
+    lr = config.ppo.learning_rate
+    assert model.lr_schedule(1.0) == pytest.approx(lr) and model.lr_schedule(0.25) == pytest.approx(lr / 4)
+
+
+def test_fixed_evaluation_seeds_run_the_same_episodes_each_time(tmp_path):
+    """With the policy frozen (burn-in) every evaluation scores one policy: on fixed seeds the
+    same number each time, on fresh draws (the legacy setting) not."""
+    scores = {}
+    for fixed in (True, False):
+        run, _ = _train(tmp_path, f"fixed_{fixed}", 384, critic_burn_in=10**6,
+                        **{**STRONG, "fixed_eval_seeds": fixed})  # fmt: skip
+        scores[fixed] = np.load(run / "eval" / "evaluations.npz")["results"].mean(axis=1)
+        assert len(scores[fixed]) >= 3  # step 0 and the later ones
+    assert np.ptp(scores[True]) == 0.0
+    assert np.ptp(scores[False]) > 0.0
+
+
+def test_a_per_entry_exploration_must_fit_the_action(tmp_path):
+    with pytest.raises(DualArmError, match="log_std_init has 2 entries; this policy's action has 6"):
+        _train(tmp_path, "short", log_std_init=[-2.0, -2.0])
+
+
+def test_the_new_settings_are_checked():
+    hyper = _hyperparams_file  # noqa: F841  (the YAML carries them all; see test_zoo for the mapping)
+    ppo = training.load_hyperparams("DualArmTable-v0")[0].to_dict()
+    for bad, match in (({"lr_schedule": "cosine"}, "lr_schedule.*'constant'.*'linear'"),
+                       ({"target_kl": -1}, "target_kl"), ({"critic_burn_in": -5}, "critic_burn_in"),
+                       ({"zero_init": "yes"}, "zero_init"), ({"log_std_init": []}, "log_std_init")):  # fmt: skip
+        with pytest.raises(DualArmError, match=match):
+            PPOSettings.from_dict({**ppo, **bad})

@@ -1,0 +1,88 @@
+# Residual PPO set up for a strong base controller, trained on the score itself (issue "learning
+# that fits its score"; docs/heldout.md): the return is the evaluation's force error on MuJoCo's
+# contact force after the 1 s ramp (reward: score, reward_force: contact), a lost contact ends the
+# episode; the policy starts as the analytic controller (zero_init), the critic learns alone for
+# the first 100k env steps, the exploration is small and smaller on the stiff axes z and rx
+# (sigma 0.08, 0.05: gain factors x/÷ 1.12, 1.07 at one sigma, against 1.67 at heldout.yml's
+# log_std -1), updates stop at a KL of 0.015 (1.5 x target_kl), the learning rate falls linearly; best/ is chosen
+# on 8 fixed validation episodes of the training conditions, the zero action (step 0) among them.
+# The base: each case's best analytic row (--env-kwargs: scripts/heldout_score.sh).
+
+DualArmTable-v0:
+  env_kwargs: &score_env
+    jacobian: JR
+    gains: tuned
+    control_hz: 125
+    episode_seconds: 10
+    robot: fri_tare
+    conditions: all
+    split: train
+    reward: score
+    reward_force: contact
+  n_timesteps: 600000
+  n_envs: 32
+  n_steps: 64
+  batch_size: 1024
+  n_epochs: 5
+  learning_rate: 1.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.1
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  net_arch: [64, 64]
+  activation: tanh
+  log_std_init: [-2.5, -3.0, -3.0, -2.5, -2.5, -2.5]
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  checkpoint_every: 100000
+  keep_checkpoints: 2
+  eval_every: 100000
+  n_eval_episodes: 8
+  stagger_starts: true
+  frame_stack: 1
+  lstm_hidden_size: 0
+  privileged: none
+  torch_threads: 1
+  target_kl: 0.01
+  lr_schedule: linear
+  zero_init: true
+  critic_burn_in: 100000
+  fixed_eval_seeds: true
+
+DualArmCabinet-v0:
+  env_kwargs: *score_env
+  n_timesteps: 600000
+  n_envs: 32
+  n_steps: 64
+  batch_size: 1024
+  n_epochs: 5
+  learning_rate: 1.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.1
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  net_arch: [64, 64]
+  activation: tanh
+  log_std_init: [-2.5, -3.0, -3.0, -2.5, -2.5, -2.5]
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  checkpoint_every: 100000
+  keep_checkpoints: 2
+  eval_every: 100000
+  n_eval_episodes: 8
+  stagger_starts: true
+  frame_stack: 1
+  lstm_hidden_size: 0
+  privileged: none
+  torch_threads: 1
+  target_kl: 0.01
+  lr_schedule: linear
+  zero_init: true
+  critic_burn_in: 100000
+  fixed_eval_seeds: true
