@@ -346,10 +346,8 @@ def train(
         command: the command line to record in ``command.txt``.
 
     Raises:
-        DualArmError: the folder is not new (a run: continue it with ``--resume``), or it cannot
-            be written (a full disk, a read-only folder; the message names the folder and the
-            system's error, and the session is recorded as ``"failed"`` where it could be).
-        FolderInUse: a live session trains the folder.
+        DualArmError: the folder is not new, or cannot be written (a full disk, read-only: the
+            session is recorded ``"failed"``); FolderInUse: a live session trains it.
     """
     import torch
 

@@ -137,6 +137,20 @@ ROBOT_PRESETS: dict[str, RobotConfig] = {
 ROBOT_PRESETS["fri_tare"] = dataclasses.replace(ROBOT_PRESETS["fri"], ft_tare_seconds=0.048)
 
 
+def tip_penetration(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> tuple[int, float] | None:
+    """The deepest of MuJoCo's contacts of ``geom`` at ``data``'s state (contacts current, as after
+    ``mj_forward``): ``(the other geom's id, the depth [m])``; ``None``: ``geom`` (-1: none)
+    touches nothing."""
+    if geom < 0 or data.ncon == 0:
+        return None
+    g1, g2, dist = data.contact.geom1, data.contact.geom2, data.contact.dist
+    mine = np.flatnonzero((g1 == geom) | (g2 == geom))
+    if mine.size == 0:
+        return None
+    i = mine[np.argmin(dist[mine])]
+    return int(g2[i] if g1[i] == geom else g1[i]), float(-dist[i])
+
+
 # Joint friction of the LWR 4+ as seen at the link under the KRC's torque control, per joint
 # A1..A7 (docs/fri.md, section 4: no identified figures are public; these are mid-range values of
 # the stated ranges after the torque loop's compensation, and RobotConfig.friction_scale sweeps
@@ -319,11 +333,29 @@ class RobotSide:
             self.apply(data, 0)
             mujoco.mj_forward(self.model, data)
             self.start_sensor(data)
+            if self.tare_readings > 0:
+                self._check_tare_start(data)
         if context is not None:
             context.set_fields(self.context_fields())
         if rng is not None:
             self.refill_noise(rng, context)
         return drawn
+
+    def _check_tare_start(self, data: mujoco.MjData) -> None:
+        """A tare must start in free space: the tool's tip in contact at the start would put the
+        contact force into the tare, and every reading would be off by it."""
+        touching = tip_penetration(self.model, data, self.cols.tool.tip_geom)
+        if touching is None:
+            return
+        geom, depth = touching
+        name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom)
+        raise ConfigError(
+            f"the F/T tare (robot.ft_tare_seconds={self.config.ft_tare_seconds!r} s) would start with the "
+            f"{self.cols.tool.side} arm's tip in contact with geom {name!r} ({1e3 * depth:.2f} mm deep): "
+            "it would take the contact force for the sensor's offset and subtract it from every "
+            "reading. Start the tool off the surface (its start pose; a smaller surface offset) "
+            "or set robot.ft_tare_seconds=0"
+        )
 
     def context_fields(self) -> dict[str, Any]:
         """What the compiled step's context holds of the robot side (``robot_side``,

@@ -22,15 +22,18 @@ from __future__ import annotations
 import dataclasses
 import re
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from dualarm_gym import description as _description
+from dualarm_gym import robot_fields
 from dualarm_gym.description import DualArmDescription
 from dualarm_gym.envs_assets import ASSETS_DIR
 from dualarm_gym.errors import ConfigError, choice_error
 from dualarm_gym.model import arm_index, load_model, scene_path
+from dualarm_gym.robot import tip_penetration
 from dualarm_gym.tasks import Task, get_task
 
 ARM_MODELS = ("panda", "iiwa", "ur5e")
@@ -251,9 +254,15 @@ def dual_arm_spec(arm: str, scene: str | None = None, right: str | None = None) 
     if scene is not None:
         text = scene_path(scene).read_text()
         if text.count(_ROBOT_INCLUDE) != 1:
+            fits = sorted(
+                f.stem.removeprefix("scene_")
+                for f in ASSETS_DIR.glob("scene_*.xml")
+                if f.read_text().count(_ROBOT_INCLUDE) == 1
+            )
             raise ConfigError(
                 f"scene {scene!r} does not take in the robot by {_ROBOT_INCLUDE}: it cannot hold the "
-                f"{arm} pair (the mobile-base scene is the LWR pair's alone)"
+                f"{arm} pair (the mobile-base scene is the LWR pair's alone); the shipped scenes it "
+                f"can stand in: {fits}, or an MJCF file that includes robot.xml once"
             )
         # the scene's elements after the mount's, as robot.xml's include puts them
         body = re.search(r"<mujoco[^>]*>(.*)</mujoco>", mount, re.S)
@@ -284,27 +293,58 @@ def dual_arm_model(arm: str) -> mujoco.MjModel:
     return dual_arm_spec(arm).compile()
 
 
-@dataclasses.dataclass(frozen=True, eq=False)  # one robot is one object (its poses may be arrays)
+@dataclasses.dataclass(frozen=True, eq=False)  # one robot is one object
 class DualArmRobot:
     """A dual-arm robot the envs run (``gym.make(..., robot_model=name)``), one of ours or yours.
+
+    It cannot change once made (what :func:`register_robot` checked is what runs): its scenes
+    and start poses are kept as read-only mappings of plain values, and a scene's relative path
+    is made absolute against the current directory when the robot is made.
 
     Attributes:
         name: its ``robot_model`` name.
         scenes: per scene a task runs in (``"table"``, ``"cabinet"``, a registered task's
-            scene), the MJCF file of the robot in that scene: the task's surfaces (and its grasp
-            weld) under the names the task uses (:data:`dualarm_gym.tasks.TASKS`).
+            scene), the MJCF file of the robot in that scene (a ``str`` or ``Path`` ending in
+            ``.xml``): the task's surfaces (and its grasp weld) under the names the task uses
+            (:data:`dualarm_gym.tasks.TASKS`).
         start_poses: per task name, ``{"left": q, "right": q}``, each arm's start joint positions
-            [rad] (:func:`solve_start_pose` finds them; the stylus should start just off its
-            surface, as the LWR pair's does).
+            [rad] (:func:`solve_start_pose` finds them; the stylus starts just off its surface,
+            as the LWR pair's does: a start inside it is refused), kept as tuples.
         description: which parts of the model make each arm
             (:class:`~dualarm_gym.description.DualArmDescription`); ``None``: our names
             (:func:`~dualarm_gym.description.by_convention`).
+
+    Raises:
+        ConfigError: a field of the wrong kind (the message names the robot, the field and what
+            is allowed).
     """
 
     name: str
     scenes: Mapping[str, str]
     start_poses: Mapping[str, Mapping[str, Sequence[float]]]
     description: DualArmDescription | None = None
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError(f"a robot's name must be a non-empty string, got {self.name!r}")
+        if not isinstance(self.scenes, Mapping):
+            raise ConfigError(
+                f"robot {self.name!r}: scenes must be a mapping of scene name -> MJCF file (e.g. "
+                f"{{'table': 'my_robot_table.xml'}}), got {self.scenes!r} ({type(self.scenes).__name__})"
+            )
+        scenes = {}
+        for scene, file in self.scenes.items():
+            if not isinstance(scene, str) or not scene:
+                raise ConfigError(f"robot {self.name!r}: scenes' keys are scene names (str), got {scene!r}")
+            scenes[scene] = robot_fields.scene_file(self.name, scene, file)
+        set_(self, "scenes", robot_fields.ReadOnly(scenes, f"robot {self.name!r}: scenes"))
+        set_(self, "start_poses", robot_fields.start_poses(self.name, self.start_poses))
+        if self.description is not None and not isinstance(self.description, DualArmDescription):
+            raise ConfigError(
+                f"robot {self.name!r}: description must be a DualArmDescription or None, got "
+                f"{type(self.description).__name__}"
+            )
 
     def model(self, scene: str) -> mujoco.MjModel:
         """The robot compiled in ``scene``, its description registered on the model."""
@@ -394,12 +434,34 @@ def register_robot(robot: DualArmRobot, *, replace: bool = False) -> None:
             limited = model.jnt_limited[model.dof_jntid[idx.dof_adr]].astype(bool)
             if np.any(limited & ((q < lo) | (q > hi))) or not np.all(np.isfinite(q)):
                 problems.append(f"start pose {side!r} is not finite and inside the joint ranges")
+        if not problems:
+            problems += _start_contact(model, task, poses)
         if problems:
             raise ConfigError(
                 f"robot {robot.name!r}, task {task_name!r} (scene {robot.scenes[task.scene]!r}): "
                 + "; ".join(problems)
             )
     ROBOTS[robot.name] = robot
+
+
+def _start_contact(model: mujoco.MjModel, task: Task, poses: Mapping[str, Sequence[float]]) -> list[str]:
+    """What is wrong with the contact at the task's start on these poses: the tool's tip inside
+    a geom (a start in contact is an impact, and an F/T tare would take its force for the
+    sensor's offset)."""
+    data = mujoco.MjData(model)
+    start = dataclasses.replace(
+        task, q_reference=tuple(poses[task.reference]), q_tool=tuple(poses[task.tool])
+    )
+    start.initialize_episode(model, data)
+    touching = tip_penetration(model, data, arm_index(model, task.tool).tip_geom)
+    if touching is None:
+        return []
+    geom, depth = touching
+    return [
+        f"the start poses put the {task.tool} arm's tip {1e3 * depth:.2f} mm inside geom "
+        f"{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom)!r}; it must start off the "
+        "surface (solve_start_pose for a pose a few millimetres away)"
+    ]
 
 
 def ensure_registered(robot: DualArmRobot) -> str:
@@ -457,6 +519,24 @@ def task_for(task: Task, robot_model: str) -> Task:
     return dataclasses.replace(task, q_reference=tuple(q[task.reference]), q_tool=tuple(q[task.tool]))
 
 
+ROTATION_TOLERANCE = 1e-6  # of a rotation matrix: max |RᵀR - I| and |det R - 1|
+
+
+def _rotation_matrix(rotation: Any) -> np.ndarray:
+    """``rotation`` as a (3, 3) float array, or a ConfigError where it is no rotation."""
+    r = np.asarray(rotation, dtype=float)
+    if r.shape != (3, 3) or not np.all(np.isfinite(r)):
+        raise ConfigError(f"rotation must be a finite (3, 3) rotation matrix, got shape {r.shape}: {r!r}")
+    off = float(np.abs(r.T @ r - np.eye(3)).max())
+    det = float(np.linalg.det(r))
+    if off > ROTATION_TOLERANCE or abs(det - 1.0) > ROTATION_TOLERANCE:
+        raise ConfigError(
+            f"rotation is no rotation matrix: max |RᵀR - I| = {off:.3g}, det R = {det:.6g}; a rotation "
+            f"is orthonormal with determinant +1 (within {ROTATION_TOLERANCE}; a reflection has -1)"
+        )
+    return r
+
+
 def solve_start_pose(
     model: mujoco.MjModel,
     side: str,
@@ -482,10 +562,15 @@ def solve_start_pose(
         (n_joints,) the joint positions [rad].
 
     Raises:
-        ConfigError: ``q0`` has the wrong size, or no solution within ``tolerance`` was found
-            (try another ``q0``).
+        ConfigError: ``position`` is not 3 finite numbers, ``rotation`` no rotation matrix
+            (orthonormal with determinant +1, within :data:`ROTATION_TOLERANCE`), ``q0`` has the
+            wrong size, or no solution within ``tolerance`` was found (try another ``q0``).
     """
     idx = arm_index(model, side)
+    position = np.asarray(position, dtype=float)
+    if position.shape != (3,) or not np.all(np.isfinite(position)):
+        raise ConfigError(f"position must be 3 finite numbers [m], got {position!r}")
+    rotation = _rotation_matrix(rotation)
     q = np.array(q0, dtype=float)
     if q.shape != (idx.n_joints,):
         raise ConfigError(f"q0 must hold {idx.n_joints} joint angles, got shape {q.shape}")

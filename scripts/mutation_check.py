@@ -217,6 +217,8 @@ TRAINING = "agents/training.py"
 RUN_FOLDER = "agents/run_folder.py"
 POLICIES = "agents/policies.py"
 SWEEP = "agents/sweep.py"
+ROBOTS = "dualarm_gym/robots.py"
+ROBOT_FIELDS = "dualarm_gym/robot_fields.py"
 
 # the tests of each layer (a catch stops at the first failure, so only a survivor runs them all)
 NUMBERS = "tests/test_eval_numbers.py"
@@ -501,6 +503,29 @@ LAYERS: dict[str, Mutation] = {
         (TRAINING, "        _record_failure(run_dir, config, entry, int(model.num_timesteps), e)\n", "        pass\n")),
     "resume: the best score forgotten (best/ replaced by a worse model)": _layer(T_SAFETY,
         (TRAINING, "        evaluation.best_mean_reward = _best_so_far(best_meta)\n", "        pass\n")),
+    # -- the smaller ones of issue 31: the robot registry, make_vec, dualarm-info, the F/T tare
+    "robots: scenes=None a raw AttributeError": _layer(T_SAFETY,
+        (ROBOTS, "        if not isinstance(self.scenes, Mapping):\n", "        if False:\n")),
+    "robots: a start pose kept as the caller's array": _layer(T_SAFETY,
+        (ROBOT_FIELDS, "    return tuple(float(x) for x in q)\n", "    return q\n")),
+    "robots: a relative scene path resolved at each gym.make": _layer(T_SAFETY,
+        (ROBOT_FIELDS, 'return os.path.abspath(os.path.expanduser(file)) if file.endswith(".xml") else file', "return file")),
+    "robots: a registered robot's poses writable": _layer(T_SAFETY,
+        (ROBOT_FIELDS, '        out[task] = ReadOnly(frozen, f"robot {robot!r}: start_poses[{task!r}]")\n',
+         "        out[task] = frozen\n")),
+    "robots: a start inside the surface registered": _layer(T_SAFETY,
+        (ROBOTS, "        if not problems:\n            problems += _start_contact(model, task, poses)\n", "")),
+    "robots: solve_start_pose takes a reflection for a rotation": _layer(T_SAFETY,
+        (ROBOTS, "    if off > ROTATION_TOLERANCE or abs(det - 1.0) > ROTATION_TOLERANCE:\n",
+         "    if off > ROTATION_TOLERANCE:\n")),
+    "vector: a numpy integer num_envs refused": _layer(T_SAFETY,
+        ("dualarm_gym/envs/vector.py", "            or not isinstance(num_envs, (int, np.integer))\n",
+         "            or not isinstance(num_envs, int)\n")),
+    "info: a pair in a scene it cannot stand in, a traceback": _layer(T_SAFETY,
+        ("dualarm_gym/cli/info.py", "    except DualArmError as e:  # a pair that cannot stand in that scene, say\n",
+         "    except KeyError as e:\n")),
+    "tare: a tare that starts in contact runs": _layer(T_SAFETY,
+        ("dualarm_gym/robot.py", "                self._check_tare_start(data)\n", "                pass\n")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS

@@ -8,6 +8,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -17,7 +18,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from dualarm_gym.agents import sweep, training  # noqa: E402
-from dualarm_gym.errors import DualArmError, FolderInUse  # noqa: E402
+from dualarm_gym.errors import FolderInUse  # noqa: E402
 from dualarm_gym.storage import atomic_write_json  # noqa: E402
 from dualarm_gym.train import sweep as sweep_cli  # noqa: E402
 from dualarm_gym.train import train as train_cli  # noqa: E402
@@ -74,7 +75,9 @@ def _sessions(run: Path) -> list[dict]:
 
 
 def _files(folder: Path) -> dict[str, bytes]:
-    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
+    }
 
 
 # -- D11: no job deletes what another holds ----------------------------------------------------
@@ -219,3 +222,188 @@ def test_a_resumed_run_keeps_its_best_against_worse_evaluations(tmp_path, tiny_h
     assert train_cli.main(["--resume", str(run), "--timesteps", "512", "--no-progress"]) == 0
     assert len(calls) == 4  # both of the resumed session's evaluations ran
     assert _files(run / "best") == best
+
+
+# -- register_robot: fields named, the robot immutable, its scene files fixed --------------------
+
+ROBOTS_PAGE = ROOT / "docs" / "robots.md"
+TOY_XML = ROOT / "docs" / "examples" / "toy_dual_arm.xml"
+
+
+@pytest.fixture
+def toy(monkeypatch):
+    """The robots page's example up to its registration (its description and start poses), run
+    from the checkout's root, with the registry restored afterwards."""
+    from dualarm_gym import robots
+
+    monkeypatch.setattr(robots, "ROBOTS", dict(robots.ROBOTS))
+    monkeypatch.chdir(ROOT)
+    code = ROBOTS_PAGE.read_text().split("## Bring your own dual-arm", 1)[1].split("```python\n", 1)[1]
+    namespace: dict = {}
+    exec(compile(code.split("robots.register_robot(", 1)[0], str(ROBOTS_PAGE), "exec"), namespace)  # noqa: S102
+    return namespace
+
+
+@pytest.mark.parametrize(
+    ("fields", "match"),
+    [
+        ({"scenes": None}, r"robot 'toy_bad': scenes must be a mapping of scene name -> MJCF .* got None"),
+        ({"scenes": {"table": 3}}, r"robot 'toy_bad': scenes\['table'\] must be the path of an MJCF file"),
+        ({"start_poses": ["table"]}, r"robot 'toy_bad': start_poses must be a mapping of task .* \(list\)"),
+        ({"start_poses": {"table": {"left": "0 0 0 0 0 0"}}},
+         r"start_poses\['table'\] must be a mapping with the keys \['left', 'right'\].*got \['left'\]"),
+        ({"start_poses": {"table": {"left": "0 0 0 0 0 0", "right": (0.0,) * 6}}},
+         r"robot 'toy_bad': start_poses\['table'\]\['left'\] must be a sequence of finite joint .*\(str\)"),
+        ({"start_poses": {"table": {"left": (0.0, "0.1", 0, 0, 0, 0), "right": (0.0,) * 6}}},
+         r"start_poses\['table'\]\['left'\] must be .*; it holds '0.1' \(str\)"),
+        ({"description": "arm_a"}, r"robot 'toy_bad': description must be a DualArmDescription .* got str"),
+    ],
+    ids=["scenes None", "scene a number", "poses a list", "a side missing", "pose a string", "angle a string",
+         "description a string"],
+)  # fmt: skip
+def test_a_robot_of_wrong_fields_names_the_robot_the_field_and_what_is_allowed(toy, fields, match):
+    from dualarm_gym import robots
+    from dualarm_gym.errors import ConfigError
+
+    given = {"scenes": {"table": toy["xml"]}, "start_poses": {"table": toy["start"]},
+             "description": toy["pair"], **fields}  # fmt: skip
+    with pytest.raises(ConfigError, match=match):
+        robots.register_robot(robots.DualArmRobot("toy_bad", **given))
+
+
+def test_a_registered_robot_does_not_change_after_its_checks(toy, tmp_path, monkeypatch):
+    """What register_robot checked is what runs: editing the poses given (an array) changes
+    nothing, the robot's own poses refuse a change, and its relative scene path stays the file it
+    named at registration after an ``os.chdir`` to a folder with another file of that name."""
+    import gymnasium as gym
+    import numpy as np
+
+    from dualarm_gym import robots
+    from dualarm_gym.errors import ConfigError
+
+    left = np.array(toy["start"]["left"])
+    robot = robots.DualArmRobot(
+        "toy_frozen", scenes={"table": "docs/examples/toy_dual_arm.xml"},
+        start_poses={"table": {"left": left, "right": toy["start"]["right"]}}, description=toy["pair"],
+    )  # fmt: skip
+    robots.register_robot(robot)
+    first = gym.make("DualArmTable-v0", robot_model="toy_frozen", episode_seconds=0.1).reset(seed=0)[0]
+    left += 0.3  # the caller's array, edited after registering
+    with pytest.raises(ConfigError, match=r"robot 'toy_frozen': start_poses\['table'\] cannot change"):
+        robot.start_poses["table"]["left"] = tuple(left)  # type: ignore[index]
+    with pytest.raises(ConfigError, match=r"robot 'toy_frozen': scenes cannot change"):
+        robot.scenes["table"] = "elsewhere.xml"  # type: ignore[index]
+    heavy = tmp_path / "docs" / "examples" / "toy_dual_arm.xml"
+    heavy.parent.mkdir(parents=True)
+    heavy.write_text(TOY_XML.read_text().replace('mass="3"', 'mass="9"'))
+    monkeypatch.chdir(tmp_path)
+    env = gym.make("DualArmTable-v0", robot_model="toy_frozen", episode_seconds=0.1)
+    np.testing.assert_array_equal(env.reset(seed=0)[0], first)
+    own = __import__("mujoco").MjModel.from_xml_path(str(TOY_XML))
+    assert env.unwrapped.model.body_mass.sum() == pytest.approx(own.body_mass.sum())
+    assert robot.scenes["table"] == str(TOY_XML)
+
+
+def test_a_robot_whose_tip_starts_inside_its_surface_is_refused(toy):
+    from dualarm_gym import robots
+    from dualarm_gym.errors import ConfigError
+
+    model, xml = toy["model"], toy["xml"]
+    position, rotation = toy["tool_pose"]
+    inside = robots.solve_start_pose(
+        model, "right", position - [0, 0, 0.003], rotation, toy["start"]["right"]
+    )
+    poses = {"table": {"left": toy["start"]["left"], "right": inside}}
+    with pytest.raises(
+        ConfigError, match=r"right arm's tip 2\.\d\d mm inside geom 'table_top'; it must start off"
+    ):
+        robots.register_robot(robots.DualArmRobot("toy_inside", {"table": xml}, poses, toy["pair"]))
+
+
+def test_solve_start_pose_refuses_a_matrix_that_is_no_rotation(toy):
+    import numpy as np
+
+    from dualarm_gym import robots
+    from dualarm_gym.errors import ConfigError
+
+    position, rotation = toy["tool_pose"]
+    q0 = toy["start"]["right"]
+    with pytest.raises(
+        ConfigError, match=r"no rotation matrix: max \|RᵀR - I\| = 0, det R = -1;.*reflection"
+    ):
+        robots.solve_start_pose(toy["model"], "right", position, rotation @ np.diag([1.0, 1.0, -1.0]), q0)
+    with pytest.raises(ConfigError, match=r"no rotation matrix: max \|RᵀR - I\| = 0\.0201"):
+        robots.solve_start_pose(toy["model"], "right", position, 1.01 * rotation, q0)
+    with pytest.raises(ConfigError, match=r"finite \(3, 3\) rotation matrix, got shape \(3,\)"):
+        robots.solve_start_pose(toy["model"], "right", position, np.ones(3), q0)
+    q = robots.solve_start_pose(toy["model"], "right", position, rotation, q0)
+    np.testing.assert_allclose(q, q0, atol=1e-6)
+
+
+# -- the vector env's num_envs, dualarm-info's scene, the F/T tare --------------------------------
+
+
+def test_make_vec_takes_a_numpy_integer_and_refuses_bools_and_floats():
+    import gymnasium as gym
+    import numpy as np
+
+    from dualarm_gym.errors import ConfigError
+
+    vec = gym.make_vec("DualArmTable-v0", num_envs=np.int64(2), episode_seconds=0.1)
+    assert vec.num_envs == 2 and type(vec.num_envs) is int and vec.reset(seed=0)[0].shape[0] == 2
+    vec.close()
+    for bad in (True, np.bool_(True), 2.0, np.float64(2.0)):
+        with pytest.raises(
+            ConfigError, match=rf"num_envs must be an integer >= 1 .* got {re.escape(repr(bad))} "
+        ):
+            gym.make_vec("DualArmTable-v0", num_envs=bad)
+
+
+def test_dualarm_info_of_a_pair_in_a_scene_it_cannot_stand_in_is_a_clear_error():
+    proc = subprocess.run(
+        [sys.executable, "-m", "dualarm_gym.cli.info", "--robot", "panda", "--scene", "mobile_table"],
+        cwd=ROOT, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert "scene 'mobile_table'" in proc.stderr and "can stand in: ['cabinet', 'table']" in proc.stderr
+
+
+def _pressed_table(depth: float):
+    """The table task with the tool's start ``depth`` [m] inside the table top (a user's task)."""
+    import dataclasses
+
+    import mujoco
+    import numpy as np
+
+    from dualarm_gym import robots, tasks
+    from dualarm_gym.model import arm_index, load_model
+
+    task = tasks.get_task("table")
+    model = load_model(task.scene)
+    data = mujoco.MjData(model)
+    task.initialize_episode(model, data)
+    tool = arm_index(model, task.tool)
+    ends = np.zeros(6)
+    gap = mujoco.mj_geomDistance(model, data, tool.tip_geom, model.geom(task.surfaces[0]).id, 0.05, ends)
+    towards = (ends[3:] - ends[:3]) / np.linalg.norm(ends[3:] - ends[:3])
+    target = data.site_xpos[tool.ee_site] + (gap + depth) * towards
+    rotation = data.site_xmat[tool.ee_site].reshape(3, 3)
+    q = robots.solve_start_pose(model, task.tool, target, rotation, np.array(task.q_tool))
+    return dataclasses.replace(task, name="table_pressed", env_id=None, q_tool=tuple(q))
+
+
+def test_a_tare_that_would_start_in_contact_is_refused_at_reset(monkeypatch):
+    """A task whose tool starts 2 mm inside the table: with the tare the reset is a named error
+    (the tare would take the contact force for the sensor's offset), without one it runs."""
+    from dualarm_gym import tasks
+    from dualarm_gym.envs import DualArmEnv
+    from dualarm_gym.errors import ConfigError
+
+    task = _pressed_table(0.002)
+    monkeypatch.setitem(tasks.TASKS, task.name, task)
+    with pytest.raises(
+        ConfigError, match=r"F/T tare \(robot.ft_tare_seconds=0.048 s\) would start with the right arm's "
+        r"tip in contact with geom 'table_top' \(2\.\d\d mm deep\).*ft_tare_seconds=0",
+    ):  # fmt: skip
+        DualArmEnv(task=task.name, robot="fri_tare", episode_seconds=0.1).reset(seed=0)
+    DualArmEnv(task=task.name, robot="fri", episode_seconds=0.1).reset(seed=0)

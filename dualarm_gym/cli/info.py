@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from dualarm_gym import kinematics, native, robots
+from dualarm_gym.errors import DualArmError
 from dualarm_gym.model import ARMS, arm_index
 from dualarm_gym.tasks import SCENES
 
@@ -56,7 +57,11 @@ def main(argv: list[str] | None = None) -> None:
         "--robot", default=robots.LWR, choices=robots.robot_models(), help="the dual-arm (docs/robots.md)"
     )
     args = parser.parse_args(argv)
-    print(summary(args.scene, args.robot))
+    try:
+        text = summary(args.scene, args.robot)
+    except DualArmError as e:  # a pair that cannot stand in that scene, say
+        parser.error(f"--robot {args.robot} --scene {args.scene}: {e}")
+    print(text)
 
 
 if __name__ == "__main__":

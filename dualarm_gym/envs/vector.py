@@ -111,8 +111,16 @@ class DualArmVectorEnv(VectorEnv):
     ):
         self._batch: native.BatchStep | None = None
         self.envs: list[DualArmEnv] = []
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ConfigError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if (
+            isinstance(num_envs, (bool, np.bool_))
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
+            raise ConfigError(
+                f"num_envs must be an integer >= 1 (an int or a numpy integer; not a bool or a float), "
+                f"got {num_envs!r} ({type(num_envs).__name__})"
+            )
+        num_envs = int(num_envs)
         try:
             self.autoreset_mode = AutoresetMode(autoreset_mode)
         except ValueError:
