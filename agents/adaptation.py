@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import copy
 import datetime
+import io
 import json
 import math
 import pickle
@@ -33,7 +34,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from dualarm_gym.agents.agent_files import META_FILE, MODEL_FILE, VECNORM_FILE
+from dualarm_gym.agents.agent_files import (
+    META_FILE,
+    MODEL_FILE,
+    VECNORM_FILE,
+    AgentSnapshot,
+    DamagedAgent,
+    read_agent,
+    read_meta,
+    read_vec_normalize,
+)
 from dualarm_gym.agents.observations import check_obs
 from dualarm_gym.console import say
 from dualarm_gym.errors import DualArmError
@@ -221,19 +231,53 @@ def _load_teacher(folder: Path):
     return model, vec_normalize, meta
 
 
-def load_student(folder: str | Path) -> StudentAgent:
-    """The student saved in ``folder`` (``agent.json`` with ``"algo": "RMA"``)."""
-    folder = Path(folder)
-    model, vec_normalize, meta = _read_agent(folder, "RMA student")
-    if not (folder / MODULE_FILE).is_file():
-        raise DualArmError(f"RMA student folder {str(folder)!r} has no {MODULE_FILE}")
-    saved = torch.load(folder / MODULE_FILE, map_location="cpu", weights_only=True)
-    config = saved["config"]
-    module = AdaptationModule(
-        config["n_obs"], config["n_act"], config["latent"], config["history"], config["width"]
-    )
-    module.load_state_dict(saved["state_dict"])
-    return StudentAgent(model, vec_normalize, module, meta["env_id"], meta["env_kwargs"], meta, str(folder))
+def load_student(folder: str | Path | AgentSnapshot) -> StudentAgent:
+    """The student saved in ``folder`` (``agent.json`` with ``"algo": "RMA"``), or in its files as
+    read once (:class:`~dualarm_gym.agents.agent_files.AgentSnapshot`).
+
+    Raises:
+        DamagedAgent: a file is missing, empty, truncated or holds another module than its
+            teacher's (the message names the file and what is wrong).
+    """
+    from stable_baselines3 import PPO
+
+    snap = folder if isinstance(folder, AgentSnapshot) else read_agent(folder)
+    for role in (MODEL_FILE, VECNORM_FILE, META_FILE, MODULE_FILE):
+        if role not in snap.files:
+            raise DamagedAgent(f"RMA student folder {snap.source!r} has no {role}")
+    meta = read_meta(snap)
+    vec_normalize = read_vec_normalize(snap)
+    try:
+        model = PPO.load(io.BytesIO(snap.files[MODEL_FILE]), device="cpu")
+    except Exception as e:  # zipfile, torch and json errors alike mean an unreadable model
+        raise DamagedAgent(f"cannot read the RMA student's model {snap.where(MODEL_FILE)!r}: {e!r}") from e
+    where = snap.where(MODULE_FILE)
+    data = snap.files[MODULE_FILE]
+    if not data:
+        raise DamagedAgent(
+            f"the RMA student's adaptation module {where!r} is empty (0 bytes): train it again"
+        )
+    try:
+        saved = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except Exception as e:  # a truncated archive: EOFError, RuntimeError, pickle's errors
+        raise DamagedAgent(
+            f"the RMA student's adaptation module {where!r} does not read ({len(data)} bytes; truncated or "
+            f"not a torch file: {e!r}): train it again"
+        ) from e
+    try:
+        config = saved["config"]
+        module = AdaptationModule(
+            config["n_obs"], config["n_act"], config["latent"], config["history"], config["width"]
+        )
+        module.load_state_dict(saved["state_dict"])
+        return StudentAgent(
+            model, vec_normalize, module, meta["env_id"], meta["env_kwargs"], meta, snap.source
+        )
+    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as e:  # keys, shapes
+        raise DamagedAgent(
+            f"the RMA student's adaptation module {where!r} does not fit its teacher "
+            f"({snap.where(MODEL_FILE)!r}): {e!r}"
+        ) from e
 
 
 # -- phase 2: fitting the adaptation module ----------------------------------------------------

@@ -8,16 +8,26 @@ the same way.
 
 from __future__ import annotations
 
-import json
+import io
 import numbers
-import pickle
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
-from dualarm_gym.agents.agent_files import META_FILE, MODEL_FILE, VECNORM_FILE
+from dualarm_gym.agents.agent_files import (
+    CONSTANT_FILE,
+    META_FILE,
+    MODEL_FILE,
+    VECNORM_FILE,
+    AgentMismatch,
+    AgentSnapshot,
+    DamagedAgent,
+    read_agent,
+    read_meta,
+    read_vec_normalize,
+)
 from dualarm_gym.agents.observations import check_obs
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.layout import MAX_COLUMNS, ObservationLayout
@@ -151,28 +161,6 @@ class ResidualPPOAgent:
         )
 
 
-def agent_files(path: str | Path) -> tuple[Path, Path, Path]:
-    """``(model.zip, vecnormalize.pkl, agent.json)`` of a saved agent folder or model ``.zip``."""
-    path = Path(path)
-    if not path.exists():
-        raise DualArmError(f"no saved agent at {str(path)!r}: the path does not exist")
-    if path.is_dir():
-        model_path = path / MODEL_FILE
-        if not model_path.is_file():
-            found = sorted(p.parent.relative_to(path).as_posix() for p in path.glob(f"*/**/{MODEL_FILE}"))
-            hint = f"; folders below it that hold one: {found[:8]}" if found else ""
-            raise DualArmError(f"folder {str(path)!r} holds no {MODEL_FILE}{hint}")
-    else:
-        if path.suffix != ".zip":
-            raise DualArmError(f"expected a run folder or a model .zip, got the file {str(path)!r}")
-        model_path = path
-    folder = model_path.parent
-    for sibling in (folder / VECNORM_FILE, folder / META_FILE):
-        if not sibling.is_file():
-            raise DualArmError(f"{str(model_path)!r} has no {sibling.name} next to it (expected {sibling})")
-    return model_path, folder / VECNORM_FILE, folder / META_FILE
-
-
 def _ppo():
     from stable_baselines3 import PPO
 
@@ -189,94 +177,128 @@ def _recurrent_ppo():
 ALGORITHMS = {"PPO": _ppo, "RecurrentPPO": _recurrent_ppo}
 
 
-def load(path: str | Path, device: str = "cpu") -> ResidualPPOAgent | StudentAgent:
-    """Load a saved residual policy.
+def trained_robot(agent) -> str | None:
+    """The ``robot_model`` an agent was trained on (its ``env_kwargs``'; ``"lwr"`` where they name
+    none); ``None`` for an agent that records no env (the analytic controller, a constant)."""
+    kwargs = getattr(agent, "env_kwargs", None)
+    if not isinstance(kwargs, dict):
+        return None
+    robot = kwargs.get("robot_model", "lwr")
+    return str(getattr(robot, "name", robot))
+
+
+def check_env(agent, env) -> None:
+    """Refuse ``env`` for ``agent`` where it runs another robot than the one the agent was trained
+    on: observations of two robots can have the same shape (the Panda pair's and the LWR pair's
+    both have 50 entries), so :meth:`predict` alone cannot tell them apart.
+
+    Raises:
+        AgentMismatch: the robots differ (both named).
+    """
+    config = getattr(getattr(env, "unwrapped", env), "config", None)
+    running = getattr(config, "robot_model", None)
+    if running is not None:
+        check_robot(agent, str(getattr(running, "name", running)))
+
+
+def check_robot(agent, running: str) -> None:
+    """Refuse to let ``agent`` act on the robot ``running`` (a ``robot_model`` name) where it was
+    trained on another (:func:`check_env`).
+
+    Raises:
+        AgentMismatch: the robots differ (both named).
+    """
+    trained = trained_robot(agent)
+    if trained is not None and running != trained:
+        source = getattr(agent, "path", None)
+        raise AgentMismatch(
+            f"the agent {source!r} was trained on robot_model {trained!r} and cannot act on an env of "
+            f"robot_model {running!r}: evaluate it on {trained!r}, or train one for {running!r}"
+        )
+
+
+def load(path: str | Path | AgentSnapshot, device: str = "cpu") -> ResidualPPOAgent | StudentAgent:
+    """Load a saved residual policy, from its files as read once (:func:`read_agent`).
 
     Args:
         path: a run folder (its final model), an agent folder (``best/``, a checkpoint,
-            ``PRETRAINED_DIR / name``) or the ``model.zip`` inside one.
+            ``PRETRAINED_DIR / name``), the ``model.zip`` inside one, or their
+            :class:`AgentSnapshot`.
         device: torch device for the policy.
 
     Returns:
-        The agent, with the ``env_id`` and ``env_kwargs`` it was trained on.
+        The agent, with the ``env_id`` and ``env_kwargs`` it was trained on (its robot among
+        them: :func:`check_env` refuses an env of another robot).
 
     Raises:
-        DualArmError: the path is missing, holds no model, a file cannot be read, or the model's
-            spaces or the normaliser's observation shape differ from those of the env that
-            ``agent.json`` records.
+        DualArmError: the path is missing or holds no model.
+        DamagedAgent: a file cannot be read, or the model's spaces or the normaliser's observation
+            shape differ from those of the env that ``agent.json`` records; the message names
+            the file and what is wrong.
     """
-    model_path, vecnorm_path, meta_path = agent_files(path)
-    try:
-        meta = json.loads(meta_path.read_text())
-        env_id, env_kwargs = meta["env_id"], meta["env_kwargs"]
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise DualArmError(f"cannot read agent metadata {str(meta_path)!r}: {e!r}") from e
-    if not isinstance(env_id, str) or not isinstance(env_kwargs, dict):
+    snap = path if isinstance(path, AgentSnapshot) else read_agent(path)
+    if CONSTANT_FILE in snap.files:
         raise DualArmError(
-            f"agent metadata {str(meta_path)!r} must hold an env_id string and an env_kwargs object, "
-            f"got env_id {env_id!r} and env_kwargs {env_kwargs!r}"
+            f"{snap.source!r} is a constant residual, not a policy: load it with "
+            "dualarm_gym.agents.load_constant"
         )
+    meta_path, vecnorm_path, model_path = (snap.where(r) for r in (META_FILE, VECNORM_FILE, MODEL_FILE))
+    meta = read_meta(snap)
+    env_id, env_kwargs = meta["env_id"], meta["env_kwargs"]
     if meta.get("algo") == "RMA":  # an RMA student: its teacher's policy and its adaptation module
         from dualarm_gym.agents.adaptation import load_student
 
-        return load_student(model_path.parent)
+        return load_student(snap)
     if meta.get("privileged") == "teacher":
         raise DualArmError(
-            f"{str(path)!r} is an RMA teacher, whose policy acts on the drawn conditions, which a robot "
+            f"{snap.source!r} is an RMA teacher, whose policy acts on the drawn conditions, which a robot "
             "does not sense: load its student (python -m dualarm_gym.agents.adaptation)"
         )
-    obs_shape, action_shape = _env_shapes(env_id, env_kwargs, meta_path)
+    obs_shape, action_shape = _env_shapes(env_id, env_kwargs, Path(meta_path))
     frame_stack = meta.get("frame_stack", 1)
     if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or frame_stack < 1:
-        raise DualArmError(
-            f"agent metadata {str(meta_path)!r}: frame_stack must be an int >= 1, got {frame_stack!r}"
+        raise DamagedAgent(
+            f"agent metadata {meta_path!r}: frame_stack must be an int >= 1, got {frame_stack!r}"
         )
     private = meta.get("privileged_features", 0)
     if isinstance(private, bool) or not isinstance(private, int) or private < 0:
-        raise DualArmError(
-            f"agent metadata {str(meta_path)!r}: privileged_features must be an int >= 0, got {private!r}"
+        raise DamagedAgent(
+            f"agent metadata {meta_path!r}: privileged_features must be an int >= 0, got {private!r}"
         )
     # what the policy and its normaliser see: the stacked observations, then the critic's entries
     obs_shape = (obs_shape[0] * frame_stack + private,)
-    try:
-        with open(vecnorm_path, "rb") as f:
-            vec_normalize = pickle.load(f)
-    except Exception as e:  # a corrupt pickle can raise almost anything
-        raise DualArmError(f"cannot read VecNormalize statistics {str(vecnorm_path)!r}: {e!r}") from e
-    if not hasattr(vec_normalize, "normalize_obs"):
-        raise DualArmError(
-            f"{str(vecnorm_path)!r} holds a {type(vec_normalize).__name__}, not a VecNormalize"
-        )
+    vec_normalize = read_vec_normalize(snap)
     algo = meta.get("algo", "PPO")
     if algo not in ALGORITHMS:
-        raise DualArmError(
-            f"agent metadata {str(meta_path)!r}: unknown algo {algo!r}; valid choices: {list(ALGORITHMS)}"
+        raise DamagedAgent(
+            f"agent metadata {meta_path!r}: unknown algo {algo!r}; valid choices: {list(ALGORITHMS)}"
         )
     cls = ALGORITHMS[algo]()
     try:
-        model = cls.load(model_path, device=device)
+        model = cls.load(io.BytesIO(snap.files[MODEL_FILE]), device=device)
     except Exception as e:  # zipfile, torch and json errors alike mean an unreadable model
-        raise DualArmError(
-            f"cannot read model {str(model_path)!r} (corrupt or not an SB3 {algo} .zip): {e!r}"
+        raise DamagedAgent(
+            f"cannot read model {model_path!r} (corrupt or not an SB3 {algo} .zip): {e!r}"
         ) from e
-    env = f"{env_id} with the env_kwargs of {str(meta_path)!r}"
+    env = f"{env_id} with the env_kwargs of {meta_path!r}"
     for space, found, expected in (
         ("observation", model.observation_space.shape, obs_shape),
         ("action", model.action_space.shape, action_shape),
     ):
         if found != expected:
-            raise DualArmError(
-                f"model {str(model_path)!r} has {space} shape {found}, but {env} has {space} shape {expected}"
+            raise DamagedAgent(
+                f"model {model_path!r} has {space} shape {found}, but {env} has {space} shape {expected}"
             )
     normalised = [getattr(getattr(vec_normalize, "observation_space", None), "shape", None)]
     if getattr(vec_normalize, "obs_rms", None) is not None:  # the statistics normalize_obs applies
         normalised.append(np.shape(vec_normalize.obs_rms.mean))
     for found in normalised:
         if found != obs_shape:
-            raise DualArmError(
-                f"VecNormalize statistics {str(vecnorm_path)!r} normalise observations of shape {found}, "
+            raise DamagedAgent(
+                f"VecNormalize statistics {vecnorm_path!r} normalise observations of shape {found}, "
                 f"but {env} has observation shape {obs_shape}"
             )
+    path = snap.source if isinstance(path, AgentSnapshot) else path
     return ResidualPPOAgent(model, vec_normalize, env_id, env_kwargs, meta, path=str(path))
 
 
@@ -287,7 +309,7 @@ def _env_shapes(
     try:
         env = gym.make(env_id, **env_kwargs)
     except (gym.error.Error, TypeError, ValueError) as e:  # unknown id, unknown or bad kwarg
-        raise DualArmError(
+        raise DamagedAgent(
             f"agent metadata {str(meta_path)!r} records env {env_id!r} with env_kwargs {env_kwargs!r}, "
             f"which cannot be made: {e}"
         ) from e

@@ -75,6 +75,8 @@ def episodes(monkeypatch):
             return runner.Episode(log=log, episode_return=-1.0, steps=len(log), diverged=False, friction=0.3)
 
         monkeypatch.setattr(runner, "run_contender", run)
+        # no agent acts in them, so none is loaded up front (the held-out rows' files are fakes)
+        monkeypatch.setattr(runner, "check_contenders", lambda contenders, seeds: None)
 
     return use
 

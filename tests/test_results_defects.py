@@ -5,6 +5,7 @@ after a killed write; and a sweep given a larger budget trains on to it."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pkgutil
@@ -208,25 +209,26 @@ def test_an_episode_file_copied_over_another_seeds_is_named_and_computed_again(t
 def test_an_episode_file_copied_over_another_contenders_is_named_and_computed_again(tmp_path):
     """The twin of the seed's case: one constant residual scored under two names has one
     fingerprint (the same env settings and action), so only the contender its file records tells
-    the copy apart."""
+    the copy apart. (The agent table makes one row of one agent given twice: the two names are
+    given to the runner here.)"""
     doc = {"env_id": "DualArmTable-v0", "env_kwargs": {"episode_seconds": 1.2}, "constant_action": [0.1] * 6}
-    paths = [tmp_path / "a.json", tmp_path / "b.json"]
-    for path in paths:
-        path.write_text(json.dumps(doc))
-    (group,) = agent_comparison.agent_contenders(paths)
-    a, b = group[2:]
+    path = tmp_path / "a.json"
+    path.write_text(json.dumps(doc))
+    (group,) = agent_comparison.agent_contenders([path, path])
+    a = group[2]
+    b = dataclasses.replace(a, name=a.name + "_twin", label=a.label + " twin")
     assert runner.contender_settings(a) == runner.contender_settings(b) and a.name != b.name
     out = tmp_path / "out"
-    settings = dict(seeds=(0,), workers=1, n_resamples=200, progress=False)
-    first = agent_comparison.evaluate_agents(out, paths, **settings)
+    runner.run_all(out, [a, b], (0,), workers=1, progress=False)
+    first = runner.load_metrics(out, b, 0)
     to = store.episode_path(out, b.name, 0)
     shutil.copyfile(store.episode_path(out, a.name, 0), to)
     copied = rf"{to.name}.*seed 0 of '{re.escape(a.name)}', not of seed 0 of '{re.escape(b.name)}'"
     with pytest.raises(DualArmError, match=rf"{copied}.*rerun"):
         runner.load_metrics(out, b, 0)
     with pytest.warns(RuntimeWarning, match=rf"{copied}.*again"):
-        again = agent_comparison.evaluate_agents(out, paths, **settings)
-    assert again["agents"] == first["agents"]
+        runner.run_all(out, [a, b], (0,), workers=1, progress=False)
+    assert runner.load_metrics(out, b, 0) == first
     with np.load(to) as z:
         assert int(z["seed"]) == 0 and str(z["contender"]) == b.name
 

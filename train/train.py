@@ -87,6 +87,13 @@ def main(argv: list[str] | None = None) -> int:
                 raise DualArmError(f"--env-kwargs must be a JSON object: {e}") from None
             if not isinstance(extra, dict):
                 raise DualArmError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+            for flag, key in (("--jacobian", "jacobian"), ("--control-hz", "control_hz"),
+                              ("--gains", "gains"), ("--episode-seconds", "episode_seconds")):  # fmt: skip
+                given = getattr(args, key)
+                if given is not None and key in extra and extra[key] != given:
+                    raise DualArmError(
+                        f"{flag} {given!r} and --env-kwargs' {key} {extra[key]!r} disagree; give it once"
+                    )
             config = training.make_config(
                 args.env_id,
                 env_kwargs=extra,

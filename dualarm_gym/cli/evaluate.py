@@ -12,6 +12,7 @@ from dualarm_gym.console import int_at_least
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation.metrics import SETTLE_SECONDS, check_duration, check_settle_seconds
 from dualarm_gym.evaluation.report import format_table
+from dualarm_gym.evaluation.store import MAX_SEED
 from dualarm_gym.experiments import ablation, comparison, heldout
 from dualarm_gym.experiments import agents as agent_comparison
 
@@ -133,9 +134,23 @@ def main(argv: list[str] | None = None) -> int:
     agent_mode = bool(args.agent)
     n_seeds = args.seeds if args.seeds is not None else (20 if agent_mode else 3)
     seed_start = args.seed_start if args.seed_start is not None else (1000 if agent_mode else 0)
-    seeds = tuple(range(seed_start, seed_start + n_seeds))
     settle = SETTLE_SECONDS if args.settle_seconds is None else args.settle_seconds
     try:
+        # every conflict up front, before any episode runs or any folder is made
+        comparison.check_distinct(
+            {f"--{k}": getattr(args, k) for k in ("tasks", "jacobians", "rates", "gains", "robot")
+             if getattr(args, k) is not None}
+        )  # fmt: skip
+        if args.heldout:
+            n_seeds = args.seeds if args.seeds is not None else len(heldout.SEEDS)
+            seed_start = args.seed_start if args.seed_start is not None else heldout.SEEDS[0]
+        if seed_start + n_seeds - 1 > MAX_SEED:
+            raise DualArmError(
+                f"--seed-start {seed_start} with --seeds {n_seeds} gives seeds up to "
+                f"{seed_start + n_seeds - 1}; seeds run from 0 to {MAX_SEED} (2**63 - 1, what an "
+                "episode file records)"
+            )
+        seeds = tuple(range(seed_start, seed_start + n_seeds))
         if args.robot is not None and (args.heldout or args.ablation):
             raise DualArmError(
                 "--robot applies to the J_R/J'_R comparison; --heldout and --ablation model the "
@@ -154,11 +169,15 @@ def main(argv: list[str] | None = None) -> int:
                     "--heldout runs the episode length its policies were trained on; give no "
                     f"--episode-seconds (got {args.episode_seconds:g})"
                 )
-            n = args.seeds if args.seeds is not None else len(heldout.SEEDS)
-            start = args.seed_start if args.seed_start is not None else heldout.SEEDS[0]
+            if not set(seeds) <= set(heldout.SEEDS):
+                raise DualArmError(
+                    f"--heldout scores the seeds its per-condition oracle was searched on, "
+                    f"{heldout.SEEDS[0]}..{heldout.SEEDS[-1]}; --seed-start {seeds[0]} with --seeds "
+                    f"{len(seeds)} gives {seeds[0]}..{seeds[-1]}"
+                )
             report = heldout.heldout(
                 args.out or Path("results/heldout"),
-                seeds=range(start, start + n),
+                seeds=seeds,
                 tasks=args.tasks or tuple(heldout.TASK_IDS),
                 workers=args.workers,
             )

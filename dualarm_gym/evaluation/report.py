@@ -27,6 +27,20 @@ def csv_text(rows) -> str | None:
     return text.getvalue()
 
 
+def settings_line(settings: dict[str, Any]) -> str:
+    """The paragraph that ends a Markdown summary: the settings it summarises and their key, the
+    ``"key"`` of its folder's ``config.json`` (which records each row's fingerprint): a summary
+    whose key is not its folder's is another run's."""
+    shown = []
+    for name, value in sorted(settings.items()):
+        if name in ("key", "agents"):  # the agents: the rows above
+            continue
+        if name == "seeds" and isinstance(value, list) and len(value) > 3:
+            value = f"{value[0]}..{value[-1]} ({len(value)})"
+        shown.append(f"{name} {value}")
+    return f"\nSettings: {'; '.join(shown)}. Key {settings['key']} (config.json).\n"
+
+
 def jacobian_name(j: str) -> str:
     return "J_R" if j == "JR" else "J'_R"
 
@@ -138,6 +152,8 @@ def format_table(report: dict[str, Any]) -> str:
                 f"- {c['agent']} closes {g['estimate']:.1%} [{g['ci95'][0]:.1%}, {g['ci95'][1]:.1%}] of the "
                 f"JR_prime-vs-JR force-RMSE gap ({g['gap_N']:.2f} N)"
             )
+    if "run" in report:  # the settings it summarises (evaluate_agents)
+        lines.append(settings_line(report["run"]).rstrip("\n"))
     return "\n".join(lines)
 
 
@@ -147,12 +163,16 @@ def _agent_csv(report: dict[str, Any]) -> str:
     header = ["agent", "kind", "jacobian", "env_id", "n_seeds", "diverged"]
     for m in AGENT_METRICS:
         header += [f"{m}_mean", f"{m}_ci95_lo", f"{m}_ci95_hi"]
+    header += ["first_seed", "settle_seconds", "fingerprint", "agent_sha256", "key"]
     writer.writerow(header)
+    key = report.get("run", {}).get("key", "")
     for a in report["agents"]:
         s = a["summary"]
         row = [a["label"], a["kind"], a["jacobian"], a["env_id"], len(report["seeds"]), s["diverged"]]
         for m in AGENT_METRICS:
             row += [repr(s[m]["mean"]), repr(s[m]["ci95"][0]), repr(s[m]["ci95"][1])]
+        row += [report["seeds"][0], report["settle_seconds"], a.get("fingerprint", ""),
+                a.get("agent_sha256") or "", key]  # fmt: skip
         writer.writerow(row)
     return buffer.getvalue()
 

@@ -22,18 +22,21 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-from dualarm_gym.errors import CorruptFile, DualArmError
+from dualarm_gym.agents.agent_files import AgentSnapshot
+from dualarm_gym.errors import CorruptFile
 from dualarm_gym.evaluation import ray_tasks
 from dualarm_gym.evaluation.metrics import LOG_COLUMNS, LOG_HZ, SETTLE_SECONDS, episode_metrics
 from dualarm_gym.evaluation.store import (
     LOCK_FILE,
     StaleEpisode,
     atomic_savez,
+    check_seeds,
     episode_path,
     fingerprint,
     is_done,
     read_episode,
     results_folder,
+    scene_settings,
 )
 from dualarm_gym.evaluation.workers import worker_pool
 from dualarm_gym.storage import claim_results_folder, remove_stale_temporaries
@@ -66,13 +69,18 @@ def run_episode(agent, env, seed: int, log_hz: float = LOG_HZ, video: Path | Non
     """One full episode of ``agent`` (deterministic actions) on ``env`` reset with ``seed``.
 
     Args:
-        agent: anything with SB3's ``predict(obs, state, episode_start, deterministic)``.
+        agent: anything with SB3's ``predict(obs, state, episode_start, deterministic)``; a saved
+            policy of another robot than ``env``'s is refused
+            (:class:`~dualarm_gym.agents.AgentMismatch`).
         env: a dual-arm env (``gym.make(...)`` or ``DualArmEnv(...)``), made with
             ``render_mode="rgb_array"`` when ``video`` is given.
         seed: the reset seed.
         log_hz: rate of the logged time series [Hz]; every ``round(control_hz / log_hz)``-th step.
         video: an MP4 path to render the episode into.
     """
+    from dualarm_gym.agents import check_env
+
+    check_env(agent, env)  # a policy of another robot: its observations may have the same shape
     obs, reset_info = env.reset(seed=int(seed))
     state, start = None, np.ones(1, dtype=bool)
     rows, frames, rewards = [], [], []
@@ -130,6 +138,8 @@ class Contender:
         kind: ``"analytic"`` (the zero residual) or ``"residual"`` (a saved policy).
         env_id, env_kwargs: the env, ``gym.make(env_id, **env_kwargs)``.
         agent_path: the saved policy (a folder or ``model.zip``); ``None`` for the analytic agent.
+        agent: its files as read once (:func:`dualarm_gym.agents.read_agent`), which every episode
+            of it runs and its fingerprint hashes; ``None``: read by :func:`run_all` when it starts.
     """
 
     name: str
@@ -138,84 +148,133 @@ class Contender:
     env_id: str
     env_kwargs: dict[str, Any] = dataclasses.field(hash=False)
     agent_path: str | None = None
+    agent: AgentSnapshot | None = dataclasses.field(default=None, hash=False, compare=False, repr=False)
 
     @property
     def jacobian(self) -> str:
         return self.env_kwargs.get("jacobian", "JR")
 
 
+def with_agent_read(c: Contender) -> Contender:
+    """``c`` with its agent's files read (:attr:`Contender.agent`), once: its episodes and its
+    fingerprint are then of that content, whatever happens to the files afterwards."""
+    if c.agent_path is None or c.agent is not None:
+        return c
+    from dualarm_gym.agents import read_agent
+
+    return dataclasses.replace(c, agent=read_agent(c.agent_path))
+
+
 def contender_settings(c: Contender) -> str:
-    from dualarm_gym.agents.constant import is_constant
+    """What an episode of ``c`` depends on beside the package's code: the env, the model files its
+    scene loads that are not the package's (:func:`~dualarm_gym.evaluation.store.scene_settings`)
+    and the content of its agent's files (not their names or folder)."""
+    text = json.dumps({"env_id": c.env_id, "env_kwargs": c.env_kwargs}, sort_keys=True, default=repr)
+    scene = scene_settings(c.env_id, c.env_kwargs)
+    if scene:
+        text += f" scene {scene}"
+    if c.agent_path is not None:
+        from dualarm_gym.agents.agent_files import CONSTANT_FILE
 
-    text = json.dumps({"env_id": c.env_id, "env_kwargs": c.env_kwargs}, sort_keys=True)
-    if c.agent_path is not None and is_constant(c.agent_path):
-        text += " constant " + Path(c.agent_path).read_text()
-    elif c.agent_path is not None:
-        import stable_baselines3
-        import torch
+        snap = with_agent_read(c).agent
+        assert snap is not None
+        if CONSTANT_FILE in snap.files:
+            text += f" constant {snap.sha256}"
+        else:
+            import stable_baselines3
+            import torch
 
-        from dualarm_gym.agents.policies import agent_files
-
-        h = hashlib.sha256()
-        for f in agent_files(c.agent_path):
-            h.update(f.read_bytes())
-        text += f" agent {h.hexdigest()} sb3 {stable_baselines3.__version__} torch {torch.__version__}"
+            text += f" agent {snap.sha256} sb3 {stable_baselines3.__version__} torch {torch.__version__}"
     return text
 
 
 # -- saved agents (SB3 and torch are optional: dualarm_gym.agents is imported where one is loaded) --
 
 
-def agent_settings(path: str | Path) -> tuple[str, dict[str, Any]]:
+def agent_settings(path: str | Path | AgentSnapshot) -> tuple[str, dict[str, Any]]:
     """The env id and env kwargs a saved policy was trained on (from its ``agent.json``; no torch)."""
-    from dualarm_gym.agents.constant import is_constant, load_constant
-    from dualarm_gym.agents.policies import agent_files
+    from dualarm_gym.agents import read_agent
+    from dualarm_gym.agents.agent_files import CONSTANT_FILE, read_meta
+    from dualarm_gym.agents.constant import load_constant
 
-    if is_constant(path):
-        _, env_id, env_kwargs = load_constant(path)
+    snap = path if isinstance(path, AgentSnapshot) else read_agent(path)
+    if CONSTANT_FILE in snap.files:
+        _, env_id, env_kwargs = load_constant(snap.source)
         return env_id, dict(env_kwargs)
+    meta = read_meta(snap)
+    return str(meta["env_id"]), dict(meta["env_kwargs"])
 
-    _, _, meta_path = agent_files(path)
+
+_READ: dict[str, AgentSnapshot] = {}  # source -> the files _load_agent_of loads (read once, by load_agent)
+
+
+def load_agent(path: str | AgentSnapshot):
+    """The agent saved at ``path`` (a constant's JSON, or a policy's folder or ``model.zip``), or
+    in its files as read once; cached by their content: a policy retrained into the same folder
+    is loaded anew, and what is loaded is the content read here, never a later one.
+
+    Raises:
+        DamagedAgent: a file of it is damaged (the message names it and what is wrong).
+        AgentChanged: a constant residual's file changed between its reading and its loading.
+    """
+    from dualarm_gym.agents import read_agent
+
+    snap = path if isinstance(path, AgentSnapshot) else read_agent(path)
+    path = snap.source
+    digest = hashlib.sha256(snap.sha256.encode())
+    _READ[path] = snap
     try:
-        meta = json.loads(meta_path.read_text())
-        return str(meta["env_id"]), dict(meta["env_kwargs"])
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise DualArmError(f"cannot read agent metadata {str(meta_path)!r}: {e!r}") from e
+        return _load_agent_of(path, digest.hexdigest())
+    finally:
+        _READ.pop(path, None)
 
 
-def load_agent(path: str):
-    """The agent saved at ``path`` (a constant's JSON, or a policy's folder or ``model.zip``),
-    cached by the content of its files: a policy retrained into the same folder is loaded anew."""
-    from dualarm_gym.agents.constant import is_constant
-    from dualarm_gym.agents.policies import agent_files
-
-    files = [Path(path)] if is_constant(path) else list(agent_files(path))
-    digest = hashlib.sha256()
-    for f in files:
-        try:
-            data = f.read_bytes()
-        except OSError as e:
-            raise DualArmError(f"cannot read {str(f)!r} of the agent {path!r}: {e}") from e
-        digest.update(f"{f.name}\0{len(data)}\0".encode())
-        digest.update(data)
-    return _load_agent_of(path, digest.hexdigest())
+class AgentChanged(CorruptFile):
+    """An agent's files changed while it was evaluated (a retrained ``best/``): its episodes would
+    mix two policies under one fingerprint."""
 
 
 @functools.lru_cache(maxsize=8)
 def _load_agent_of(path: str, digest: str):
-    """The agent at ``path`` whose files have the sha256 ``digest`` (the key of the cache)."""
+    """The agent at ``path`` whose files have the sha256 ``digest`` (the key of the cache), from
+    the files :func:`load_agent` read."""
     from dualarm_gym.agents import load
-    from dualarm_gym.agents.constant import is_constant, load_constant
+    from dualarm_gym.agents.agent_files import CONSTANT_FILE
+    from dualarm_gym.agents.constant import load_constant
 
-    if is_constant(path):
-        return load_constant(path)[0]
+    snap = _READ[path]
+    if CONSTANT_FILE in snap.files:
+        agent = load_constant(path)[0]
+        if Path(path).read_bytes() != snap.files[CONSTANT_FILE]:  # loaded from the file: the same?
+            raise AgentChanged(
+                f"the constant residual {path!r} changed while it was evaluated; rerun the evaluation"
+            )
+        return agent
     import torch
 
     # The evaluation runs its episodes in parallel processes; a policy's own torch threads there
     # only contend with them (an LSTM policy's step took 35 ms on two threads beside other jobs,
     # 1.3 ms on one: measured on this project's 2-core machine).
     torch.set_num_threads(1)
-    return load(path)
+    return load(snap)
+
+
+def check_contenders(contenders: Sequence[Contender], seeds: Sequence[int]) -> None:
+    """Load every agent of ``contenders`` now, before any episode: a damaged file
+    (:class:`~dualarm_gym.agents.DamagedAgent`), a policy of another robot than its env's
+    (:class:`~dualarm_gym.agents.AgentMismatch`) or a per-seed oracle without one of ``seeds``
+    is an error here, not after the other episodes ran."""
+    from dualarm_gym.agents import check_robot
+
+    for c in contenders:
+        if c.agent_path is None:
+            continue
+        agent = load_agent(with_agent_read(c).agent or c.agent_path)
+        robot = c.env_kwargs.get("robot_model", "lwr")
+        check_robot(agent, str(getattr(robot, "name", robot)))
+        if hasattr(agent, "for_seed"):
+            for seed in seeds:
+                agent.for_seed(seed)
 
 
 def make_env(c: Contender, render_mode: str | None = None):
@@ -230,7 +289,11 @@ def run_contender(c: Contender, seed: int, video: Path | None = None) -> Episode
 
     env = make_env(c, "rgb_array" if video is not None else None)
     try:
-        agent = AnalyticAgent(env.action_space.shape[0]) if c.agent_path is None else load_agent(c.agent_path)
+        agent = (
+            AnalyticAgent(env.action_space.shape[0])
+            if c.agent_path is None
+            else load_agent(with_agent_read(c).agent or c.agent_path)
+        )
         if hasattr(agent, "for_seed"):  # the per-condition oracle: an action of its own per seed
             agent = agent.for_seed(seed)
         return run_episode(agent, env, seed, video=video)
@@ -283,12 +346,20 @@ def run_all(
     ``out_dir`` is a results folder of ``kind`` (:func:`~dualarm_gym.evaluation.store.results_folder`:
     a folder of other files is refused); the temporary files of writes that a killed run left there
     are removed.
+
+    Each agent's files are read once, when it starts (:func:`with_agent_read`): every episode of
+    it runs that content, and its fingerprint is of it, even if the folder is replaced meanwhile
+    (as training replaces ``best/``). Every agent is loaded before any episode runs
+    (:func:`check_contenders`).
     """
     with results_folder(out_dir, kind) as out:
         return _run_all(out, contenders, seeds, workers, progress, ray_address, kind)
 
 
 def _run_all(out_dir, contenders, seeds, workers, progress, ray_address, kind) -> dict[str, str]:
+    seeds = check_seeds(seeds)
+    contenders = [with_agent_read(c) for c in contenders]  # each agent's files read once, here
+    check_contenders(contenders, seeds)
     jobs = [(c, int(s)) for c in contenders for s in seeds]
     names = [episode_path(out_dir, c.name, s).relative_to(out_dir).as_posix() for c, s in jobs]
     claim_results_folder(out_dir, kind, names, (LOCK_FILE,))

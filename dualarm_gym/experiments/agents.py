@@ -15,6 +15,8 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -34,8 +36,15 @@ from dualarm_gym.evaluation.metrics import (
     reduction,
 )
 from dualarm_gym.evaluation.report import write_report
-from dualarm_gym.evaluation.runner import Contender, agent_settings, load_metrics, run_all
-from dualarm_gym.evaluation.store import results_folder
+from dualarm_gym.evaluation.runner import (
+    Contender,
+    agent_settings,
+    check_contenders,
+    contender_settings,
+    load_metrics,
+    run_all,
+)
+from dualarm_gym.evaluation.store import fingerprint, results_folder, start_run
 
 JACOBIANS = ("JR", "JR_prime")
 TARGET_FORCE_REDUCTION = 0.30
@@ -53,12 +62,26 @@ def agent_contenders(
     Each saved policy runs on its own ``env_id`` and ``env_kwargs`` (``episode_seconds``, if given,
     replaces theirs). Policies whose settings agree apart from the Jacobian share a group, which
     starts with the analytic ``JR`` and ``JR_prime`` controllers at those settings.
+
+    A row is its agent's content (its files as read here, once: :attr:`Contender.agent`), not its
+    folder's name: two agents in folders of one name (``a/best``, ``h/best``) are two rows, labelled
+    by the shortest ends of their paths that tell them apart; one agent given twice (the same
+    files, at one path or two) is one row.
     """
+    from dualarm_gym.agents import read_agent
+
     if not agent_paths:
         raise DualArmError("give at least one trained agent (a run folder, agent folder or model .zip)")
-    groups: dict[str, list[Contender]] = {}
+    snaps = {}  # sha256 -> (path as given, its files)
     for path in agent_paths:
-        env_id, kwargs = agent_settings(path)
+        snap = read_agent(path)
+        if snap.sha256 in snaps:  # the same agent again: one row
+            continue
+        snaps[snap.sha256] = (Path(path), snap)
+    shown = _distinct_names([p for p, _ in snaps.values()])
+    groups: dict[str, list[Contender]] = {}
+    for (path, snap), display in zip(snaps.values(), shown, strict=True):
+        env_id, kwargs = agent_settings(snap)
         if episode_seconds is not None:
             kwargs["episode_seconds"] = float(episode_seconds)
         common = {k: v for k, v in kwargs.items() if k != "jacobian"}
@@ -75,15 +98,15 @@ def agent_contenders(
                 for j in JACOBIANS
             ]
         jac = kwargs.get("jacobian", "JR")
-        resolved = str(Path(path).resolve())
         groups[group].append(
             Contender(
-                f"agent_{Path(path).name}_{_digest([resolved, env_id, kwargs])}",
-                f"residual {jac} ({Path(path).name})",
+                f"agent_{path.name}_{_digest([snap.sha256, env_id, kwargs])}",
+                f"residual {jac} ({display})",
                 "residual",
                 env_id,
                 kwargs,
-                resolved,
+                str(path.resolve()),
+                snap,
             )
         )
     if len(groups) > 1:  # one table: tell the settings apart in the labels
@@ -96,13 +119,27 @@ def agent_contenders(
     return list(groups.values())
 
 
+def _distinct_names(paths: Sequence[Path]) -> list[str]:
+    """Each path's shortest end (``best``, then ``a/best``) that no other path of ``paths`` ends
+    in, so that agents in folders of one name get labels of their own."""
+    parts = [p.resolve().parts for p in paths]
+    depth = [1] * len(paths)
+    while True:
+        names = ["/".join(q[-d:]) for q, d in zip(parts, depth, strict=True)]
+        clash = [i for i, n in enumerate(names) if names.count(n) > 1 and depth[i] < len(parts[i])]
+        if not clash:
+            return names
+        for i in clash:
+            depth[i] += 1
+
+
 def compare_agents(group: list[Contender], episodes: dict[str, list[dict]], n_resamples: int) -> list[dict]:
     """Each residual policy against the analytic controller of its Jacobian, in one group."""
-    baselines = {c.jacobian: c.label for c in group if c.kind == "analytic"}
-    by_label = {c.label: episodes[c.name] for c in group}
+    baselines = {c.jacobian: c.name for c in group if c.kind == "analytic"}
+    labels = {c.name: c.label for c in group}
 
-    def series(label, name):
-        return [e[name] for e in by_label[label]]
+    def series(name, metric):  # a row's own episodes, by its name: one per agent's content
+        return [e[metric] for e in episodes[name]]
 
     out = []
     for c in group:
@@ -110,16 +147,16 @@ def compare_agents(group: list[Contender], episodes: dict[str, list[dict]], n_re
             continue
         base = baselines[c.jacobian]
         red = stats.bootstrap_ci(
-            reduction, [series(base, "force_rmse"), series(c.label, "force_rmse")], n_resamples
+            reduction, [series(base, "force_rmse"), series(c.name, "force_rmse")], n_resamples
         )
         entry: dict[str, Any] = {
             "agent": c.label,
-            "baseline": base,
+            "baseline": labels[base],
             "force_rmse_reduction": {"estimate": red[0], "ci95": [red[1], red[2]]},
         }
         worse = []
         for axis in ("err_x", "err_z"):
-            mean, lo, hi = stats.mean_ci(np.subtract(series(c.label, axis), series(base, axis)))
+            mean, lo, hi = stats.mean_ci(np.subtract(series(c.name, axis), series(base, axis)))
             entry[f"{axis}_change"] = {"mean": mean, "ci95": [lo, hi]}
             if mean > 0:
                 worse.append(axis)
@@ -129,7 +166,7 @@ def compare_agents(group: list[Contender], episodes: dict[str, list[dict]], n_re
             jr = baselines["JR"]
             gap = stats.bootstrap_ci(
                 gap_closed,
-                [series(base, "force_rmse"), series(jr, "force_rmse"), series(c.label, "force_rmse")],
+                [series(base, "force_rmse"), series(jr, "force_rmse"), series(c.name, "force_rmse")],
                 n_resamples,
             )
             entry["jr_gap_closed"] = {
@@ -180,11 +217,54 @@ def evaluate_agents(
     contenders = [c for g in groups for c in g]
     settle_seconds = check_settle_seconds(settle_seconds, min(map(_episode_seconds, contenders)))
     with results_folder(out_dir, "agent_eval") as out_dir:
+        check_contenders(contenders, seeds)  # every agent loads, before the folder is touched
+        keys = {c.name: fingerprint(contender_settings(c)) for c in contenders}
+        config = {
+            "agents": [
+                {"label": c.label, "source": c.agent_path, "agent_sha256": c.agent.sha256}
+                for c in contenders
+                if c.agent is not None
+            ],
+            "seeds": seeds,
+            "episode_seconds": episode_seconds,
+            "settle_seconds": settle_seconds,
+            "fingerprints": keys,
+            "command": sys.argv,
+        }
+        config = start_run(out_dir, "agent_eval", config)  # the summaries of other settings go first
         keys = run_all(out_dir, contenders, seeds, workers, progress, ray_address, kind="agent_eval")
         episodes = {
             c.name: [load_metrics(out_dir, c, s, settle_seconds, keys[c.name]) for s in seeds]
             for c in contenders
         }
+        _warn_changed(contenders)
+        report = _report(groups, contenders, episodes, seeds, settle_seconds, keys, config, n_resamples)
+        write_report(report, out_dir)
+    return report
+
+
+def _warn_changed(contenders: Sequence[Contender]) -> None:
+    """Say so where an agent's folder changed while it was evaluated: its row is of the content
+    read when the evaluation started (its ``agent_sha256``), every episode of it."""
+    from dualarm_gym.agents import read_agent
+
+    for c in contenders:
+        if c.agent is None or c.agent_path is None:
+            continue
+        try:
+            now = read_agent(c.agent_path).sha256
+        except DualArmError:
+            now = None
+        if now != c.agent.sha256:
+            warnings.warn(
+                f"the agent {c.agent_path!r} changed while it was evaluated; its row {c.label!r} is of "
+                f"its files as read at the start (sha256 {c.agent.sha256[:16]}), every episode of it",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+
+
+def _report(groups, contenders, episodes, seeds, settle_seconds, keys, config, n_resamples) -> dict[str, Any]:
     report = {
         "settings": [
             {
@@ -206,14 +286,16 @@ def evaluate_agents(
                 "env_id": c.env_id,
                 "env_kwargs": c.env_kwargs,
                 "source": c.agent_path,
+                "agent_sha256": None if c.agent is None else c.agent.sha256,
+                "fingerprint": keys[c.name],
                 "summary": metric_summary(episodes[c.name]),
                 "episodes": episodes[c.name],
             }
             for c in contenders
         ],
         "comparisons": [e for g in groups for e in compare_agents(g, episodes, n_resamples)],
+        "run": {k: v for k, v in config.items() if k not in ("fingerprints", "command")},
     }
-    write_report(report, out_dir)
     return report
 
 

@@ -22,7 +22,7 @@ import io
 import itertools
 import json
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from dualarm_gym.controller import GAIN_PRESETS, JacobianMode
@@ -35,13 +35,36 @@ from dualarm_gym.evaluation.metrics import (
     check_duration,
     check_settle_seconds,
 )
-from dualarm_gym.evaluation.report import csv_text, format_tables, jacobian_name
+from dualarm_gym.evaluation.report import csv_text, format_tables, jacobian_name, settings_line
 from dualarm_gym.evaluation.runner import Contender, contender_settings, load_metrics, run_all, run_contender
-from dualarm_gym.evaluation.store import LOCK_FILE, fingerprint, read_episode, results_folder, write_results
+from dualarm_gym.evaluation.store import (
+    LOCK_FILE,
+    fingerprint,
+    read_episode,
+    results_folder,
+    settings_key,
+    start_run,
+    write_results,
+)
 from dualarm_gym.robots import LWR, task_for
 from dualarm_gym.robots import robot_models as known_robots
 from dualarm_gym.storage import claim_results_folder
 from dualarm_gym.tasks import TASKS
+
+
+def check_distinct(options: Mapping[str, Sequence]) -> None:
+    """Refuse a value given twice for one option (``{"rates": (125, 125)}``): its rows would be one
+    case twice, and its tables pair rows that do not exist.
+
+    Raises:
+        DualArmError: naming the option and the repeated value.
+    """
+    for option, values in options.items():
+        seen: list = []
+        for v in values:
+            if v in seen:
+                raise DualArmError(f"{option} gives {v!r} twice ({list(values)}); give each value once")
+            seen.append(v)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +114,9 @@ def evaluate(
     (:func:`~dualarm_gym.evaluation.runner.run_all`); ``None``:
     worker processes.
     """
+    check_distinct(
+        {"tasks": tasks, "jacobians": jacobians, "rates": rates, "gains": gains, "robot_models": robot_models}
+    )
     for name, values, allowed in (
         ("task", tasks, TASKS),
         ("jacobian", jacobians, [m.value for m in JacobianMode]),
@@ -112,7 +138,7 @@ def evaluate(
     contenders = [c.contender(duration) for c in cases]
     with results_folder(out_dir, "eval") as out_dir:
         keys = {c.name: fingerprint(contender_settings(c)) for c in contenders}
-        config = {
+        config: dict = {
             "tasks": list(tasks),
             "jacobians": list(jacobians),
             "rates": [int(r) for r in rates],
@@ -124,9 +150,9 @@ def evaluate(
             "fingerprints": keys,
             "command": sys.argv,
         }
-        write_results(out_dir, "eval", {"config.json": json.dumps(config, indent=2)})
+        config = start_run(out_dir, "eval", config)  # the summaries of other settings go first
         run_all(out_dir, contenders, seeds, workers, progress, ray_address, kind="eval")
-        summary = summarize(out_dir, cases, seeds, duration, settle_seconds, keys)
+        summary = summarize(out_dir, cases, seeds, duration, settle_seconds, keys, config)
         plot(out_dir, cases, seeds[0])
         if video:
             videos = {case.name: f"video_{case.name}.mp4" for case in cases}
@@ -143,15 +169,20 @@ def summarize(
     duration: float,
     settle_seconds: float = SETTLE_SECONDS,
     keys: Mapping[str, str] | None = None,
+    config: Mapping | None = None,
 ) -> dict:
     """Summarise the stored episodes of ``cases`` on ``seeds`` and write the J_R/J'_R tables into
     the results folder ``out_dir`` (kind ``"eval"``); returns the summary. ``keys``: each
     contender's fingerprint by name (default: the one
-    :func:`~dualarm_gym.evaluation.runner.run_all` gives it now)."""
+    :func:`~dualarm_gym.evaluation.runner.run_all` gives it now). ``config``: the run's
+    ``config.json`` (:func:`~dualarm_gym.evaluation.store.start_run`), whose settings and key
+    every summary records (default: these arguments' settings)."""
     per_case = {}
+    keys = dict(keys or {})
     for case in cases:
         c = case.contender(duration)
-        key = None if keys is None else keys.get(c.name)
+        keys.setdefault(c.name, fingerprint(contender_settings(c)))
+        key = keys[c.name]
         eps = []
         for seed in seeds:
             m = load_metrics(out_dir, c, seed, settle_seconds, key)
@@ -160,6 +191,10 @@ def summarize(
             "case": case.name,
             **dataclasses.asdict(case),
             "seeds": len(seeds),
+            "first_seed": int(seeds[0]),
+            "duration": float(duration),
+            "settle_seconds": float(settle_seconds),
+            "fingerprint": key,
             "diverged": int(sum(e["diverged"] for e in eps)),
         }
         for k in SWEEP_METRICS:
@@ -181,13 +216,23 @@ def summarize(
             row[f"d_{k}"], row[f"d_{k}_ci_lo"], row[f"d_{k}_ci_hi"] = mean, lo, hi
         comparison.append(row)
 
-    flat = [{k: v for k, v in r.items() if k != "per_seed"} for r in per_case.values()]
-    text = format_tables(flat, comparison)
+    if config is None:
+        config = {"seeds": [int(s) for s in seeds], "duration": duration, "settle_seconds": settle_seconds,
+                  "fingerprints": keys}  # fmt: skip
+        config = {**config, "key": settings_key(config)}
+    settings = {k: v for k, v in config.items() if k not in ("fingerprints", "command")}
+    for r in comparison:
+        r["key"] = settings["key"]
+    flat = [
+        {k: v for k, v in r.items() if k != "per_seed"} | {"key": settings["key"]} for r in per_case.values()
+    ]
+    text = format_tables(flat, comparison) + settings_line(settings)
     tables = {"summary.csv": csv_text(flat), "comparison.csv": csv_text(comparison)}
     contents = {name: t for name, t in tables.items() if t is not None}
     contents["summary.json"] = json.dumps(
-        {"cases": list(per_case.values()), "comparison": comparison}, indent=2
-    )
+        {"settings": settings, "fingerprints": config.get("fingerprints", keys),
+         "cases": list(per_case.values()), "comparison": comparison}, indent=2,
+    )  # fmt: skip
     contents["summary.md"] = text
     write_results(out_dir, "eval", contents)
     print(text)
