@@ -136,13 +136,10 @@ class DualArmEnv(gym.Env):
             of ``robot="fri"`` is the LWR's, so the other arms take the FRI robot side without
             it. A :class:`~dualarm_gym.robots.DualArmRobot` of your own is registered
             (:func:`~dualarm_gym.robots.register_robot`) and then named by its ``name``.
-        reward: what the return counts (:data:`dualarm_gym.tasks.OBJECTIVES`): ``"dense"``
-            (every step: force error in units of ``|F_des|``, motion and action terms) or
-            ``"score"`` (the evaluation's score: the squared force error [N²] after the 1 s
-            force ramp only, no other term, and a contact lost for 0.25 s ends the episode;
-            pair it with ``reward_force="contact"`` to score what the metrics score), or an
-            :class:`~dualarm_gym.tasks.Objective`. Either way a diverged simulation ends the
-            episode (``terminated``) with every missing step at its worst reward.
+        reward: what the return counts (:data:`dualarm_gym.tasks.OBJECTIVES`): ``"dense"`` (every
+            step: force, motion and action terms) or ``"score"`` (the squared force error [N²] after
+            the 1 s ramp only, a contact lost for 0.25 s ending the episode; with
+            ``reward_force="contact"`` it is the evaluation's score), or an ``Objective``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -401,9 +398,7 @@ class DualArmEnv(gym.Env):
         return obs, reward, terminated, truncated, info
 
     def diverged_reward(self) -> float:
-        """The reward of a step that diverged (after it was counted): the objective's
-        :meth:`~dualarm_gym.tasks.Objective.end_penalty` for it and each step the episode no
-        longer has."""
+        """A diverged step's reward: ``end_penalty`` for it and each step the episode loses."""
         return self.step_spec.end_penalty * (self.max_steps - self._step_count + 1)
 
     def _step_native(self, action: np.ndarray) -> tuple[float, bool, np.ndarray]:

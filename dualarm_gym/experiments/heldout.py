@@ -99,6 +99,7 @@ ROWS: dict[str, tuple[str, str]] = {
     "residual_best_recurrent": (f"{_CONTACT}, LSTM (RecurrentPPO)", "learned"),
     "residual_best_asymmetric": (f"{_CONTACT}, asymmetric critic", "learned"),
     "rma_best": ("RMA student on the best analytic row, contact-force reward", "learned"),
+    "residual_score": ("residual PPO trained on the score (zero-initialised, 3 seeds)", "learned"),
     "distilled_best": ("oracle distilled from a 0.32 s probe on the best analytic row", "learned"),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
@@ -126,6 +127,7 @@ FOLDER_SUFFIX = {
     "residual_best_recurrent": "_best_recurrent",
     "residual_best_asymmetric": "_best_asymmetric",
     "rma_best": "_best_rma",
+    "residual_score": "_score",
 }
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
@@ -169,16 +171,17 @@ def _heldout_dir() -> Path:
     return PRETRAINED_DIR / "heldout"
 
 
-def source(directory: Path, task: str, jacobian: str, row: str, diagnostic: str | None = None) -> Path | None:
-    """Where row ``row`` of ``task`` x ``jacobian`` comes from (``None``: an analytic row); a
-    diagnostic's oracle is its own file (``oracle_<task>_<jacobian>_<diagnostic>.json``)."""
+def source(directory: Path, task: str, jacobian: str, row: str, diagnostic: str | None = None,
+           split: str = "heldout") -> Path | None:  # fmt: skip
+    """Where row ``row`` of ``task`` x ``jacobian`` comes from (``None``: an analytic row); the
+    oracle of a diagnostic or of another split than ``"heldout"`` is its own file
+    (``oracle_<task>_<jacobian>_<diagnostic or split>.json``): searched on its own episodes."""
     if row in ANALYTIC:
         return None
     kind = row.split("_")[0]
-    if kind == "oracle" and diagnostic is not None:
-        return (
-            directory / "baselines" / f"oracle_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}_{diagnostic}.json"
-        )
+    if kind == "oracle" and (diagnostic is not None or split != "heldout"):
+        tag = diagnostic if diagnostic is not None else split
+        return directory / "baselines" / f"oracle_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}_{tag}.json"
     if kind in ("constant", "oracle", "distilled"):
         return directory / "baselines" / f"{kind}_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}.json"
     return directory / f"{task}_{jacobian}{FOLDER_SUFFIX[row]}"
@@ -221,7 +224,7 @@ def contenders(
         env_id = TASK_IDS[task]
         for jac in JACOBIANS:
             for row, (label, _) in ROWS.items():
-                path = source(directory, task, jac, row, diagnostic)
+                path = source(directory, task, jac, row, diagnostic, env["split"])
                 kwargs = {**env, "jacobian": jac, **ANALYTIC.get(row, {})}
                 if path is not None:
                     if not path.exists():

@@ -1,0 +1,139 @@
+"""A linear gain schedule: the residual action as an affine function of a few features of what
+the robot senses, ``a = clip(b + W φ(obs), -1, 1)``, zero-initialised (``W = 0, b = 0`` is the
+analytic controller). It is what the policy search on the score
+(:mod:`dualarm_gym.experiments.policy_search`) optimises: few parameters (6 x 8), deterministic,
+and cheap enough to act for a whole batch of envs in one matrix product.
+
+The features φ (:data:`FEATURES`), each scaled to about unit size on the task:
+
+* the force error of the F/T reading along ``y_R``, ``(F_des - F) / |F_task|``;
+* the desired force's ramp, ``F_des / F_task`` (0 at the start, 1 after the ramp);
+* the relative position error along ``x_R`` and ``z_R`` [/ 1 cm];
+* the relative speed along ``y_R``, the press direction [/ 5 cm/s];
+* the trajectory phase, ``sin ωt`` and ``cos ωt``;
+* the episode's fraction.
+
+The file (``schedule.json``) records the weights, the env it was made for and its search, and
+is an agent for ``agents.load`` and ``dualarm-eval --agent``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dualarm_gym.agents.observations import check_obs
+from dualarm_gym.errors import DualArmError
+from dualarm_gym.layout import MAX_COLUMNS, ObservationLayout
+
+_OBS_SIZES = tuple(ObservationLayout(n).size for n in range(1, MAX_COLUMNS + 1))
+SCHEDULE_FORMAT = "dualarm_gym linear gain schedule 1"
+FEATURES = ("force_error", "force_ramp", "e_x", "e_z", "v_press", "phase_sin", "phase_cos", "fraction")
+N_FEATURES = len(FEATURES)
+_SCALE_POS, _SCALE_SPEED = 0.01, 0.05  # [m], [m/s]
+# the entries of the dual-arm observation the features read (layout.OBSERVATION's order, the same
+# for every pair: the joint entries come last)
+_E_X, _E_Z, _V_Y, _F_Y, _F_DES, _SIN, _COS, _FRACTION = 0, 2, 7, 13, 18, 19, 20, 21
+
+
+def features(obs: np.ndarray, task_force: float) -> np.ndarray:
+    """φ of observations ``(..., n_obs)``: ``(..., N_FEATURES)``."""
+    obs = np.asarray(obs, dtype=float)  # float64 arithmetic, whatever the observation's type
+    scale = max(abs(task_force), 1.0)
+    f_des = obs[..., _F_DES]
+    return np.stack(
+        [
+            (f_des - obs[..., _F_Y]) / scale,
+            f_des / task_force if task_force else np.zeros_like(f_des),
+            obs[..., _E_X] / _SCALE_POS,
+            obs[..., _E_Z] / _SCALE_POS,
+            obs[..., _V_Y] / _SCALE_SPEED,
+            obs[..., _SIN],
+            obs[..., _COS],
+            obs[..., _FRACTION],
+        ],
+        axis=-1,
+    )
+
+
+def actions(params: np.ndarray, obs: np.ndarray, task_force: float) -> np.ndarray:
+    """The actions of one schedule per observation row: ``params`` ``(n, 6, N_FEATURES + 1)``
+    (bias last) and ``obs`` ``(n, n_obs)`` give ``(n, 6)`` in [-1, 1]."""
+    phi = features(obs, task_force)
+    return np.clip(np.einsum("nij,nj->ni", params[..., :-1], phi) + params[..., -1], -1.0, 1.0)
+
+
+class LinearScheduleAgent:
+    """The schedule as an agent with SB3's ``predict`` (deterministic whatever is asked).
+
+    Args:
+        params: ``(n_action, N_FEATURES + 1)`` weights, the bias in the last column.
+        task_force: the task's desired force [N] (the features' scale).
+        env_id, env_kwargs: the env it was made for (what ``dualarm-eval --agent`` runs).
+    """
+
+    def __init__(
+        self, params, task_force: float, env_id: str = "", env_kwargs: Mapping[str, Any] | None = None
+    ):
+        params = np.asarray(params, dtype=float)
+        if params.ndim != 2 or params.shape[1] != N_FEATURES + 1 or not np.all(np.isfinite(params)):
+            raise DualArmError(
+                f"a linear schedule's params are finite (n_action, {N_FEATURES + 1}) weights, got shape "
+                f"{params.shape}"
+            )
+        self.params, self.task_force = params, float(task_force)
+        self.env_id, self.env_kwargs = env_id, dict(env_kwargs or {})
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        obs = check_obs(obs, _OBS_SIZES, owner="LinearScheduleAgent")
+        flat = obs.reshape(-1, obs.shape[-1])
+        out = actions(np.broadcast_to(self.params, (len(flat), *self.params.shape)), flat, self.task_force)
+        return out.reshape(*obs.shape[:-1], self.params.shape[0]).astype(np.float32), state
+
+    def __repr__(self) -> str:
+        return f"LinearScheduleAgent({self.env_id}, |W| = {np.abs(self.params).sum():.3g})"
+
+
+def write_schedule(path: Path, agent: LinearScheduleAgent, search: dict[str, Any]) -> None:
+    """Write ``agent`` and the record of its search to ``path`` (atomically)."""
+    from dualarm_gym.storage import atomic_write_json
+
+    atomic_write_json(
+        path,
+        {
+            "format": SCHEDULE_FORMAT,
+            "env_id": agent.env_id,
+            "env_kwargs": agent.env_kwargs,
+            "task_force": agent.task_force,
+            "features": list(FEATURES),
+            "params": agent.params.tolist(),
+            "search": search,
+        },
+    )
+
+
+def load_schedule(path: str | Path) -> LinearScheduleAgent:
+    """The :class:`LinearScheduleAgent` of a ``schedule.json``.
+
+    Raises:
+        DualArmError: the file is missing, damaged or not a schedule (the message names it).
+    """
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise DualArmError(f"cannot read the gain schedule {str(path)!r}: {e}") from None
+    if not isinstance(d, dict) or d.get("format") != SCHEDULE_FORMAT:
+        raise DualArmError(f"{str(path)!r} is not a linear gain schedule (format {SCHEDULE_FORMAT!r})")
+    if list(d.get("features", [])) != list(FEATURES):
+        raise DualArmError(
+            f"{str(path)!r} was made on the features {d.get('features')}, these are {FEATURES}"
+        )
+    try:
+        return LinearScheduleAgent(d["params"], d["task_force"], d["env_id"], d["env_kwargs"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise DualArmError(f"{str(path)!r} is damaged: {e!r}") from None

@@ -1,0 +1,121 @@
+"""The learners' training rates beside the batched env's own, measured in one run (issue "learning
+that fits its score": policy search at >= 90 % of the batched env's rate, PPO at >= 60 %).
+
+The env is the learners' own: ``DualArmTable-v0`` on the FRI robot with the F/T tare, the tuned
+preset, every randomised condition of the training split and ``reward="score"``
+(:data:`dualarm_gym.experiments.policy_search.TRAINING_ENV`). Its rate is the batched env's
+``step_batch`` with zero actions at each learner's batch size (32 envs for PPO's
+``score.yml``, popsize x episodes for the search), median of repeats; each learner's rate is
+env steps over the wall time of its own training loop (PPO: ``TrainResult.steps_per_second``,
+its evaluations and updates included; the search: its generations, its validation excluded).
+
+    python -m benchmarks.learners [--env-steps 20000] [--ppo-steps 100000] [--generations 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def env_rate(num_envs: int, steps: int, repeats: int = 3) -> float:
+    """The batched env's env steps per second with zero actions (median of ``repeats``)."""
+    import gymnasium as gym
+
+    from dualarm_gym.experiments.policy_search import TRAINING_ENV
+
+    venv = gym.make_vec("DualArmTable-v0", num_envs=num_envs, vectorization_mode="vector_entry_point",
+                        **TRAINING_ENV)  # fmt: skip
+    try:
+        venv.reset(seed=0)
+        zero = np.zeros((num_envs, 6))
+        rates = []
+        per = max(1, steps // num_envs)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for _ in range(per):
+                venv.step_batch(zero)
+                done = venv.terminations | venv.truncations
+                for i in map(int, np.flatnonzero(done)):
+                    venv.reset_env(i)
+            rates.append(per * num_envs / (time.perf_counter() - t0))
+        return statistics.median(rates)
+    finally:
+        venv.close()
+
+
+def ppo_rate(timesteps: int) -> dict:
+    """PPO of ``train/hyperparams/score.yml`` for ``timesteps`` env steps, its own rate."""
+    from dualarm_gym.agents import training
+    from dualarm_gym.agents.run_config import DEFAULT_HYPERPARAMS
+
+    hyper = DEFAULT_HYPERPARAMS.with_name("score.yml")
+    config = training.make_config("DualArmTable-v0", timesteps=timesteps, hyperparams=hyper)
+    with tempfile.TemporaryDirectory() as tmp:
+        result = training.train(config, Path(tmp) / "run", progress=False)
+    return {"num_envs": config.n_envs, "timesteps": result.num_timesteps, "wall_s": round(result.seconds, 1),
+            "steps_per_s": result.steps_per_second}  # fmt: skip
+
+
+def search_rate(generations: int, popsize: int = 12, episodes: int = 4) -> dict:
+    """The policy search for ``generations`` generations, its own rate."""
+    from dualarm_gym.experiments import policy_search
+
+    per_generation = popsize * episodes * 1250
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "s.json"
+        budget = generations * per_generation
+        record = policy_search.search("DualArmTable-v0", {}, out, budget, popsize=popsize,
+                                      episodes_per_generation=episodes, progress=False)  # fmt: skip
+    return {
+        "num_envs": popsize * episodes,
+        "env_steps": record["env_steps"],
+        "wall_s": record["seconds"],
+        "steps_per_s": record["steps_per_second"],
+    }
+
+
+def measure(env_steps: int, ppo_steps: int, generations: int) -> dict:
+    """Every rate and the two ratios."""
+    ppo = ppo_rate(ppo_steps)
+    search = search_rate(generations)
+    env_ppo = env_rate(ppo["num_envs"], env_steps)
+    env_search = env_rate(search["num_envs"], env_steps)
+    return {
+        "ppo": {**ppo, "env_steps_per_s": round(env_ppo, 1), "ratio": ppo["steps_per_s"] / env_ppo},
+        "search": {
+            **search,
+            "env_steps_per_s": round(env_search, 1),
+            "ratio": search["steps_per_s"] / env_search,
+        },
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env-steps", type=int, default=20_000, help="env steps per rate measurement")
+    parser.add_argument("--ppo-steps", type=int, default=100_000, help="PPO's env steps")
+    parser.add_argument("--generations", type=int, default=3, help="the search's generations")
+    parser.add_argument("--out", help="write the results as JSON")
+    args = parser.parse_args(argv)
+    out = measure(args.env_steps, args.ppo_steps, args.generations)
+    for name, target in (("ppo", 0.6), ("search", 0.9)):
+        r = out[name]
+        verdict = "met" if r["ratio"] >= target else "NOT MET"
+        print(
+            f"{name}: {r['steps_per_s']:.0f} env steps/s training, the batched env alone ({r['num_envs']} "
+            f"envs) {r['env_steps_per_s']:.0f}/s = {r['ratio']:.2f}x (target >= {target}: {verdict})"
+        )
+    if args.out:
+        Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,174 @@
+"""Model selection over training seeds: which run's ``best/`` to ship, chosen on validation
+episodes of the training conditions, the zero action among the candidates.
+
+Every run trained with ``zero_init`` and ``fixed_eval_seeds`` (train/hyperparams/score.yml)
+evaluates its policy on the same validation episodes (seed
+:data:`dualarm_gym.agents.residual_setup.VALIDATION_SEED`, deterministic actions) at step 0,
+where the policy is exactly the zero action (the analytic controller), and every
+``eval_every`` steps after; its ``best/`` is the best of these, the zero action included. This
+picks, over the runs of several training seeds, the ``best/`` with the highest validation
+return (the score: minus the sum of squared contact-force errors) and copies it to ``--out``
+with its run's ``config.json`` and a ``selection.json`` that reports every seed::
+
+    python -m dualarm_gym.experiments.select runs/heldout_score/table_JR_s{0,1,2} \\
+        --out agents/pretrained/heldout/table_JR_score
+
+No seed is picked on the test splits: the held-out and in-distribution tables score the shipped
+policy on episodes that no run or selection saw.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dualarm_gym.agents.agent_files import META_FILE, MODEL_FILE, VECNORM_FILE
+from dualarm_gym.agents.residual_setup import VALIDATION_SEED
+from dualarm_gym.agents.run_folder import CONFIG_FILE
+from dualarm_gym.console import say
+from dualarm_gym.errors import DualArmError
+from dualarm_gym.storage import json_text
+
+SELECTION_FILE = "selection.json"
+EVALUATIONS = Path("eval") / "evaluations.npz"
+
+
+def run_record(run: Path) -> dict[str, Any]:
+    """What a finished run says of its validation: every evaluation's step and mean return, the
+    zero action's (step 0), and its ``best/``'s.
+
+    Raises:
+        DualArmError: the run is not finished, was not trained with ``zero_init`` and
+            ``fixed_eval_seeds``, or its files are missing or damaged.
+    """
+    run = Path(run)
+    try:
+        config = json.loads((run / CONFIG_FILE).read_text())
+        ppo = config["ppo"]
+        evaluations = np.load(run / EVALUATIONS)
+        steps, results = evaluations["timesteps"], evaluations["results"]
+        best = json.loads((run / "best" / META_FILE).read_text())
+    except (OSError, ValueError, KeyError) as e:
+        raise DualArmError(f"{run}: not a finished run with evaluations and a best/ ({e!r})") from e
+    if not (run / MODEL_FILE).is_file():
+        raise DualArmError(f"{run}: the run has not finished (no {MODEL_FILE}); resume it first")
+    if not (ppo.get("zero_init") and ppo.get("fixed_eval_seeds")):
+        raise DualArmError(
+            f"{run}: selection needs runs trained with zero_init and fixed_eval_seeds (their step-0 "
+            "evaluation is the zero action, every evaluation on the same episodes)"
+        )
+    if len(steps) == 0 or int(steps[0]) != 0:
+        raise DualArmError(f"{run}: its first evaluation is not at step 0 (the zero action)")
+    means = results.mean(axis=1)
+    return {
+        "run": str(run),
+        "seed": int(config["seed"]),
+        "env_id": config["env_id"],
+        "env_kwargs": config["env_kwargs"],
+        "n_eval_episodes": int(results.shape[1]),
+        "evaluations": {int(s): float(m) for s, m in zip(steps, means, strict=True)},
+        "zero_action": float(means[0]),
+        "best": float(best["eval_mean_reward"]),
+        "best_step": int(best["num_timesteps"]),
+    }
+
+
+def select(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
+    """Copy the best ``best/`` of ``runs`` (one env, settings and validation episodes; training
+    seeds differ) to ``out``; returns the selection's record (also ``out/selection.json``).
+
+    Raises:
+        DualArmError: fewer than 3 runs, runs of other settings, or runs not fit for selection.
+    """
+    if len(runs) < 3:
+        raise DualArmError(f"select among at least 3 training seeds, got {len(runs)} run(s)")
+    records = [run_record(Path(r)) for r in runs]
+    first = records[0]
+    for r in records[1:]:
+        same = (r["env_id"], r["env_kwargs"], r["n_eval_episodes"]) == (
+            first["env_id"], first["env_kwargs"], first["n_eval_episodes"]
+        )  # fmt: skip
+        if not same:
+            raise DualArmError(
+                f"{r['run']} was trained or validated otherwise than {first['run']} "
+                f"({r['env_id']} {r['env_kwargs']} against {first['env_id']} {first['env_kwargs']}); "
+                "select among seeds of one run's settings"
+            )
+    if len({r["seed"] for r in records}) != len(records):
+        raise DualArmError(f"the runs repeat a training seed: {[r['seed'] for r in records]}")
+    chosen = max(records, key=lambda r: r["best"])
+    record = {
+        "validation": {"seed": VALIDATION_SEED, "episodes": first["n_eval_episodes"], "split": "train"},
+        "selected_seed": chosen["seed"],
+        "selected_run": chosen["run"],
+        "selected_step": chosen["best_step"],
+        "zero_action_won": chosen["best_step"] == 0,
+        "runs": records,
+    }
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        source = Path(chosen["run"])
+        for name in (MODEL_FILE, VECNORM_FILE, META_FILE):
+            shutil.copy2(source / "best" / name, tmp / name)
+        shutil.copy2(source / CONFIG_FILE, tmp / CONFIG_FILE)
+        (tmp / SELECTION_FILE).write_text(json_text(record), encoding="utf-8")
+        if out.exists():
+            old = out.with_name(f".{out.name}.old")
+            if old.exists():
+                shutil.rmtree(old)
+            out.rename(old)
+            tmp.rename(out)
+            shutil.rmtree(old)
+        else:
+            tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return record
+
+
+def selection_lines(record: dict[str, Any]) -> list[str]:
+    """Every seed's validation returns, the chosen one marked (for the console and the cards)."""
+    v = record["validation"]
+    lines = [
+        f"validation: {v['episodes']} episodes of the training conditions (seed {v['seed']}), "
+        "return = minus the sum of squared contact-force errors [N²] per episode",
+        "| seed | zero action | best | at step | |",
+        "|---|---|---|---|---|",
+    ]
+    for r in record["runs"]:
+        mark = "selected" if r["seed"] == record["selected_seed"] else ""
+        lines.append(
+            f"| {r['seed']} | {r['zero_action']:.2f} | {r['best']:.2f} | {r['best_step']} | {mark} |"
+        )
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m dualarm_gym.experiments.select", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("runs", nargs="+", help="finished run folders, one per training seed")
+    parser.add_argument("--out", required=True, help="where the selected best/ is copied")
+    args = parser.parse_args(argv)
+    try:
+        record = select(args.runs, args.out)
+    except DualArmError as e:
+        parser.error(str(e))
+    for line in selection_lines(record):
+        say(line)
+    say(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

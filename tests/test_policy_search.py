@@ -1,0 +1,72 @@
+"""Policy search on the score (``dualarm_gym.experiments.policy_search``) and its linear gain
+schedule (``agents/schedule.py``): the batched scoring is the single env's episode, the zero
+schedule is the analytic controller, the zero action is always a candidate of the choice, and an
+interrupted search resumes to the same result."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("cma")
+
+from dualarm_gym.agents.policies import AnalyticAgent  # noqa: E402
+from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, load_schedule  # noqa: E402
+from dualarm_gym.errors import DualArmError  # noqa: E402
+from dualarm_gym.evaluation.runner import run_episode  # noqa: E402
+from dualarm_gym.experiments import policy_search  # noqa: E402
+
+SHORT = {**policy_search.TRAINING_ENV, "episode_seconds": 1.6}
+
+
+def _single_return(params, seed):
+    env = gym.make("DualArmTable-v0", **SHORT)
+    agent = LinearScheduleAgent(params, -20.0)
+    return run_episode(agent, env, seed).episode_return
+
+
+def test_the_batched_scores_are_the_single_envs_episodes():
+    rng = np.random.default_rng(0)
+    params = np.stack([np.zeros((6, N_FEATURES + 1)), rng.normal(0, 0.2, (6, N_FEATURES + 1))])
+    venv = policy_search.make_batch("DualArmTable-v0", SHORT, 5)  # a spare row stays idle
+    got = policy_search.batch_returns(venv, params, [3, 11])
+    venv.close()
+    for i in range(2):
+        for j, seed in enumerate((3, 11)):
+            assert got[i, j] == pytest.approx(_single_return(params[i], seed), rel=1e-12, abs=1e-9)
+    zero = run_episode(AnalyticAgent(), gym.make("DualArmTable-v0", **SHORT), 3).episode_return
+    assert got[0, 0] == pytest.approx(zero, rel=1e-12)
+
+
+def test_the_search_keeps_the_zero_action_as_a_candidate_and_resumes(tmp_path):
+    args = ("DualArmTable-v0", {"episode_seconds": 1.6})
+    per_generation = 4 * 2 * 200
+    small = dict(popsize=4, episodes_per_generation=2, validation_episodes=2, progress=False)
+    whole = policy_search.search(*args, tmp_path / "whole.json", 3 * per_generation, **small)
+    val = whole["validation"]["returns"]
+    assert len(val) == 4  # the zero action and each generation's mean
+    zero = np.mean([_single_return(np.zeros((6, N_FEATURES + 1)), s) for s in (20_000, 20_001)])
+    assert val[0] == pytest.approx(zero, rel=1e-12)
+    assert whole["selected_generation"] == int(np.argmax(val))
+    agent = load_schedule(tmp_path / "whole.json")
+    expected = np.zeros((6, N_FEATURES + 1)) if whole["zero_action_won"] else agent.params
+    np.testing.assert_array_equal(agent.params, expected)
+    # two generations, then on to three: the same search
+    policy_search.search(*args, tmp_path / "resumed.json", 2 * per_generation, **small)
+    resumed = policy_search.search(*args, tmp_path / "resumed.json", 3 * per_generation, **small)
+    assert resumed["history"] == whole["history"]
+    a, b = (json.loads((tmp_path / f).read_text()) for f in ("whole.json", "resumed.json"))
+    assert a["params"] == b["params"]
+
+
+def test_the_search_and_the_schedule_refuse_what_they_cannot_do(tmp_path):
+    with pytest.raises(DualArmError, match="trains on split 'train'"):
+        policy_search.search("DualArmTable-v0", {"split": "heldout"}, tmp_path / "x.json", 10**6)
+    with pytest.raises(DualArmError, match="below one generation"):
+        policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 100)
+    with pytest.raises(DualArmError, match="finite"):
+        LinearScheduleAgent(np.full((6, N_FEATURES + 1), np.nan), -20.0)
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(DualArmError, match="not a linear gain schedule"):
+        load_schedule(tmp_path / "bad.json")

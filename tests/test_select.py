@@ -1,0 +1,71 @@
+"""Model selection over training seeds (``python -m dualarm_gym.experiments.select``), on three
+tiny real runs: the shipped folder is the seed whose ``best/`` scored highest on the common
+validation episodes, loadable by ``agents.load``, and every seed is reported."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import _hyperparams_file
+
+pytest.importorskip("stable_baselines3")
+
+from dualarm_gym import agents  # noqa: E402
+from dualarm_gym.agents import training  # noqa: E402
+from dualarm_gym.errors import DualArmError  # noqa: E402
+from dualarm_gym.experiments import select  # noqa: E402
+
+TINY = dict(n_steps=64, batch_size=64, n_epochs=2, checkpoint_every=256, keep_checkpoints=2,
+            eval_every=128, n_eval_episodes=2, n_envs=2, zero_init=True, fixed_eval_seeds=True,
+            log_std_init=-1.0, learning_rate=3e-3)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("select")
+    hyper = _hyperparams_file(folder, "select.yml", 0.4, **TINY)
+    out = []
+    for seed in (0, 1, 2):
+        config = training.make_config("DualArmTable-v0", timesteps=384, hyperparams=hyper, seed=seed)
+        training.train(config, folder / f"s{seed}", progress=False)
+        out.append(folder / f"s{seed}")
+    return out
+
+
+def test_the_seed_with_the_best_validation_is_shipped(runs, tmp_path):
+    record = select.select(runs, tmp_path / "shipped")
+    bests = {json.loads((r / "config.json").read_text())["seed"]: select.run_record(r)["best"] for r in runs}
+    assert record["selected_seed"] == max(bests, key=bests.get)
+    # every run validated on the same episodes: the zero action scores the same in each
+    zeros = [r["zero_action"] for r in record["runs"]]
+    assert zeros == [zeros[0]] * 3
+    # each best/ is at least the zero action (it is a candidate)
+    assert all(r["best"] >= r["zero_action"] for r in record["runs"])
+    shipped = tmp_path / "shipped"
+    chosen = runs[
+        [json.loads((r / "config.json").read_text())["seed"] for r in runs].index(record["selected_seed"])
+    ]
+    assert (shipped / "model.zip").read_bytes() == (chosen / "best" / "model.zip").read_bytes()
+    assert json.loads((shipped / "selection.json").read_text()) == json.loads(json.dumps(record))
+    agent = agents.load(shipped)
+    obs = np.zeros(50, np.float32)
+    assert agent.predict(obs, deterministic=True)[0].shape == (6,)
+    # a second selection replaces the folder whole
+    select.select(runs, shipped)
+    assert sorted(p.name for p in shipped.iterdir()) == sorted(
+        ["model.zip", "vecnormalize.pkl", "agent.json", "config.json", "selection.json"]
+    )
+
+
+def test_selection_refuses_what_it_cannot_compare(runs, tmp_path):
+    with pytest.raises(DualArmError, match="at least 3 training seeds"):
+        select.select(runs[:2], tmp_path / "x")
+    with pytest.raises(DualArmError, match="repeat a training seed"):
+        select.select([runs[0], runs[0], runs[1]], tmp_path / "x")
+    other = tmp_path / "other"
+    hyper = _hyperparams_file(tmp_path, "other.yml", 0.4, **{**TINY, "zero_init": False})
+    config = training.make_config("DualArmTable-v0", timesteps=128, hyperparams=hyper, seed=5)
+    training.train(config, other, progress=False)
+    with pytest.raises(DualArmError, match="zero_init and fixed_eval_seeds"):
+        select.select([*runs[:2], other], tmp_path / "x")
+    assert not (tmp_path / "x").exists()
