@@ -105,10 +105,10 @@ def load_constant(path: str | Path) -> tuple[ConstantAgent | PerSeedConstant, st
         raise CorruptFile(f"{where} is not valid JSON ({e}); expected {CONSTANT_FILE}") from None
     if not isinstance(doc, dict):
         raise CorruptFile(f"{where} holds a JSON {type(doc).__name__}; expected {CONSTANT_FILE}")
-    if not any(k in doc for k in ("constant_action", "actions_by_seed", "contextual")):
+    if not any(k in doc for k in ("constant_action", "actions_by_seed", "contextual", "schedule")):
         raise CorruptFile(
-            f"{where} is not a constant-residual result (no 'constant_action', 'actions_by_seed' or "
-            f"'contextual'); expected {CONSTANT_FILE}"
+            f"{where} is not a constant-residual result (no 'constant_action', 'actions_by_seed', "
+            f"'contextual' or 'schedule'); expected {CONSTANT_FILE}"
         )
     env_id, env_kwargs = doc.get("env_id"), doc.get("env_kwargs")
     if not isinstance(env_id, str):
@@ -124,6 +124,13 @@ def load_constant(path: str | Path) -> tuple[ConstantAgent | PerSeedConstant, st
             env_id,
             env_kwargs,
         )
+    if "schedule" in doc:  # a linear gain schedule of the policy search (agents/schedule.py)
+        from dualarm_gym.agents.schedule import schedule_agent
+
+        try:
+            return schedule_agent(where, doc["schedule"], env_id, env_kwargs, action_dim), env_id, env_kwargs
+        except DualArmError as e:
+            raise CorruptFile(str(e)) from None
     if "constant_action" in doc:
         action = _constant_action(where, "constant_action", doc["constant_action"], env_id, action_dim)
         return ConstantAgent(action, obs_dim, str(path)), env_id, env_kwargs

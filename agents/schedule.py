@@ -99,41 +99,63 @@ class LinearScheduleAgent:
 
 
 def write_schedule(path: Path, agent: LinearScheduleAgent, search: dict[str, Any]) -> None:
-    """Write ``agent`` and the record of its search to ``path`` (atomically)."""
+    """Write ``agent`` and the record of its search to ``path`` (atomically), as a result file that
+    :func:`dualarm_gym.agents.constant.load_constant` (and so ``agents.load``) reads."""
     from dualarm_gym.storage import atomic_write_json
 
     atomic_write_json(
         path,
         {
-            "format": SCHEDULE_FORMAT,
             "env_id": agent.env_id,
             "env_kwargs": agent.env_kwargs,
-            "task_force": agent.task_force,
-            "features": list(FEATURES),
-            "params": agent.params.tolist(),
+            "schedule": {
+                "format": SCHEDULE_FORMAT,
+                "task_force": agent.task_force,
+                "features": list(FEATURES),
+                "params": agent.params.tolist(),
+            },
             "search": search,
         },
     )
 
 
+def schedule_agent(where: str, doc: Any, env_id: str, env_kwargs: Mapping[str, Any], action_dim: int):
+    """The :class:`LinearScheduleAgent` of a result file's ``"schedule"`` entry ``doc``.
+
+    Raises:
+        DualArmError: the entry is not a schedule of these features and this action's size.
+    """
+    if not isinstance(doc, Mapping) or doc.get("format") != SCHEDULE_FORMAT:
+        raise DualArmError(f"{where}: 'schedule' is not a linear gain schedule (format {SCHEDULE_FORMAT!r})")
+    if list(doc.get("features", [])) != list(FEATURES):
+        raise DualArmError(f"{where} was made on the features {doc.get('features')}, these are {FEATURES}")
+    try:
+        agent = LinearScheduleAgent(doc["params"], doc["task_force"], env_id, env_kwargs)
+    except (KeyError, TypeError, ValueError) as e:
+        raise DualArmError(f"{where}: the schedule is damaged: {e!r}") from None
+    if agent.params.shape[0] != action_dim:
+        n = agent.params.shape[0]
+        raise DualArmError(f"{where}: the schedule acts on {n} entries, {env_id}'s action has {action_dim}")
+    return agent
+
+
 def load_schedule(path: str | Path) -> LinearScheduleAgent:
-    """The :class:`LinearScheduleAgent` of a ``schedule.json``.
+    """The :class:`LinearScheduleAgent` of a result file written by :func:`write_schedule` (the
+    evaluation reads it through :func:`dualarm_gym.agents.constant.load_constant`, which also
+    checks its action against the env's).
 
     Raises:
         DualArmError: the file is missing, damaged or not a schedule (the message names it).
     """
-    path = Path(path)
+    where = repr(str(path))
     try:
-        d = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise DualArmError(f"cannot read the gain schedule {str(path)!r}: {e}") from None
-    if not isinstance(d, dict) or d.get("format") != SCHEDULE_FORMAT:
-        raise DualArmError(f"{str(path)!r} is not a linear gain schedule (format {SCHEDULE_FORMAT!r})")
-    if list(d.get("features", [])) != list(FEATURES):
-        raise DualArmError(
-            f"{str(path)!r} was made on the features {d.get('features')}, these are {FEATURES}"
-        )
-    try:
-        return LinearScheduleAgent(d["params"], d["task_force"], d["env_id"], d["env_kwargs"])
-    except (KeyError, TypeError, ValueError) as e:
-        raise DualArmError(f"{str(path)!r} is damaged: {e!r}") from None
+        raise DualArmError(f"cannot read the gain schedule {where}: {e}") from None
+    if not isinstance(doc, dict) or "schedule" not in doc:
+        raise DualArmError(f"{where} is not a linear gain schedule's result file (no 'schedule')")
+    params = doc["schedule"].get("params") if isinstance(doc["schedule"], dict) else None
+    n_action = len(params) if isinstance(params, list) else 0
+    return schedule_agent(
+        where, doc["schedule"], doc.get("env_id", ""), doc.get("env_kwargs") or {}, n_action
+    )

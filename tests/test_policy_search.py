@@ -14,7 +14,7 @@ pytest.importorskip("cma")
 from dualarm_gym.agents.policies import AnalyticAgent  # noqa: E402
 from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, load_schedule  # noqa: E402
 from dualarm_gym.errors import DualArmError  # noqa: E402
-from dualarm_gym.evaluation.runner import run_episode  # noqa: E402
+from dualarm_gym.evaluation.runner import agent_settings, load_agent, run_episode  # noqa: E402
 from dualarm_gym.experiments import policy_search  # noqa: E402
 
 SHORT = {**policy_search.TRAINING_ENV, "episode_seconds": 1.6}
@@ -50,6 +50,9 @@ def test_the_search_keeps_the_zero_action_as_a_candidate_and_resumes(tmp_path):
     assert val[0] == pytest.approx(zero, rel=1e-12)
     assert whole["selected_generation"] == int(np.argmax(val))
     agent = load_schedule(tmp_path / "whole.json")
+    # the evaluation's own loading: dualarm-eval --agent takes the file as it takes a constant's
+    assert agent_settings(tmp_path / "whole.json") == ("DualArmTable-v0", agent.env_kwargs)
+    assert isinstance(load_agent(str(tmp_path / "whole.json")), LinearScheduleAgent)
     expected = np.zeros((6, N_FEATURES + 1)) if whole["zero_action_won"] else agent.params
     np.testing.assert_array_equal(agent.params, expected)
     # two generations, then on to three: the same search
@@ -57,7 +60,7 @@ def test_the_search_keeps_the_zero_action_as_a_candidate_and_resumes(tmp_path):
     resumed = policy_search.search(*args, tmp_path / "resumed.json", 3 * per_generation, **small)
     assert resumed["history"] == whole["history"]
     a, b = (json.loads((tmp_path / f).read_text()) for f in ("whole.json", "resumed.json"))
-    assert a["params"] == b["params"]
+    assert a["schedule"]["params"] == b["schedule"]["params"]
 
 
 def test_the_search_and_the_schedule_refuse_what_they_cannot_do(tmp_path):
@@ -67,6 +70,7 @@ def test_the_search_and_the_schedule_refuse_what_they_cannot_do(tmp_path):
         policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 100)
     with pytest.raises(DualArmError, match="finite"):
         LinearScheduleAgent(np.full((6, N_FEATURES + 1), np.nan), -20.0)
-    (tmp_path / "bad.json").write_text("{}")
-    with pytest.raises(DualArmError, match="not a linear gain schedule"):
+    bad = {"env_id": "DualArmTable-v0", "env_kwargs": {}, "schedule": {"format": "other"}}
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    with pytest.raises(DualArmError, match="'schedule' is not a linear gain schedule"):
         load_schedule(tmp_path / "bad.json")

@@ -108,10 +108,14 @@ def test_a_per_entry_exploration_must_fit_the_action(tmp_path):
 
 
 def test_the_new_settings_are_checked():
-    hyper = _hyperparams_file  # noqa: F841  (the YAML carries them all; see test_zoo for the mapping)
     ppo = training.load_hyperparams("DualArmTable-v0")[0].to_dict()
-    for bad, match in (({"lr_schedule": "cosine"}, "lr_schedule.*'constant'.*'linear'"),
-                       ({"target_kl": -1}, "target_kl"), ({"critic_burn_in": -5}, "critic_burn_in"),
-                       ({"zero_init": "yes"}, "zero_init"), ({"log_std_init": []}, "log_std_init")):  # fmt: skip
+    bad_values = (
+        ({"lr_schedule": "cosine"}, "lr_schedule.*'constant'.*'linear'"),
+        ({"target_kl": -1}, "target_kl"),
+        ({"critic_burn_in": -5}, "critic_burn_in"),
+        ({"zero_init": "yes"}, "zero_init"),
+        ({"log_std_init": []}, "log_std_init"),
+    )
+    for bad, match in bad_values:
         with pytest.raises(DualArmError, match=match):
             PPOSettings.from_dict({**ppo, **bad})

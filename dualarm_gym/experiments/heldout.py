@@ -99,7 +99,8 @@ ROWS: dict[str, tuple[str, str]] = {
     "residual_best_recurrent": (f"{_CONTACT}, LSTM (RecurrentPPO)", "learned"),
     "residual_best_asymmetric": (f"{_CONTACT}, asymmetric critic", "learned"),
     "rma_best": ("RMA student on the best analytic row, contact-force reward", "learned"),
-    "residual_score": ("residual PPO trained on the score (zero-initialised, 3 seeds)", "learned"),
+    "residual_score": ("residual PPO on the best analytic row, trained on the score", "learned"),
+    "search": ("policy search on the score on the best analytic row (CMA-ES, linear schedule)", "learned"),
     "distilled_best": ("oracle distilled from a 0.32 s probe on the best analytic row", "learned"),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
@@ -131,11 +132,9 @@ FOLDER_SUFFIX = {
 }
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
-# Diagnostics: the held-out episodes with some conditions held at (about) zero, each range shrunk
-# to +-1e-9 of its unit rather than switched off, so that every condition draws exactly the random
-# numbers it draws in the held-out table: all other conditions, seed for seed, are those episodes'.
-# The policies and the best constant residuals are scored as they are (zero lies inside their
-# training ranges); the oracle is searched again on the diagnostic's own episodes.
+# Diagnostics: the held-out episodes with some conditions held at (about) zero (ranges of +-1e-9,
+# not off, so that every other condition draws what it draws in the held-out table); the oracle is
+# searched again on the diagnostic's own episodes.
 _TINY = (-1e-9, 1e-9)
 MADE_ON_DIAGNOSTIC = " (made on the diagnostic's conditions)"
 DIAGNOSTICS: dict[str, dict[str, tuple[float, float]]] = {
@@ -143,8 +142,6 @@ DIAGNOSTICS: dict[str, dict[str, tuple[float, float]]] = {
     # walk, robot.ft_drift, and the filter stay): is the offset the floor of the force error?
     "no_ft_offset": {"ft_bias": _TINY, "tool_mass": _TINY},
 }
-
-
 BEST_ANALYTIC_REPORT = Path("results/heldout_analytic_train/report.json")
 
 
@@ -182,6 +179,8 @@ def source(directory: Path, task: str, jacobian: str, row: str, diagnostic: str 
     if kind == "oracle" and (diagnostic is not None or split != "heldout"):
         tag = diagnostic if diagnostic is not None else split
         return directory / "baselines" / f"oracle_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}_{tag}.json"
+    if kind == "search":  # a linear gain schedule's file (dualarm_gym.experiments.policy_search)
+        return directory / f"{task}_{jacobian}_search.json"
     if kind in ("constant", "oracle", "distilled"):
         return directory / "baselines" / f"{kind}_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}.json"
     return directory / f"{task}_{jacobian}{FOLDER_SUFFIX[row]}"

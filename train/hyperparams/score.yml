@@ -68,7 +68,9 @@ DualArmCabinet-v0:
   max_grad_norm: 0.5
   net_arch: [64, 64]
   activation: tanh
-  log_std_init: [-2.5, -3.0, -3.0, -2.5, -2.5, -2.5]
+  # rx and z smaller still: on the cabinet the rx stiffness alone, at sigma 0.05, takes the adaptive
+  # impedance from 0.31 to 3.2 N (scripts/objective_diagnostic.py and docs/learning_diagnostics.md)
+  log_std_init: [-2.5, -3.5, -4.5, -2.5, -2.5, -2.5]
   norm_obs: true
   norm_reward: true
   clip_obs: 10.0
