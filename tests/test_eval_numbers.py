@@ -603,7 +603,7 @@ def test_the_agent_evaluations_default_seeds_are_none_that_training_used(monkeyp
     assert agent_seeds == list(range(1000, 1020))
     held = _default_seeds(monkeypatch, ["--heldout"], heldout, "heldout")
     assert held == list(heldout.SEEDS) == list(range(1000, 1030))
-    scored = set(agent_seeds) | set(held)
+    scored = set(agent_seeds) | set(held) | set(heldout.INDIST_SEEDS)  # --heldout's second table
     checked = 0
     for path in sorted(training.DEFAULT_HYPERPARAMS.parent.glob("*.yml")):
         if path.name.startswith("zoo"):  # RL Zoo's file: rl_zoo3 seeds those runs, not training.py

@@ -175,13 +175,22 @@ def main(argv: list[str] | None = None) -> int:
                     f"{heldout.SEEDS[0]}..{heldout.SEEDS[-1]}; --seed-start {seeds[0]} with --seeds "
                     f"{len(seeds)} gives {seeds[0]}..{seeds[-1]}"
                 )
-            report = heldout.heldout(
-                args.out or Path("results/heldout"),
-                seeds=seeds,
-                tasks=args.tasks or tuple(heldout.TASK_IDS),
-                workers=args.workers,
-            )
-            print(heldout.format_report(report))
+            # one table per split: the extrapolation split, then the in-distribution split on the
+            # same number of seeds of its own (docs/heldout.md)
+            out = args.out or Path("results/heldout")
+            shift = heldout.INDIST_SEEDS[0] - heldout.SEEDS[0]
+            for split, split_seeds, folder in (
+                ("heldout", seeds, out),
+                ("indist", tuple(s + shift for s in seeds), out.with_name(f"{out.name}_indist")),
+            ):
+                report = heldout.heldout(
+                    folder,
+                    seeds=split_seeds,
+                    tasks=args.tasks or tuple(heldout.TASK_IDS),
+                    workers=args.workers,
+                    split=split,
+                )
+                print(heldout.format_report(report))
         elif args.ablation:
             if agent_mode:
                 raise DualArmError("--ablation scores the analytic controllers; give no --agent")

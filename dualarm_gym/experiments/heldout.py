@@ -132,6 +132,7 @@ FOLDER_SUFFIX = {
 }
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
+INDIST_SEEDS = tuple(range(2000, 2030))  # the in-distribution split's (its oracle's) seeds
 # Diagnostics: the held-out episodes with some conditions held at (about) zero (ranges of +-1e-9,
 # not off, so that every other condition draws what it draws in the held-out table); the oracle is
 # searched again on the diagnostic's own episodes.
