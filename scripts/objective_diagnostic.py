@@ -23,11 +23,11 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from scipy.stats import spearmanr
 
 import dualarm_gym  # noqa: F401
 from dualarm_gym.evaluation.metrics import episode_metrics
 from dualarm_gym.evaluation.runner import run_episode
+from dualarm_gym.evaluation.stats import rank_correlation
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = (("table", "JR"), ("table", "JR_prime"), ("cabinet", "JR"), ("cabinet", "JR_prime"))
@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
             rmse_by_sigma = {}
             for name, objective in (("dense", DENSE), ("score", SCORE)):
                 results = np.array([score(task, jac, objective, seed, *p) for p in policies()])
-                rho[name] = spearmanr(results[:, 0], -results[:, 1]).statistic
+                rho[name] = rank_correlation(results[:, 0], -results[:, 1])
                 if name == "score":
                     rmse_by_sigma = {p[1]: r[1] for p, r in zip(policies()[:4], results[:4], strict=True)}
             print(f"| {task} {jac} | {seed} | {rho['dense']:.3f} | {rho['score']:.3f} |")

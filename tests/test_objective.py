@@ -13,7 +13,6 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from scipy.stats import spearmanr
 
 import dualarm_gym  # noqa: F401  (registers the envs)
 from dualarm_gym import layout
@@ -21,6 +20,7 @@ from dualarm_gym.conditions import CONDITION_PRESETS, CONDITIONS
 from dualarm_gym.errors import ConfigError
 from dualarm_gym.evaluation.metrics import SETTLE_SECONDS, episode_metrics
 from dualarm_gym.evaluation.runner import run_episode
+from dualarm_gym.evaluation.stats import rank_correlation
 from dualarm_gym.tasks import OBJECTIVES, TASKS
 
 BACKENDS = ("native", "numpy")
@@ -66,11 +66,11 @@ def test_the_score_objective_ranks_rollouts_as_the_force_rmse_does():
         ]
 
     score = _scores("score", policies())
-    rho_score = spearmanr(score[:, 0], -score[:, 1]).statistic
+    rho_score = rank_correlation(score[:, 0], -score[:, 1])
     assert rho_score >= 0.95, score
     dense = _scores("dense", policies())
     np.testing.assert_allclose(dense[:, 1], score[:, 1])  # the objective does not change the episode
-    rho_dense = spearmanr(dense[:, 0], -dense[:, 1]).statistic
+    rho_dense = rank_correlation(dense[:, 0], -dense[:, 1])
     assert rho_dense < rho_score, (rho_dense, rho_score)
     print(f"Spearman of return and -force RMSE: score {rho_score:.3f}, dense {rho_dense:.3f}")
 
@@ -209,3 +209,11 @@ def test_the_in_distribution_split_reaches_the_env_and_differs_from_training():
 def test_the_step_outputs_carry_the_ending():
     assert layout.OUT["contact_lost"].stop - layout.OUT["contact_lost"].start == 1
     assert "DAG_IN_CONTACT_FORCE" in layout.c_header()
+
+
+def test_the_rank_correlation_is_spearmans():
+    """Worked by hand: ranks with a tie averaged, Pearson's correlation of the ranks."""
+    assert rank_correlation([1, 2, 3], [10, 20, 30]) == pytest.approx(1.0)
+    assert rank_correlation([1, 2, 3], [3, 2, 1]) == pytest.approx(-1.0)
+    # ranks (1, 2.5, 2.5, 4) and (1, 3, 2, 4): 4.5 / sqrt(4.5 * 5)
+    assert rank_correlation([1, 2, 2, 3], [1, 3, 2, 4]) == pytest.approx(4.5 / np.sqrt(22.5))

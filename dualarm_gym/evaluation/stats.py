@@ -1,4 +1,5 @@
-"""Confidence intervals without scipy: Student-t intervals of a mean and paired bootstrap intervals."""
+"""Confidence intervals and a rank correlation without scipy: Student-t intervals of a mean, paired
+bootstrap intervals, Spearman's rank correlation."""
 
 from __future__ import annotations
 
@@ -86,3 +87,24 @@ def bootstrap_ci(
         return estimate, math.nan, math.nan
     lo, hi = np.percentile(stats, [2.5, 97.5])
     return estimate, float(lo), float(hi)
+
+
+def _ranks(values: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of ``values``, ties at their average rank."""
+    order = np.argsort(values, kind="stable")
+    ranks = np.empty(len(values))
+    ranks[order] = np.arange(1, len(values) + 1)
+    for v in np.unique(values):  # ties share the mean of their ranks
+        tied = values == v
+        if tied.sum() > 1:
+            ranks[tied] = ranks[tied].mean()
+    return ranks
+
+
+def rank_correlation(a: Sequence[float], b: Sequence[float]) -> float:
+    """Spearman's rank correlation of ``a`` and ``b``: Pearson's of their ranks (ties averaged)."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if len(x) != len(y) or len(x) < 2 or not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise DualArmError(f"need two finite samples of one length >= 2, got lengths {len(x)} and {len(y)}")
+    rx, ry = _ranks(x) - (len(x) + 1) / 2, _ranks(y) - (len(y) + 1) / 2
+    return float(rx @ ry / math.sqrt((rx @ rx) * (ry @ ry)))

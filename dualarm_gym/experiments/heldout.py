@@ -130,12 +130,12 @@ FOLDER_SUFFIX = {
     "rma_best": "_best_rma",
     "residual_score": "_score",
 }
+OWN_CARDS = {"residual_score", "search"}  # rows whose cards are both splits' (experiments/score_cards.py)
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
 INDIST_SEEDS = tuple(range(2000, 2030))  # the in-distribution split's (its oracle's) seeds
-# Diagnostics: the held-out episodes with some conditions held at (about) zero (ranges of +-1e-9,
-# not off, so that every other condition draws what it draws in the held-out table); the oracle is
-# searched again on the diagnostic's own episodes.
+# Diagnostics: held-out episodes with some conditions at (about) zero (ranges of +-1e-9, so that the
+# others draw what they draw in the held-out table); the oracle is searched on their own episodes.
 _TINY = (-1e-9, 1e-9)
 MADE_ON_DIAGNOSTIC = " (made on the diagnostic's conditions)"
 DIAGNOSTICS: dict[str, dict[str, tuple[float, float]]] = {
@@ -588,12 +588,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def write_model_cards(report: dict[str, Any]) -> list[Path]:
     """The model card and per-seed metrics beside each learned row's policy (:func:`cards.write_cards`)."""
-    return cards.write_cards(report, LABELS, {r for r, (_, kind) in ROWS.items() if kind == "learned"})
+    return cards.write_cards(report, LABELS, {r for r, (_, k) in ROWS.items() if k == "learned"} - OWN_CARDS)
 
 
 def record_videos(report: dict[str, Any]) -> list[Path]:
     """``replay.mp4`` beside each learned row's policy (:func:`cards.record_videos`)."""
-    return cards.record_videos(report, {r for r, (_, kind) in ROWS.items() if kind == "learned"})
+    return cards.record_videos(report, {r for r, (_, k) in ROWS.items() if k == "learned"} - OWN_CARDS)
 
 
 if __name__ == "__main__":
