@@ -313,7 +313,8 @@ LAYERS: dict[str, Mutation] = {
         (HELDOUT, 'fixed = [r for r in rows if ROWS[r][1] == "fixed"]', 'fixed = [r for r in rows if ROWS[r][1] == "fixed" and "constant" not in r]'),
         marker=NOT_RECORDED),
     "held-out table on the training conditions": _layer(T_HELDOUT,
-        (HELDOUT, '    split: str = "heldout",\n', '    split: str = "train",\n'),
+        (HELDOUT, '    split: str = "heldout",\n    diagnostic: str | None = None,\n) -> dict[str, Any]:',
+         '    split: str = "train",\n    diagnostic: str | None = None,\n) -> dict[str, Any]:'),
         marker=NOT_RECORDED),
     # -- conditions (dualarm_gym/conditions.py): the split and the setters
     "split: training draws from the whole range": _layer(T_CONDITIONS,
@@ -321,8 +322,8 @@ LAYERS: dict[str, Mutation] = {
     "split: held-out draws reach into the training part": _layer(T_CONDITIONS,
         (COND, "            u = rng.uniform(0.0, 2.0 * h, size)\n", "            u = rng.uniform(0.0, 4.0 * h, size)\n")),
     "split: an integer condition trains on its ends too": _layer(T_CONDITIONS,
-        (COND, 'return values[1:-1] if split == "train" else [values[0], values[-1]]',
-         'return values if split == "train" else [values[0], values[-1]]')),
+        (COND, 'return values[1:-1] if split in ("train", "indist") else [values[0], values[-1]]',
+         'return values if split in ("train", "indist") else [values[0], values[-1]]')),
     "condition: the tool mass not set": _layer(T_CONDITIONS,
         (COND, "            model.body_mass[b] = self.mass0 + dm\n", "            model.body_mass[b] = self.mass0\n")),
     "condition: joint friction not scaled": _layer(T_CONDITIONS,
@@ -579,7 +580,53 @@ LAYERS: dict[str, Mutation] = {
          "            pass")),
 }  # fmt: skip
 
-MUTATIONS: dict[str, Mutation] = {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS
+# -- the learning issue's pieces: the objective, the splits, the residual set-up, the selection
+T_OBJECTIVE = ("tests/test_objective.py",)
+T_RESIDUAL = ("tests/test_residual_setup.py", "tests/test_select.py")
+LEARNING: dict[str, Mutation] = {
+    "objective: the force ramp counted (C)": _layer(T_OBJECTIVE,
+        (C, "  out[OUT_REWARD_FORCE] = scored ? -c->reward_weights[W_FORCE]",
+         "  out[OUT_REWARD_FORCE] = 1 ? -c->reward_weights[W_FORCE]")),
+    "objective: the force ramp counted (numpy)": _layer(T_OBJECTIVE,
+        (TASKS, '"reward_force": -weights.force * min(ef * ef, objective.force_cap(self)) if scored else 0.0,',
+         '"reward_force": -weights.force * min(ef * ef, objective.force_cap(self)),')),
+    "objective: a lost contact never ends the episode (C)": _layer(T_OBJECTIVE,
+        (C, "      out[OUT_CONTACT_LOST] = 1.0;\n", "")),
+    "objective: the end penalty left out": _layer(T_OBJECTIVE,
+        (C, "out[OUT_REWARD_END] = c->end_penalty[0] * (c->max_steps[0] - c->step_count[0]);",
+         "out[OUT_REWARD_END] = 0.0;")),
+    "objective: the batched env does not terminate a lost contact": _layer(T_OBJECTIVE,
+        ("dualarm_gym/envs/vector.py", "        ended = diverged | (self._out[:, _CONTACT_LOST] > 0)",
+         "        ended = diverged")),
+    "objective: SB3 told to bootstrap a terminated episode": _layer(T_OBJECTIVE,
+        ("agents/vec_env.py", 'info["TimeLimit.truncated"] = bool(truncated[i])', 'info["TimeLimit.truncated"] = bool(dones[i])')),
+    "splits: the in-distribution split on the training stream": _layer(T_OBJECTIVE,
+        (COND, "            rng = np.random.default_rng([INDIST_STREAM, int(rng.integers(2**63))])\n", "")),
+    "splits: the in-distribution split on the held-out part": _layer(T_OBJECTIVE,
+        (COND, '            split = "train"\n', '            split = "heldout"\n')),
+    # (SB3 builds the last layer's bias at zero already: only its weights make the mean nonzero)
+    "residual set-up: the last layer's weights not zeroed": _layer(T_RESIDUAL,
+        ("agents/residual_setup.py", "            policy.action_net.weight.zero_()\n", "")),
+    "residual set-up: no step-0 evaluation": _layer(T_RESIDUAL,
+        ("agents/residual_setup.py", "                self._evaluate()\n", "                pass\n")),
+    "residual set-up: the burn-in leaves the policy free": _layer(T_RESIDUAL,
+        ("agents/residual_setup.py", "                p.requires_grad_(not frozen)", "                p.requires_grad_(True)")),
+    "residual set-up: evaluations on fresh episodes": _layer(T_RESIDUAL,
+        ("agents/residual_setup.py", "                self.eval_env.seed(VALIDATION_SEED)\n", "                pass\n")),
+    "policy search: the zero action not a candidate": _layer(("tests/test_policy_search.py",),
+        ("dualarm_gym/experiments/policy_search.py", "candidates = np.array([np.zeros(dim), *state[\"means\"]])",
+         "candidates = np.array([*state[\"means\"]])")),
+    "policy search: a schedule scored on another's episodes": _layer(("tests/test_policy_search.py",),
+        ("dualarm_gym/experiments/policy_search.py", "rows[:rows_used] = np.repeat(params, k, axis=0)",
+         "rows[:rows_used] = np.tile(params, (k, 1, 1))")),
+    "selection: the worst seed shipped": _layer(T_RESIDUAL,
+        ("dualarm_gym/experiments/select.py", '    chosen = max(records, key=lambda r: r["best"])',
+         '    chosen = min(records, key=lambda r: r["best"])')),
+}  # fmt: skip
+
+MUTATIONS: dict[str, Mutation] = (
+    {name: Mutation(tuple(edits)) for name, edits in PHYSICS.items()} | LAYERS | LEARNING
+)
 
 
 def _scratch_copy() -> Path:
