@@ -91,7 +91,7 @@ def search(
     budget_steps: int,
     popsize: int = 12,
     episodes_per_generation: int = 4,
-    sigma0: float = 0.05,
+    sigma0: float = 0.01,
     validation_episodes: int = 8,
     seed: int = 0,
     progress: bool = True,
@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget", type=int, default=1_500_000, help="env steps of the search")
     parser.add_argument("--popsize", type=int, default=12)
     parser.add_argument("--episodes", type=int, default=4, help="paired training episodes per generation")
-    parser.add_argument("--sigma", type=float, default=0.05, help="CMA-ES's initial step size")
+    parser.add_argument("--sigma", type=float, default=0.01, help="CMA-ES's initial step size")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True, help="the schedule's JSON")
     args = parser.parse_args(argv)

@@ -1,0 +1,75 @@
+"""The score rows' cards (``dualarm_gym.experiments.score_cards``): both splits' numbers, each
+against the row's own zero action (its base analytic row, paired over seeds), from the reports
+the held-out table writes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dualarm_gym.errors import DualArmError
+from dualarm_gym.evaluation import stats
+from dualarm_gym.evaluation.metrics import reduction
+from dualarm_gym.experiments import score_cards
+from dualarm_gym.experiments.heldout import HELDOUT_ENV
+
+
+def _episodes(rmse, seeds):
+    return [{"seed": s, "force_rmse": r, "reading_rmse": r, "out_of_contact": 0.0, "err_x": 0.01,
+             "err_z": 0.02, "diverged": False} for s, r in zip(seeds, rmse, strict=True)]  # fmt: skip
+
+
+def _stat(values):
+    m, lo, hi = stats.mean_ci(values)
+    return {"mean": m, "ci95": [lo, hi]}
+
+
+def _report(split, seeds, tare, score, path):
+    rows = {"tare": _episodes(tare, seeds), "residual_score": _episodes(score, seeds)}
+    names = ("force_rmse", "out_of_contact", "err_x", "err_z")
+    summaries = {r: {k: _stat([e[k] for e in eps]) for k in names} for r, eps in rows.items()}
+    red = {"estimate": 0.1, "ci95": [0.0, 0.2]}
+    case = {"summaries": summaries, "best_fixed": "tare", "per_seed": rows, "oracle_room": {},
+            "against_best_fixed": {"residual_score": {"force_rmse_reduction": red}},
+            "sources": {"tare": None, "residual_score": str(path)}}  # fmt: skip
+    return {"env": {**HELDOUT_ENV, "split": split}, "seeds": list(seeds), "cases": {"table JR": case}}
+
+
+def test_the_card_states_both_splits_against_the_zero_action(tmp_path):
+    folder = tmp_path / "table_JR_score"
+    folder.mkdir()
+    kwargs = {**HELDOUT_ENV, "robot": "fri_tare", "jacobian": "JR", "split": "train", "reward": "score"}
+    (folder / "config.json").write_text(json.dumps({"env_id": "DualArmTable-v0", "env_kwargs": kwargs,
+                                                    "total_timesteps": 600000}))  # fmt: skip
+    runs = [{"run": str(tmp_path / f"s{s}"), "seed": s, "zero_action": -100.0, "best": -90.0 - s,
+             "best_step": 300000} for s in range(3)]  # fmt: skip
+    (folder / "selection.json").write_text(
+        json.dumps({"selected_seed": 0, "selected_step": 300000, "runs": runs})
+    )
+    rng = np.random.default_rng(0)
+    tare = {"indist": rng.uniform(0.3, 0.6, 30), "heldout": rng.uniform(0.5, 2.0, 30)}
+    score = {"indist": tare["indist"] * 0.8, "heldout": tare["heldout"] * 1.1}
+    reports = {
+        "indist": _report("indist", range(2000, 2030), tare["indist"], score["indist"], folder),
+        "heldout": _report("heldout", range(1000, 1030), tare["heldout"], score["heldout"], folder),
+    }
+    (card,) = score_cards.write_cards(reports, n_resamples=500)
+    text = card.read_text()
+    assert card == folder / "README.md"
+    saved = json.loads((folder / "split_metrics.json").read_text())
+    for split, want in (("indist", 0.2), ("heldout", -0.1)):
+        got = saved["splits"][split]["vs_zero_action"]
+        assert got["estimate"] == pytest.approx(want)  # 1 - mean(score) / mean(zero action)
+        lo, hi = stats.bootstrap_ci(reduction, [tare[split], score[split]], 500)[1:]
+        assert got["ci95"] == pytest.approx([lo, hi])
+        assert saved["splits"][split]["zero_action"] == "tare"
+    assert "| in distribution (split indist) | 2000-2029 |" in text
+    assert "| extrapolation (split heldout) | 1000-1029 |" in text
+    assert "+20.0 %" in text and "-10.0 %" in text
+    assert "seed 0 at step 300000" in text
+
+
+def test_a_report_of_another_split_is_refused(tmp_path):
+    report = _report("heldout", range(2), [1.0, 1.0], [1.0, 1.0], tmp_path)
+    with pytest.raises(DualArmError, match="the 'indist' report is of split 'heldout'"):
+        score_cards.write_cards({"indist": report})
