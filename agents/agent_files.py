@@ -30,6 +30,7 @@ MODEL_FILE = "model.zip"
 VECNORM_FILE = "vecnormalize.pkl"
 META_FILE = "agent.json"
 ADAPTATION_FILE = "adaptation.pt"  # an RMA student's adaptation module (dualarm_gym.agents.adaptation)
+FALLBACK_FILE = "fallback.json"  # a policy's fallback to the zero action (dualarm_gym.agents.fallback)
 CONSTANT_FILE = "constant.json"  # a constant residual's one file, by its role
 
 
@@ -148,8 +149,9 @@ def read_agent(path: str | Path) -> AgentSnapshot:
     else:
         model_path, vecnorm_path, meta_path = agent_files(path)
         files = {MODEL_FILE: model_path, VECNORM_FILE: vecnorm_path, META_FILE: meta_path}
-        if (model_path.parent / ADAPTATION_FILE).is_file():
-            files[ADAPTATION_FILE] = model_path.parent / ADAPTATION_FILE
+        for extra in (ADAPTATION_FILE, FALLBACK_FILE):
+            if (model_path.parent / extra).is_file():
+                files[extra] = model_path.parent / extra
         source = str(model_path.parent.resolve())
     data = {}
     for role, f in files.items():

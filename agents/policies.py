@@ -18,6 +18,7 @@ import numpy as np
 
 from dualarm_gym.agents.agent_files import (
     CONSTANT_FILE,
+    FALLBACK_FILE,
     META_FILE,
     MODEL_FILE,
     VECNORM_FILE,
@@ -299,7 +300,12 @@ def load(path: str | Path | AgentSnapshot, device: str = "cpu") -> ResidualPPOAg
                 f"but {env} has observation shape {obs_shape}"
             )
     path = snap.source if isinstance(path, AgentSnapshot) else path
-    return ResidualPPOAgent(model, vec_normalize, env_id, env_kwargs, meta, path=str(path))
+    agent = ResidualPPOAgent(model, vec_normalize, env_id, env_kwargs, meta, path=str(path))
+    if FALLBACK_FILE in snap.files:  # the policy hands over to the zero action where it must
+        from dualarm_gym.agents.fallback import from_bytes
+
+        return from_bytes(agent, snap.files[FALLBACK_FILE], snap.where(FALLBACK_FILE))  # type: ignore[return-value]
+    return agent
 
 
 def _env_shapes(

@@ -61,6 +61,15 @@ from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
 from dualarm_gym.evaluation.runner import Contender, agent_settings, load_metrics, run_all
 from dualarm_gym.evaluation.store import write_results
 from dualarm_gym.experiments import cards
+from dualarm_gym.experiments.heldout_rows import (  # noqa: F401  (re-exported: heldout.ROWS, ...)
+    ANALYTIC,
+    BASE_KEYS,
+    FILE_SUFFIX,
+    FOLDER_SUFFIX,
+    LABELS,
+    OWN_CARDS,
+    ROWS,
+)
 from dualarm_gym.storage import json_text
 
 TASK_IDS = {"table": "DualArmTable-v0", "cabinet": "DualArmCabinet-v0"}
@@ -77,60 +86,6 @@ HELDOUT_ENV: dict[str, Any] = {
 }
 # env kwargs that change the reward only, not what happens (the episodes run on the default objective)
 NOT_EPISODE = ("reward_weights", "reward_force", "reward")
-# row -> (label, kind); the learned rows' folders are <task>_<jacobian><suffix>
-_CONTACT = "residual PPO on the best analytic row, contact-force reward"
-ROWS: dict[str, tuple[str, str]] = {
-    "paper": ("analytic paper", "fixed"),
-    "tuned": ("analytic tuned", "fixed"),
-    "tare": ("analytic tuned, F/T tared", "fixed"),
-    "adaptive": ("adaptive impedance (Jung et al. 2004), tared", "fixed"),
-    "indirect": ("indirect adaptive (Seraji & Colbaugh 1997), tared", "fixed"),
-    "constant": ("best constant residual", "fixed"),
-    "constant_best": ("best constant residual on the best analytic row", "fixed"),
-    "oracle": ("per-condition oracle", "oracle"),
-    "oracle_best": ("per-condition oracle on the best analytic row", "oracle"),
-    "residual": ("residual PPO (gains)", "learned"),
-    "impedance": ("VICES-style PPO (impedance)", "learned"),
-    "delta_pose": ("delta-pose PPO", "learned"),
-    "residual_best": ("residual PPO on the best analytic row", "learned"),
-    "residual_best_privileged": (_CONTACT, "learned"),
-    "residual_best_history": (f"{_CONTACT}, 8-observation history", "learned"),
-    "residual_best_force_only": (f"{_CONTACT}, no motion term", "learned"),
-    "residual_best_recurrent": (f"{_CONTACT}, LSTM (RecurrentPPO)", "learned"),
-    "residual_best_asymmetric": (f"{_CONTACT}, asymmetric critic", "learned"),
-    "rma_best": ("RMA student on the best analytic row, contact-force reward", "learned"),
-    "residual_score": ("residual PPO on the best analytic row, trained on the score", "learned"),
-    "search": ("policy search on the score on the best analytic row (CMA-ES, linear schedule)", "learned"),
-    "distilled_best": ("oracle distilled from a 0.32 s probe on the best analytic row", "learned"),
-}
-LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
-# The analytic rows' controllers, as env kwargs over the episodes' (the robot side's F/T tare is
-# the controller's, not the episode's: robot "fri_tare" is "fri" with the tare); a constant
-# residual, an oracle or a policy may be made on any of them but "paper".
-ANALYTIC: dict[str, dict[str, str]] = {
-    "paper": {"gains": "paper"},
-    "tuned": {},
-    "tare": {"robot": "fri_tare"},
-    "adaptive": {"robot": "fri_tare", "gains": "adaptive"},
-    "indirect": {"robot": "fri_tare", "gains": "indirect"},
-}
-BASE_KEYS = ("robot", "gains")  # the env kwargs that say which analytic controller a row is made on
-# rows whose files carry a suffix (baselines/<row>_<task>_<jacobian><suffix>.json)
-FILE_SUFFIX = {"constant_best": "_best", "oracle_best": "_best", "distilled_best": "_best"}
-FOLDER_SUFFIX = {
-    "residual": "",
-    "impedance": "_impedance",
-    "delta_pose": "_delta_pose",
-    "residual_best": "_best",
-    "residual_best_privileged": "_best_privileged",
-    "residual_best_history": "_best_history",
-    "residual_best_force_only": "_best_force_only",
-    "residual_best_recurrent": "_best_recurrent",
-    "residual_best_asymmetric": "_best_asymmetric",
-    "rma_best": "_best_rma",
-    "residual_score": "_score",
-}
-OWN_CARDS = {"residual_score", "search"}  # rows whose cards are both splits' (experiments/score_cards.py)
 TARGET_REDUCTION = 0.25
 SEEDS = tuple(range(1000, 1030))
 INDIST_SEEDS = tuple(range(2000, 2030))  # the in-distribution split's (its oracle's) seeds

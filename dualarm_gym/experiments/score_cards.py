@@ -24,7 +24,7 @@ from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
 from dualarm_gym.experiments.heldout import ANALYTIC, BASE_KEYS, LABELS
 from dualarm_gym.storage import atomic_write_json, atomic_write_text
 
-SCORE_ROWS = ("residual_score", "search")
+SCORE_ROWS = ("residual_score", "residual_score_fallback", "search")
 SPLIT_NAMES = {"indist": "in distribution (split indist)", "heldout": "extrapolation (split heldout)"}
 _METRICS = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
 
@@ -107,6 +107,16 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
             *[f"| {r['seed']} | {r['zero_action']:.1f} | {r['best']:.1f} | {r['best_step']} |" for r in runs],
         ]
         what = 'A residual PPO policy trained on the score (`reward="score"`, zero-initialised)'
+        if (path / "fallback.json").is_file():
+            fb = json.loads((path / "fallback.json").read_text())
+            made.append(
+                f"- fallback (`agents/fallback.py`, `python -m dualarm_gym.experiments.fallback`): the "
+                f"zero action for the rest of an episode once a task-space observation leaves the ranges "
+                f"of {fb['episodes']} validation rollouts of this policy (widened by half their width) or "
+                f"the force error's spread over {fb['window_steps']} steps passes "
+                f"{fb['max_force_error_std']:.3f} N"
+            )
+            what += ", with its fallback to the analytic controller"
     lines = [
         f"# {LABELS[row]} on {env_id}, {jacobian_name(jac)}",
         "",

@@ -1,0 +1,101 @@
+"""The fallback to the zero action (``agents/fallback.py``), on a policy trained, fitted and loaded
+by the user's path: it does not act on the episodes it was fitted on, it switches (latched, until
+the next episode) on an observation outside its ranges and on an oscillating force error, and its
+file is part of what ``agents.load`` reads and fingerprints."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import _hyperparams_file
+
+pytest.importorskip("stable_baselines3")
+
+from dualarm_gym import agents  # noqa: E402
+from dualarm_gym.agents import training  # noqa: E402
+from dualarm_gym.agents.agent_files import DamagedAgent, read_agent  # noqa: E402
+from dualarm_gym.agents.fallback import FallbackAgent  # noqa: E402
+from dualarm_gym.agents.residual_setup import VALIDATION_SEED  # noqa: E402
+from dualarm_gym.envs import DualArmEnv  # noqa: E402
+from dualarm_gym.experiments import fallback  # noqa: E402
+
+TINY = dict(n_steps=64, batch_size=64, n_epochs=2, checkpoint_every=256, keep_checkpoints=2,
+            eval_every=10**6, n_eval_episodes=1, n_envs=2, learning_rate=3e-3)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def shipped(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fallback")
+    hyper = _hyperparams_file(folder, "tiny.yml", 1.6, **TINY)
+    config = training.make_config("DualArmTable-v0", timesteps=256, hyperparams=hyper)
+    training.train(config, folder / "run", progress=False)
+    fallback.make(folder / "run", folder / "with_fallback", episodes=2)
+    return folder
+
+
+def _obs_of(env, agent, seed):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(env.max_steps - 1):
+        obs, *_ = env.step(agent.predict(obs, deterministic=True)[0])
+        out.append(obs)
+    return out
+
+
+def test_the_fitted_policy_acts_as_itself_where_it_was_fitted(shipped):
+    plain = agents.load(shipped / "run")
+    wrapped = agents.load(shipped / "with_fallback")
+    assert isinstance(wrapped, FallbackAgent) and not isinstance(plain, FallbackAgent)
+    env = DualArmEnv(task="table", episode_seconds=1.6)
+    observations = _obs_of(env, plain, VALIDATION_SEED)
+    start = True
+    for obs in observations:
+        a, _ = wrapped.predict(obs, episode_start=np.array([start]))
+        start = False
+        np.testing.assert_array_equal(a, plain.predict(obs, deterministic=True)[0])
+    assert wrapped.fell_back is None
+    assert np.abs(plain.predict(observations[50], deterministic=True)[0]).max() > 0  # it does act
+
+
+def test_it_falls_back_outside_its_ranges_and_on_oscillation_until_the_next_episode(shipped):
+    wrapped = agents.load(shipped / "with_fallback")
+    env = DualArmEnv(task="table", episode_seconds=1.6)
+    observations = _obs_of(env, agents.load(shipped / "run"), VALIDATION_SEED)
+    far = observations[10].copy()
+    far[13] += 1e3  # an F/T force far beyond anything it met
+    wrapped.predict(observations[0], episode_start=np.array([True]))
+    a, _ = wrapped.predict(far)
+    np.testing.assert_array_equal(a, 0.0)
+    a, _ = wrapped.predict(observations[11])  # latched: back in range, still the zero action
+    np.testing.assert_array_equal(a, 0.0)
+    a, _ = wrapped.predict(observations[0], episode_start=np.array([True]))  # a new episode
+    assert wrapped.fell_back is None and np.array_equal(a, wrapped.agent.predict(observations[0])[0])
+    # an oscillating force error after the ramp, each observation inside the ranges
+    bounds = wrapped.bounds
+    base = observations[-1].copy()
+    wrapped.predict(base, episode_start=np.array([True]))
+    amplitude = 3.0 * bounds["max_force_error_std"] + 1e-3
+    lo, hi = bounds["low"][13], bounds["high"][13]
+    for k in range(bounds["ramp_steps"] + 2 * bounds["window_steps"]):
+        obs = base.copy()
+        if k >= bounds["ramp_steps"]:
+            obs[13] = np.clip(base[13] + (amplitude if k % 2 else -amplitude), lo + 1e-9, hi - 1e-9)
+        wrapped.predict(obs)
+    assert hi - lo > 2 * amplitude  # the oscillation fits inside the ranges: the window must see it
+    assert wrapped.fell_back is not None and wrapped.fell_back >= bounds["ramp_steps"]
+
+
+def test_the_fallback_file_is_read_checked_and_fingerprinted(shipped, tmp_path):
+    folder = shipped / "with_fallback"
+    before = read_agent(folder).sha256
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for f in folder.iterdir():
+        (copy / f.name).write_bytes(f.read_bytes())
+    bounds = json.loads((copy / "fallback.json").read_text())
+    bounds["max_force_error_std"] *= 2
+    (copy / "fallback.json").write_text(json.dumps(bounds))
+    assert read_agent(copy).sha256 != before
+    (copy / "fallback.json").write_text("{")
+    with pytest.raises(DamagedAgent, match="fallback.json is not a fallback's bounds"):
+        agents.load(copy)
