@@ -17,6 +17,7 @@ from dualarm_gym.agents.agent_files import DamagedAgent, read_agent  # noqa: E40
 from dualarm_gym.agents.fallback import FallbackAgent  # noqa: E402
 from dualarm_gym.agents.residual_setup import VALIDATION_SEED  # noqa: E402
 from dualarm_gym.envs import DualArmEnv  # noqa: E402
+from dualarm_gym.errors import DualArmError  # noqa: E402
 from dualarm_gym.experiments import fallback  # noqa: E402
 
 TINY = dict(n_steps=64, batch_size=64, n_epochs=2, checkpoint_every=256, keep_checkpoints=2,
@@ -99,3 +100,10 @@ def test_the_fallback_file_is_read_checked_and_fingerprinted(shipped, tmp_path):
     (copy / "fallback.json").write_text("{")
     with pytest.raises(DamagedAgent, match="fallback.json is not a fallback's bounds"):
         agents.load(copy)
+
+
+def test_fitting_into_a_folder_of_other_files_is_refused(shipped, tmp_path):
+    (tmp_path / "notes.md").write_text("my own")
+    with pytest.raises(DualArmError, match="holds files and no fallback.json"):
+        fallback.make(shipped / "run", tmp_path, episodes=1)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.md"]

@@ -69,3 +69,9 @@ def test_selection_refuses_what_it_cannot_compare(runs, tmp_path):
     with pytest.raises(DualArmError, match="zero_init and fixed_eval_seeds"):
         select.select([*runs[:2], other], tmp_path / "x")
     assert not (tmp_path / "x").exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.md").write_text("my own")
+    with pytest.raises(DualArmError, match="not an earlier selection"):
+        select.select(runs, mine)
+    assert (mine / "notes.md").read_text() == "my own"

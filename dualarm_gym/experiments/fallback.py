@@ -25,6 +25,8 @@ def make(source: str | Path, out: str | Path, episodes: int = 8) -> dict[str, An
     agent = load(source)
     if isinstance(agent, FallbackAgent):
         raise DualArmError(f"{source} has a fallback already")
+    if out.exists() and any(out.iterdir()) and not (out / FALLBACK_FILE).is_file():
+        raise DualArmError(f"--out {out} holds files and no {FALLBACK_FILE}: give a new or empty folder")
     bounds = fit(agent, agent.env_id, agent.env_kwargs, episodes)
     out.mkdir(parents=True, exist_ok=True)
     for name in (MODEL_FILE, VECNORM_FILE, META_FILE, "config.json", "selection.json"):

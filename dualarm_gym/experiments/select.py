@@ -113,6 +113,10 @@ def select(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
         "runs": records,
     }
     out = Path(out)
+    if out.exists() and not (out / SELECTION_FILE).is_file():
+        raise DualArmError(
+            f"--out {out} exists and is not an earlier selection (no {SELECTION_FILE}); give a new folder"
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     try:
