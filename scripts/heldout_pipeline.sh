@@ -103,3 +103,14 @@ mkdir -p "$lo/baselines"
 cp "$dest/$diag/baselines/constant_table_JR.json" "$dest/baselines/oracle_table_JR_$diag.json" "$lo/baselines/"
 $py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$lo" --tasks table --out results/heldout_${diag}_low_noise
 $py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$lo" --tasks table --split train --out results/heldout_${diag}_low_noise_train
+# The rows trained on the score (docs/heldout.md): residual PPO (3 seeds, the selection), its
+# fallback, the policy search; each split's oracle; both tables; the rows' cards from both
+bash scripts/heldout_score.sh
+for case in table_JR table_JR_prime cabinet_JR cabinet_JR_prime; do
+  [ -d "$dest/${case}_score_fallback" ] || $py -m dualarm_gym.experiments.fallback "$dest/${case}_score" \
+    --out "$dest/${case}_score_fallback"
+done
+bash scripts/heldout_search.sh "$dest"
+bash scripts/heldout_splits.sh "$dest"
+bash scripts/heldout_tables.sh results
+$py -m dualarm_gym.experiments.score_cards results/heldout/report.json results/heldout_indist/report.json

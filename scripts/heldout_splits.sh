@@ -3,8 +3,9 @@
 # split (split heldout, seeds 1000-1029: the outer 20 % of every condition's range) and the
 # in-distribution split (split indist, seeds 2000-2029: fresh draws of the training ranges from a
 # stream of their own). The per-condition oracle is searched on each split's own episodes
-# (baselines/oracle_<task>_<jacobian>_best[_indist].json, from the best constant residual); then
-# every row of agents/pretrained/heldout is scored on both. Each step skips or resumes what is done.
+# (baselines/oracle_<task>_<jacobian>_best_indist.json, from the best constant residual; the
+# extrapolation split's is baselines/oracle_<task>_<jacobian>_best.json, scripts/heldout_best_analytic.sh).
+# The tables: scripts/heldout_tables.sh, or `dualarm-eval --heldout` for every shipped row.
 #   bash scripts/heldout_splits.sh [DEST]     (default agents/pretrained/heldout)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,5 +26,3 @@ for task in table cabinet; do
   done
 done
 rm -f "$dest"/baselines/*.state
-$py -m dualarm_gym.experiments.heldout --dir "$dest" --out results/heldout
-$py -m dualarm_gym.experiments.heldout --dir "$dest" --split indist --seed-start 2000 --out results/heldout_indist
