@@ -42,7 +42,7 @@ def test_the_card_states_both_splits_against_the_zero_action(tmp_path):
     (folder / "config.json").write_text(json.dumps({"env_id": "DualArmTable-v0", "env_kwargs": kwargs,
                                                     "total_timesteps": 600000}))  # fmt: skip
     runs = [{"run": str(tmp_path / f"s{s}"), "seed": s, "zero_action": -100.0, "best": -90.0 - s,
-             "best_step": 300000} for s in range(3)]  # fmt: skip
+             "best_step": 300000, "env_steps": 600000, "seconds": 100.0} for s in range(3)]  # fmt: skip
     (folder / "selection.json").write_text(
         json.dumps({"selected_seed": 0, "selected_step": 300000, "runs": runs})
     )

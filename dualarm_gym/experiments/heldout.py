@@ -300,8 +300,20 @@ def _budget(path: str | None) -> dict[str, Any]:
         doc = json.loads(p.read_text())
         if "steps_by_seed" in doc:
             return {"env_steps_per_condition": float(np.mean(list(doc["steps_by_seed"].values())))}
+        if "search" in doc:  # a policy search's schedule: its generations and its choice
+            rec = doc["search"]
+            return {
+                "env_steps": int(rec["env_steps"] + rec["validation_steps"]),
+                "wall_seconds": rec["seconds"],
+            }
         wall = {"wall_seconds": float(doc["wall_seconds"])} if "wall_seconds" in doc else {}
         return {"env_steps": int(doc["steps_used"]), **wall}
+    if (p / "selection.json").is_file():  # chosen among training seeds: every seed's run counts
+        runs = json.loads((p / "selection.json").read_text())["runs"]
+        return {
+            "env_steps": sum(r["env_steps"] for r in runs),
+            "wall_seconds": sum(r["seconds"] for r in runs),
+        }
     meta = json.loads((p / "agent.json").read_text())
     out: dict[str, Any] = {"env_steps": int(meta["num_timesteps"])}
     config = p / "config.json"

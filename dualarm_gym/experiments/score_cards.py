@@ -83,21 +83,13 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         sel = json.loads((path / "selection.json").read_text())
         env_id, kwargs = config["env_id"], config["env_kwargs"]
         runs = sel["runs"]
-        seconds = [
-            sum(
-                s.get("seconds", 0.0)
-                for s in json.loads((Path(r["run"]) / "config.json").read_text())["sessions"]
-            )
-            if (Path(r["run"]) / "config.json").is_file()
-            else float("nan")
-            for r in runs
-        ]
+        seconds = [r["seconds"] for r in runs]
         base = {k: kwargs[k] for k in ("robot", "gains")}
         made = [
             f"- command (per seed): `dualarm-train {env_id} --hyperparams train/hyperparams/score.yml "
             f"--jacobian {jac} --env-kwargs '{json.dumps(base)}' --timesteps {config['total_timesteps']} "
             f"--seed S` for S in {[r['seed'] for r in runs]}, then `experiments.select`",
-            f"- budget: {len(runs)} x {config['total_timesteps']} env steps, "
+            f"- budget: {sum(r['env_steps'] for r in runs)} env steps ({len(runs)} seeds), "
             f"{sum(seconds):.0f} s of training on 2 CPU cores shared with other jobs",
             f"- choice: seed {sel['selected_seed']} at step {sel['selected_step']} (step 0 is the zero "
             f"action); every seed's validation return (8 episodes of the training conditions):",

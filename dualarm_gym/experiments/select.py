@@ -77,6 +77,8 @@ def run_record(run: Path) -> dict[str, Any]:
         "zero_action": float(means[0]),
         "best": float(best["eval_mean_reward"]),
         "best_step": int(best["num_timesteps"]),
+        "env_steps": int(max((s.get("to_timesteps", 0) for s in config.get("sessions", [])), default=0)),
+        "seconds": round(float(sum(s.get("seconds", 0.0) for s in config.get("sessions", []))), 1),
     }
 
 
