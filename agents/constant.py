@@ -128,9 +128,14 @@ def load_constant(path: str | Path) -> tuple[ConstantAgent | PerSeedConstant, st
         from dualarm_gym.agents.schedule import schedule_agent
 
         try:
-            return schedule_agent(where, doc["schedule"], env_id, env_kwargs, action_dim), env_id, env_kwargs
-        except DualArmError as e:
-            raise CorruptFile(str(e)) from None
+            agent = schedule_agent(where, doc["schedule"], env_id, env_kwargs, action_dim)
+            if "fallback" in doc:  # with its fallback to the zero action (agents/fallback.py)
+                from dualarm_gym.agents.fallback import FallbackAgent
+
+                agent = FallbackAgent(agent, doc["fallback"])
+            return agent, env_id, env_kwargs  # type: ignore[return-value]
+        except (DualArmError, KeyError, TypeError, ValueError) as e:
+            raise CorruptFile(f"{where}: {e}") from None
     if "constant_action" in doc:
         action = _constant_action(where, "constant_action", doc["constant_action"], env_id, action_dim)
         return ConstantAgent(action, obs_dim, str(path)), env_id, env_kwargs

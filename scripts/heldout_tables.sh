@@ -14,7 +14,7 @@ for f in "$src"/baselines/constant_*.json "$src"/baselines/oracle_*.json; do
   case $f in *no_ft_offset*) continue ;; esac
   ln -s "$PWD/$f" "$dir/baselines/"
 done
-for p in "$src"/*_score "$src"/*_search.json; do
+for p in "$src"/*_score "$src"/*_score_fallback "$src"/*_search.json "$src"/*_search_fallback.json; do
   [ -e "$p" ] && ln -s "$PWD/$p" "$dir/"
 done
 py=.venv/bin/python

@@ -107,3 +107,18 @@ def test_fitting_into_a_folder_of_other_files_is_refused(shipped, tmp_path):
     with pytest.raises(DualArmError, match="holds files and no fallback.json"):
         fallback.make(shipped / "run", tmp_path, episodes=1)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.md"]
+
+
+def test_a_schedule_carries_its_fallback_in_its_file(tmp_path):
+    from dualarm_gym.agents.constant import load_constant
+    from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, write_schedule
+
+    kwargs = {"episode_seconds": 1.6}
+    plain = LinearScheduleAgent(np.full((6, N_FEATURES + 1), 0.01), -20.0, "DualArmTable-v0", kwargs)
+    write_schedule(tmp_path / "s.json", plain, {"made": "here"})
+    bounds = fallback.make(tmp_path / "s.json", tmp_path / "s_fallback.json", episodes=1)
+    agent, env_id, _ = load_constant(tmp_path / "s_fallback.json")
+    assert isinstance(agent, FallbackAgent) and env_id == "DualArmTable-v0"
+    assert agent.bounds == bounds and not isinstance(load_constant(tmp_path / "s.json")[0], FallbackAgent)
+    with pytest.raises(DualArmError, match="has a fallback already"):
+        fallback.make(tmp_path / "s_fallback.json", tmp_path / "again.json", episodes=1)

@@ -8,6 +8,7 @@ policy with it::
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,17 @@ from dualarm_gym.storage import atomic_write_json
 def make(source: str | Path, out: str | Path, episodes: int = 8) -> dict[str, Any]:
     """Copy the policy at ``source`` to ``out`` and fit its fallback there."""
     source, out = Path(source), Path(out)
+    if source.suffix == ".json":  # a linear gain schedule's file: its fallback inside a copy of it
+        from dualarm_gym.agents.constant import load_constant
+
+        agent, env_id, env_kwargs = load_constant(source)
+        if isinstance(agent, FallbackAgent):
+            raise DualArmError(f"{source} has a fallback already")
+        if out.exists():
+            raise DualArmError(f"--out {out} exists; give a new file")
+        bounds = fit(agent, env_id, env_kwargs, episodes)
+        atomic_write_json(out, {**json.loads(source.read_text()), "fallback": bounds})
+        return bounds
     agent = load(source)
     if isinstance(agent, FallbackAgent):
         raise DualArmError(f"{source} has a fallback already")

@@ -136,7 +136,7 @@ def source(directory: Path, task: str, jacobian: str, row: str, diagnostic: str 
         tag = diagnostic if diagnostic is not None else split
         return directory / "baselines" / f"oracle_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}_{tag}.json"
     if kind == "search":  # a linear gain schedule's file (dualarm_gym.experiments.policy_search)
-        return directory / f"{task}_{jacobian}_search.json"
+        return directory / f"{task}_{jacobian}_{row}.json"
     if kind in ("constant", "oracle", "distilled"):
         return directory / "baselines" / f"{kind}_{task}_{jacobian}{FILE_SUFFIX.get(row, '')}.json"
     return directory / f"{task}_{jacobian}{FOLDER_SUFFIX[row]}"

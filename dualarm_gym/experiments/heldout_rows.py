@@ -31,6 +31,7 @@ ROWS: dict[str, tuple[str, str]] = {
         "learned",
     ),
     "search": ("policy search on the score on the best analytic row (CMA-ES, linear schedule)", "learned"),
+    "search_fallback": ("policy search on the score on the best analytic row, with its fallback", "learned"),
     "distilled_best": ("oracle distilled from a 0.32 s probe on the best analytic row", "learned"),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables

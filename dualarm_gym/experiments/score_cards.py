@@ -24,7 +24,7 @@ from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
 from dualarm_gym.experiments.heldout import ANALYTIC, BASE_KEYS, LABELS
 from dualarm_gym.storage import atomic_write_json, atomic_write_text
 
-SCORE_ROWS = ("residual_score", "residual_score_fallback", "search")
+SCORE_ROWS = ("residual_score", "residual_score_fallback", "search", "search_fallback")
 SPLIT_NAMES = {"indist": "in distribution (split indist)", "heldout": "extrapolation (split heldout)"}
 _METRICS = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
 
@@ -64,7 +64,7 @@ def split_lines(row: str, case: dict[str, Any], env: dict[str, Any], kwargs: dic
 def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: dict[str, list[int]]) -> str:
     """The card of ``row`` of case ``key`` (``"<task> <jacobian>"``), its file or folder ``path``."""
     task, jac = key.split()
-    if row == "search":
+    if row.startswith("search"):
         doc = json.loads(path.read_text())
         env_id, kwargs, rec = doc["env_id"], doc["env_kwargs"], doc["search"]
         made = [
@@ -78,6 +78,8 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
             f"action) on {rec['validation']['episodes']} validation episodes of the training conditions",
         ]
         what = "A linear gain schedule (`agents/schedule.py`) found by CMA-ES on the score itself"
+        if "fallback" in doc:
+            what += ", with its fallback to the analytic controller (`agents/fallback.py`)"
     else:
         config = json.loads((path / "config.json").read_text())
         sel = json.loads((path / "selection.json").read_text())
@@ -120,7 +122,7 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         "```python",
         "from dualarm_gym import agents",
         f'agent = agents.load(agents.PRETRAINED_DIR / "heldout" / "{path.name}")'
-        if row != "search"
+        if not row.startswith("search")
         else f'agent, env_id, kw = agents.load_constant(agents.PRETRAINED_DIR / "heldout" / "{path.name}")',
         "```",
         "",
@@ -165,7 +167,7 @@ def write_cards(reports: dict[str, dict[str, Any]], n_resamples: int = 10_000) -
                     continue
                 kwargs = (
                     json.loads(Path(path).read_text())["env_kwargs"]
-                    if row == "search"
+                    if row.startswith("search")
                     else json.loads((Path(path) / "config.json").read_text())["env_kwargs"]
                 )
                 entry = found.setdefault((key, row), {"path": Path(path), "splits": {}, "seeds": {}})
@@ -176,9 +178,9 @@ def write_cards(reports: dict[str, dict[str, Any]], n_resamples: int = 10_000) -
     written = []
     for (key, row), e in sorted(found.items()):
         path = e["path"]
-        card = path.with_suffix(".md") if row == "search" else path / "README.md"
+        card = path.with_suffix(".md") if row.startswith("search") else path / "README.md"
         metrics = (
-            path.with_name(f"{path.stem}.metrics.json") if row == "search" else path / "split_metrics.json"
+            path.with_name(f"{path.stem}.metrics.json") if row.startswith("search") else path / "split_metrics.json"
         )
         atomic_write_text(card, card_text(row, key, path, e["splits"], e["seeds"]))
         atomic_write_json(metrics, {"splits": e["splits"], "per_seed": e["per_seed"]})
