@@ -57,7 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=8)
     args = parser.parse_args(argv)
     bounds = make(args.source, args.out, args.episodes)
-    print(f"wrote {args.out}/{FALLBACK_FILE}: window std bound {bounds['max_force_error_std']:.3f} N")
+    where = args.out if str(args.out).endswith(".json") else f"{args.out}/{FALLBACK_FILE}"
+    print(f"wrote {where}: window std bound {bounds['max_force_error_std']:.3f} N")
     return 0
 
 
