@@ -66,11 +66,12 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
     task, jac = key.split()
     if row.startswith("search"):
         doc = json.loads(path.read_text())
+        searched = path.name.replace("_fallback", "")  # the search's own file
         env_id, kwargs, rec = doc["env_id"], doc["env_kwargs"], doc["search"]
         made = [
             f"- made by: `python -m dualarm_gym.experiments.policy_search {env_id} --env-kwargs "
             f"'{json.dumps({k: kwargs[k] for k in ('jacobian', 'robot', 'gains')})}' --budget "
-            f"{rec['budget_steps']} --out {path.name}` (CMA-ES, popsize {rec['popsize']}, "
+            f"{rec['budget_steps']} --out {searched}` (CMA-ES, popsize {rec['popsize']}, "
             f"{rec['episodes_per_generation']} paired training episodes each, sigma0 {rec['sigma0']})",
             f"- budget: {rec['env_steps']} env steps in {rec['seconds']:.0f} s "
             f"({rec['steps_per_second']:.0f} env steps/s), then {rec['validation_steps']} for the choice",
@@ -80,6 +81,10 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         what = "A linear gain schedule (`agents/schedule.py`) found by CMA-ES on the score itself"
         if "fallback" in doc:
             what += ", with its fallback to the analytic controller (`agents/fallback.py`)"
+            made.append(
+                f"- then: `python -m dualarm_gym.experiments.fallback {searched} --out {path.name}` (the "
+                f"bounds of {doc['fallback']['episodes']} validation rollouts of the schedule)"
+            )
     else:
         config = json.loads((path / "config.json").read_text())
         sel = json.loads((path / "selection.json").read_text())
@@ -103,13 +108,14 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         what = 'A residual PPO policy trained on the score (`reward="score"`, zero-initialised)'
         if (path / "fallback.json").is_file():
             fb = json.loads((path / "fallback.json").read_text())
-            made.append(
+            made += [
+                "",
                 f"- fallback (`agents/fallback.py`, `python -m dualarm_gym.experiments.fallback`): the "
                 f"zero action for the rest of an episode once a task-space observation leaves the ranges "
                 f"of {fb['episodes']} validation rollouts of this policy (widened by half their width) or "
                 f"the force error's spread over {fb['window_steps']} steps passes "
-                f"{fb['max_force_error_std']:.3f} N"
-            )
+                f"{fb['max_force_error_std']:.3f} N",
+            ]
             what += ", with its fallback to the analytic controller"
     lines = [
         f"# {LABELS[row]} on {env_id}, {jacobian_name(jac)}",
@@ -180,7 +186,9 @@ def write_cards(reports: dict[str, dict[str, Any]], n_resamples: int = 10_000) -
         path = e["path"]
         card = path.with_suffix(".md") if row.startswith("search") else path / "README.md"
         metrics = (
-            path.with_name(f"{path.stem}.metrics.json") if row.startswith("search") else path / "split_metrics.json"
+            path.with_name(f"{path.stem}.metrics.json")
+            if row.startswith("search")
+            else path / "split_metrics.json"
         )
         atomic_write_text(card, card_text(row, key, path, e["splits"], e["seeds"]))
         atomic_write_json(metrics, {"splits": e["splits"], "per_seed": e["per_seed"]})
