@@ -18,7 +18,6 @@ makes ``agents.load`` return the policy wrapped so; its fingerprint is part of t
 
 from __future__ import annotations
 
-import json
 from collections import deque
 from typing import Any
 
@@ -137,13 +136,3 @@ def fit(agent, env_id: str, env_kwargs: dict[str, Any], episodes: int = 8) -> di
         "ramp_steps": ramp,
         "max_force_error_std": OSCILLATION * max(stds, default=0.0),
     }
-
-
-def from_bytes(agent, data: bytes, where: str) -> FallbackAgent:
-    """``agent`` wrapped by the fallback of a ``fallback.json``'s bytes (a named error if damaged)."""
-    from dualarm_gym.agents.agent_files import DamagedAgent
-
-    try:
-        return FallbackAgent(agent, json.loads(data.decode("utf-8")))
-    except (UnicodeDecodeError, ValueError, KeyError, TypeError, DualArmError) as e:
-        raise DamagedAgent(f"{where} is not a fallback's bounds: {e!r}") from None

@@ -9,6 +9,7 @@ the same way.
 from __future__ import annotations
 
 import io
+import json
 import numbers
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -302,9 +303,12 @@ def load(path: str | Path | AgentSnapshot, device: str = "cpu") -> ResidualPPOAg
     path = snap.source if isinstance(path, AgentSnapshot) else path
     agent = ResidualPPOAgent(model, vec_normalize, env_id, env_kwargs, meta, path=str(path))
     if FALLBACK_FILE in snap.files:  # the policy hands over to the zero action where it must
-        from dualarm_gym.agents.fallback import from_bytes
+        from dualarm_gym.agents.fallback import FallbackAgent
 
-        return from_bytes(agent, snap.files[FALLBACK_FILE], snap.where(FALLBACK_FILE))  # type: ignore[return-value]
+        try:
+            return FallbackAgent(agent, json.loads(snap.files[FALLBACK_FILE].decode("utf-8")))  # type: ignore[return-value]
+        except (UnicodeDecodeError, ValueError, KeyError, TypeError, DualArmError) as e:
+            raise DamagedAgent(f"{snap.where(FALLBACK_FILE)} is not a fallback's bounds: {e!r}") from None
     return agent
 
 
