@@ -626,6 +626,8 @@ LEARNING: dict[str, Mutation] = {
         ("agents/fallback.py", "float(np.std(self._errors)) > self._max_std", "False")),
     "fallback: its file not read with the agent": _layer(("tests/test_fallback.py",),
         ("agents/agent_files.py", "        for extra in (ADAPTATION_FILE, FALLBACK_FILE):", "        for extra in (ADAPTATION_FILE,):")),
+    "tare: a window that a contact overlaps runs on": _layer(("tests/test_run_safety.py",),
+        ("dualarm_gym/envs/step_info.py", "    if bad.any():\n", "    if False:\n")),
     "selection: the worst seed shipped": _layer(T_RESIDUAL,
         ("dualarm_gym/experiments/select.py", '    chosen = max(records, key=lambda r: r["best"])',
          '    chosen = min(records, key=lambda r: r["best"])')),

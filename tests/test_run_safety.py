@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
@@ -407,3 +408,31 @@ def test_a_tare_that_would_start_in_contact_is_refused_at_reset(monkeypatch):
     ):  # fmt: skip
         DualArmEnv(task=task.name, robot="fri_tare", episode_seconds=0.1).reset(seed=0)
     DualArmEnv(task=task.name, robot="fri", episode_seconds=0.1).reset(seed=0)
+
+
+@pytest.mark.parametrize("backend", ["native", "numpy"])
+def test_a_tare_window_that_contact_overlaps_is_refused_when_it_does(backend):
+    """The issue's 2 s tare: the stylus reaches the table inside the window, and the step that ends
+    in contact is a named error (the tare would take the contact force for the sensor's bias),
+    on one env and on the batched env; the shipped 48 ms tare runs its episode."""
+    import gymnasium as gym
+
+    from dualarm_gym.errors import ConfigError
+
+    env = gym.make("DualArmTable-v0", robot={"ft_tare_seconds": 2.0}, episode_seconds=3.0, backend=backend)
+    env.reset(seed=0)
+    with pytest.raises(ConfigError, match=r"ft_tare_seconds=2.0 s\) overlaps contact: the stylus touched"):
+        for _ in range(375):
+            env.step(np.zeros(6, np.float32))
+    ok = gym.make("DualArmTable-v0", robot="fri_tare", episode_seconds=1.0, backend=backend)
+    ok.reset(seed=0)
+    for _ in range(125):
+        ok.step(np.zeros(6, np.float32))
+    if backend == "native":
+        venv = gym.make_vec(
+            "DualArmTable-v0", num_envs=2, robot={"ft_tare_seconds": 2.0}, episode_seconds=3.0
+        )
+        venv.reset(seed=0)
+        with pytest.raises(ConfigError, match=r"the stylus of envs \[0, 1\] touched"):
+            for _ in range(375):
+                venv.step(np.zeros((2, 6)))

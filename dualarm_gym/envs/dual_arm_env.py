@@ -50,7 +50,7 @@ from dualarm_gym.controller import (
     rotation_error,
 )
 from dualarm_gym.envs.rendering import human_render_problem, make_camera, make_renderer
-from dualarm_gym.envs.step_info import step_info
+from dualarm_gym.envs.step_info import check_tare, step_info
 from dualarm_gym.errors import InvalidAction, RenderError, StateError
 from dualarm_gym.kinematics import RelativeState, relative_state
 from dualarm_gym.model import tip_geom
@@ -393,6 +393,7 @@ class DualArmEnv(gym.Env):
         terminated = diverged or bool(out[_OUT_CONTACT_LOST])
         truncated = not terminated and self._step_count >= self.max_steps
         info = self._info(out, diverged)
+        check_tare(self.config.robot.ft_tare_seconds, info["time"], info["in_contact"])
         if self.render_mode == "human" and not diverged:
             self.render()
         return obs, reward, terminated, truncated, info

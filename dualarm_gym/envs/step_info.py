@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from dualarm_gym import layout
+from dualarm_gym.errors import ConfigError
 
 _NORMAL = layout.OUT["normal_force"].start
 _DESIRED = layout.OUT["desired_force"].start
@@ -86,3 +87,31 @@ def step_infos(out: np.ndarray, diverged: np.ndarray, times: np.ndarray) -> dict
         return np.where(ok.reshape(-1, *([1] * (x.ndim - 1))), x, 0.0)
 
     return _info(column, measured, np.array(times, dtype=float), np.array(diverged, dtype=bool))
+
+
+def check_tare(tare_seconds: float, time: Any, in_contact: Any, envs: Any = None) -> None:
+    """Refuse an F/T tare window that a contact overlaps: a reading taken while the stylus touches
+    the surface would make its force part of the sensor's bias (the robot side averages the
+    readings of the control cycles that start within ``robot.ft_tare_seconds``).
+
+    Args:
+        tare_seconds: ``robot.ft_tare_seconds`` [s] (0: no tare, nothing to check).
+        time, in_contact: the step's time after it [s] and whether it ends in contact (scalars,
+            or arrays of a batch).
+        envs: the indices of a batch's envs (``None``: one env), for the message.
+
+    Raises:
+        ConfigError: a step in contact ends before the tare window does.
+    """
+    if tare_seconds <= 0:
+        return
+    bad = np.asarray(in_contact, dtype=bool) & (np.asarray(time, dtype=float) < tare_seconds)
+    if bad.any():
+        t = float(np.min(np.broadcast_to(np.asarray(time, dtype=float), bad.shape)[bad]))
+        who = "the stylus" if envs is None else f"the stylus of envs {np.asarray(envs)[bad].tolist()}"
+        raise ConfigError(
+            f"the F/T tare (robot.ft_tare_seconds={tare_seconds!r} s) overlaps contact: {who} touched "
+            f"the surface at t = {t:.3f} s, inside the tare window, and the tare would take the contact "
+            "force for the sensor's bias; give robot.ft_tare_seconds shorter than the time to first "
+            "contact (robot='fri_tare' tares for 0.048 s), or 0"
+        )

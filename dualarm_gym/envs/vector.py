@@ -34,12 +34,13 @@ from gymnasium.vector.utils import batch_space
 
 from dualarm_gym import layout, native
 from dualarm_gym.envs.dual_arm_env import DualArmEnv
-from dualarm_gym.envs.step_info import INFO_KEYS, REWARD_TERM_KEYS
+from dualarm_gym.envs.step_info import INFO_KEYS, REWARD_TERM_KEYS, check_tare
 from dualarm_gym.envs.step_info import step_infos as batch_infos
 from dualarm_gym.errors import ConfigError, InvalidAction, StateError, choice_error
 
 _REWARD = layout.OUT["reward"].start
 _CONTACT_LOST = layout.OUT["contact_lost"].start
+_CONTACT = layout.OUT["contact_normal_force"].start
 
 
 def usable_cpus() -> int:
@@ -156,6 +157,7 @@ class DualArmVectorEnv(VectorEnv):
         self._times = np.zeros(num_envs)
         self._step_counts = np.zeros(num_envs, dtype=np.int64)  # each env's _step_count, mirrored
         self._dt, self._max_steps = first.dt, first.max_steps
+        self._tare = first.config.robot.ft_tare_seconds  # the F/T tare window, checked each step
         self._autoreset_envs = np.zeros(num_envs, dtype=bool)
         self._was_reset = np.zeros(num_envs, dtype=bool)
         self._all = np.ones(num_envs, dtype=bool)
@@ -316,6 +318,8 @@ class DualArmVectorEnv(VectorEnv):
                 self._obs[i] = env._last_obs
         self._step_counts[stepped] += 1
         np.multiply(self._step_counts, self._dt, out=self._times)  # DualArmEnv.time, env by env
+        contact = ~diverged & (self._out[:, _CONTACT] < layout.IN_CONTACT_FORCE)
+        check_tare(self._tare, self._times[stepped], contact[stepped], np.flatnonzero(stepped))
         ended = diverged | (self._out[:, _CONTACT_LOST] > 0)
         self._terminations[stepped] = ended[stepped]
         self._truncations[stepped] = (~ended & (self._step_counts >= self._max_steps))[stepped]
