@@ -66,6 +66,10 @@ def test_the_search_keeps_the_zero_action_as_a_candidate_and_resumes(tmp_path):
 def test_the_search_and_the_schedule_refuse_what_they_cannot_do(tmp_path):
     with pytest.raises(DualArmError, match="trains on split 'train'"):
         policy_search.search("DualArmTable-v0", {"split": "heldout"}, tmp_path / "x.json", 10**6)
+    (tmp_path / "mine.json").write_text('{"my": "own"}')
+    with pytest.raises(DualArmError, match="not a schedule's result file"):
+        policy_search.search("DualArmTable-v0", {}, tmp_path / "mine.json", 10**6)
+    assert (tmp_path / "mine.json").read_text() == '{"my": "own"}'
     with pytest.raises(DualArmError, match="below one generation"):
         policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 100)
     with pytest.raises(DualArmError, match="finite"):

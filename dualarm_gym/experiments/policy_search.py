@@ -107,6 +107,13 @@ def search(
     if budget_steps < per_generation:
         raise DualArmError(f"budget {budget_steps} is below one generation's {per_generation} env steps")
     dim = N_ACTION * (N_FEATURES + 1)
+    if out.exists():
+        try:
+            theirs = "schedule" in json.loads(out.read_text())
+        except (OSError, UnicodeDecodeError, ValueError, TypeError):
+            theirs = False
+        if not theirs:
+            raise DualArmError(f"--out {out} exists and is not a schedule's result file; give a new file")
     state_path = out.with_name(out.name + ".state")
     if state_path.is_file():
         with state_path.open("rb") as f:
