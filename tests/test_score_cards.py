@@ -73,3 +73,40 @@ def test_a_report_of_another_split_is_refused(tmp_path):
     report = _report("heldout", range(2), [1.0, 1.0], [1.0, 1.0], tmp_path)
     with pytest.raises(DualArmError, match="the 'indist' report is of split 'heldout'"):
         score_cards.write_cards({"indist": report})
+
+
+SHIPPED = [
+    f"{case}_{row}"
+    for case in ("table_JR", "cabinet_JR_prime")
+    for row in ("score_fallback", "search_fallback")
+]
+
+
+@pytest.mark.recorded
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_score_rows_reproduce_their_cards_on_both_splits(name):
+    """A shipped row, loaded as the tables load it (``heldout.contenders``: the episodes' env
+    kwargs, the reward's left out) and run by the evaluation's runner on the first seed of each
+    split, gives the per-seed numbers its card's metrics file records (measured 2026-12-21, AMD
+    EPYC), to the cross-CPU tolerance of the other cards (``recorded.assert_card_metrics``)."""
+    from recorded import assert_card_metrics
+
+    from dualarm_gym.agents import PRETRAINED_DIR
+    from dualarm_gym.evaluation.metrics import episode_metrics
+    from dualarm_gym.evaluation.runner import run_contender
+    from dualarm_gym.experiments import heldout
+
+    task, jac = name.split("_J")[0], "J" + name.split("_J")[1].rsplit("_", 2)[0]
+    row = "residual_score_fallback" if "score" in name else "search_fallback"
+    folder = PRETRAINED_DIR / "heldout"
+    metrics_file = (
+        folder / name / "split_metrics.json" if "score" in name else folder / f"{name}.metrics.json"
+    )
+    saved = json.loads(metrics_file.read_text())["per_seed"]
+    for split, seed in (("indist", heldout.INDIST_SEEDS[0]), ("heldout", heldout.SEEDS[0])):
+        rows, _ = heldout.contenders(folder, [task], {**HELDOUT_ENV, "split": split})
+        (c,) = [r for r in rows if r.kind == row and r.jacobian == jac]
+        ep = run_contender(c, seed)
+        m = episode_metrics(ep.log, ep.diverged, ep.episode_return)
+        got = {k: float(m[k]) for k in ("force_rmse", "err_x", "err_z", "out_of_contact")}
+        assert_card_metrics(got, saved[split][str(seed)], (name, split, seed))
