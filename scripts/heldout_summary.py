@@ -11,11 +11,9 @@ import json
 import sys
 from pathlib import Path
 
-from dualarm_gym.evaluation import stats
-from dualarm_gym.evaluation.metrics import reduction
 from dualarm_gym.evaluation.report import change_text, jacobian_name
 from dualarm_gym.experiments.heldout import LABELS, ROWS
-from dualarm_gym.experiments.score_cards import SCORE_ROWS, base_row
+from dualarm_gym.experiments.score_cards import SCORE_ROWS, row_kwargs, split_lines
 
 SPLITS = (("indist", "heldout_indist", "In distribution"), ("heldout", "heldout", "Extrapolation"))
 SHORT = {
@@ -26,8 +24,11 @@ SHORT = {
 }
 
 
-def _rmse(case, row):
-    return [float(e["force_rmse"]) for e in case["per_seed"][row]]
+def _change(red) -> str:
+    """A paired reduction (positive: lower) as a change (negative: lower); "-" where there is none."""
+    if not red:
+        return "-"
+    return change_text({"estimate": -red["estimate"], "ci95": [-red["ci95"][1], -red["ci95"][0]]})
 
 
 def main(argv: list[str]) -> int:
@@ -53,22 +54,9 @@ def main(argv: list[str]) -> int:
             for row in SCORE_ROWS:
                 if row not in case["per_seed"]:
                     continue
-                kwargs = (
-                    json.loads(Path(case["sources"][row]).read_text())["env_kwargs"]
-                    if row.startswith("search")
-                    else json.loads((Path(case["sources"][row]) / "config.json").read_text())["env_kwargs"]
-                )
-                zero = base_row(kwargs, report["env"])
-                z = stats.bootstrap_ci(reduction, [_rmse(case, zero), _rmse(case, row)], 10_000)
-                vs_zero = change_text({"estimate": -z[0], "ci95": [-z[2], -z[1]]})
-                red = case["against_best_fixed"].get(row, {}).get("force_rmse_reduction")
-                vs_best = (
-                    change_text({"estimate": -red["estimate"], "ci95": [-red["ci95"][1], -red["ci95"][0]]})
-                    if red
-                    else "-"
-                )
-                rooms = case.get("oracle_room", {})
-                share = change_text(rooms[row]) if row in rooms else "-"
+                v = split_lines(row, case, report["env"], row_kwargs(row, case["sources"][row]), 10_000)
+                vs_zero, vs_best = _change(v["vs_zero_action"]), _change(v["vs_best_fixed"])
+                share = change_text(v["oracle_room"]) if v["oracle_room"] else "-"
                 fixed = f"{LABELS[best]}, {s[best]['force_rmse']['mean']:.2f}"
                 lead = f"| {task} {jacobian_name(jac)} | {fixed} | {room} " if first else "| | | "
                 first = False

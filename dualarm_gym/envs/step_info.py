@@ -103,7 +103,7 @@ def check_tare(tare_seconds: float, time: Any, in_contact: Any, envs: Any = None
     Raises:
         ConfigError: a step in contact ends before the tare window does.
     """
-    if tare_seconds <= 0:
+    if tare_seconds <= 0 or float(np.min(time)) >= tare_seconds:  # no tare, or past its window
         return
     bad = np.asarray(in_contact, dtype=bool) & (np.asarray(time, dtype=float) < tare_seconds)
     if bad.any():

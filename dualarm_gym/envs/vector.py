@@ -318,8 +318,9 @@ class DualArmVectorEnv(VectorEnv):
                 self._obs[i] = env._last_obs
         self._step_counts[stepped] += 1
         np.multiply(self._step_counts, self._dt, out=self._times)  # DualArmEnv.time, env by env
-        contact = ~diverged & (self._out[:, _CONTACT] < layout.IN_CONTACT_FORCE)
-        check_tare(self._tare, self._times[stepped], contact[stepped], np.flatnonzero(stepped))
+        if self._tare > 0 and self._times[stepped].min() < self._tare:  # within the tare window only
+            contact = ~diverged & (self._out[:, _CONTACT] < layout.IN_CONTACT_FORCE)
+            check_tare(self._tare, self._times[stepped], contact[stepped], np.flatnonzero(stepped))
         ended = diverged | (self._out[:, _CONTACT_LOST] > 0)
         self._terminations[stepped] = ended[stepped]
         self._truncations[stepped] = (~ended & (self._step_counts >= self._max_steps))[stepped]

@@ -38,6 +38,12 @@ def base_row(env_kwargs: dict[str, Any], env: dict[str, Any]) -> str:
     raise DualArmError(f"no analytic row has the robot side and gains {mine}")
 
 
+def row_kwargs(row: str, path: str | Path) -> dict[str, Any]:
+    """The env kwargs a score row was made with (a schedule's file, or a policy's ``config.json``)."""
+    p = Path(path)
+    return json.loads((p if row.startswith("search") else p / "config.json").read_text())["env_kwargs"]
+
+
 def _series(case: dict[str, Any], row: str) -> list[float]:
     return [float(e["force_rmse"]) for e in case["per_seed"][row]]
 
@@ -171,11 +177,7 @@ def write_cards(reports: dict[str, dict[str, Any]], n_resamples: int = 10_000) -
                 path = case["sources"].get(row)
                 if path is None:
                     continue
-                kwargs = (
-                    json.loads(Path(path).read_text())["env_kwargs"]
-                    if row.startswith("search")
-                    else json.loads((Path(path) / "config.json").read_text())["env_kwargs"]
-                )
+                kwargs = row_kwargs(row, path)
                 entry = found.setdefault((key, row), {"path": Path(path), "splits": {}, "seeds": {}})
                 entry["splits"][split] = split_lines(row, case, report["env"], kwargs, n_resamples)
                 entry["seeds"][split] = report["seeds"]
