@@ -82,19 +82,20 @@ def search_rate(generations: int, popsize: int = 12, episodes: int = 4) -> dict:
 
 
 def measure(env_steps: int, ppo_steps: int, generations: int) -> dict:
-    """Every rate and the two ratios."""
-    ppo = ppo_rate(ppo_steps)
-    search = search_rate(generations)
-    env_ppo = env_rate(ppo["num_envs"], env_steps)
-    env_search = env_rate(search["num_envs"], env_steps)
-    return {
-        "ppo": {**ppo, "env_steps_per_s": round(env_ppo, 1), "ratio": ppo["steps_per_s"] / env_ppo},
-        "search": {
-            **search,
-            "env_steps_per_s": round(env_search, 1),
-            "ratio": search["steps_per_s"] / env_search,
-        },
-    }
+    """Every rate and the two ratios. The batched env's rate is measured right before and right
+    after each learner and averaged: this machine's speed drifts within minutes."""
+    out = {}
+    for name, num_envs, run in (
+        ("ppo", 32, lambda: ppo_rate(ppo_steps)),
+        ("search", 48, lambda: search_rate(generations)),
+    ):
+        before = env_rate(num_envs, env_steps)
+        learner = run()
+        after = env_rate(num_envs, env_steps)
+        env = 0.5 * (before + after)
+        out[name] = {**learner, "env_steps_per_s": round(env, 1), "ratio": learner["steps_per_s"] / env,
+                     "env_before_after": [round(before), round(after)]}  # fmt: skip
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
