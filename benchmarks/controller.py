@@ -65,12 +65,12 @@ def measure_native(
     if nat is None:
         env.close()
         return {**result, "total_us": None, "stages_us": {}, "errors": {"native": "the env runs numpy"}}
-    t = u.time
-    tau = nat.update(t)
+    step = u._step_count
+    tau = nat.update(step)
     if tau.shape != (14,) or not np.all(np.isfinite(tau)):
         raise ValueError(f"the compiled update returned {tau!r}")
-    result["total_us"] = time_per_call_us(lambda: nat.update(t), calls, repeats)
-    result["stages_us"] = {name: time_per_call_us(fn, calls, repeats) for name, fn in nat.parts(t).items()}
+    result["total_us"] = time_per_call_us(lambda: nat.update(step), calls, repeats)
+    result["stages_us"] = {name: time_per_call_us(fn, calls, repeats) for name, fn in nat.parts(step).items()}
     result["errors"] = {}
     env.close()
     return result

@@ -6,8 +6,18 @@ from dualarm_gym.model import load_model
 __version__ = "0.1.0"
 
 from dualarm_gym.envs import register_envs  # noqa: E402
-from dualarm_gym.tasks import SCENES, TASKS, Task, register_task  # noqa: E402
+from dualarm_gym.tasks import SCENES, TASKS, Success, Task, register_task, register_trajectory  # noqa: E402
 
 register_envs()
 
-__all__ = ["SCENES", "TASKS", "DualArmError", "Task", "load_model", "register_envs", "register_task"]
+__all__ = [
+    "SCENES",
+    "TASKS",
+    "DualArmError",
+    "Success",
+    "Task",
+    "load_model",
+    "register_envs",
+    "register_task",
+    "register_trajectory",
+]

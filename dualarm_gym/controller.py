@@ -61,6 +61,8 @@ class JacobianMode(enum.Enum):
         raise choice_error("jacobian", value, [m.value for m in cls])
 
 
+# the Jacobian switch's values, in the order of every table (J_R, then J'_R)
+JACOBIANS: tuple[str, ...] = tuple(mode.value for mode in JacobianMode)
 CONTROL_RATES_HZ = (125, 250, 500, 1000)
 NULL_SPACES = ("dynamic", "static")  # the null-space projector of eq. (14)
 

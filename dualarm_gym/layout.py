@@ -27,11 +27,6 @@ MAX_SURFACES = 8  # surfaces a task's stylus may touch
 # random-walk steps (6), command jitter in physics steps (1)
 NOISE_COLUMNS = 13
 MAX_DELAY_CYCLES = 4  # robot.delay_cycles: the length of the compiled step's command queue
-# The kinds of relative trajectory a task declares (``Task.trajectory``); both backends dispatch on
-# it (``Task.z_offset`` and ``dag_target`` in ``dualarm_step.c``):
-#   eq15: z_R follows eq. (15), ``z_R,0 + A (cos ωt - cos(ωt - φ))``; the other axes hold;
-#   hold: every relative axis holds its start value (force regulation on a still surface).
-TRAJECTORIES: tuple[str, ...] = ("eq15", "hold")
 # The laws along the force axis (``Gains.force_law``; both backends dispatch on it): the PI law,
 # the adaptive impedance of Jung, Hsia & Bonitz 2004, the indirect adaptive law of Seraji &
 # Colbaugh 1997 (:mod:`dualarm_gym.force_adaptation`).
@@ -186,6 +181,21 @@ STEP_OUTPUTS: tuple[tuple[str, int], ...] = (
     # longer has, and 1 at the step that ends it by a loss of contact
     ("reward_end", 1),
     ("contact_lost", 1),
+    # 1 at the step that reaches the task's success (tasks.Success): the episode ends there
+    ("success", 1),
+)
+
+# The columns of a task's target table (:meth:`dualarm_gym.tasks.Task.target_table`): what the
+# controller tracks at each control step, sampled once per episode. Both backends read the same
+# rows, so the compiled step holds no task's formula: the relative position and velocity targets
+# (S2 coordinates) [m], [m/s], the desired force along y_R [N], the reference end-effector's
+# null-space position target (world) [m], and the sine and cosine of the observed phase [-].
+TARGET_COLUMNS: tuple[tuple[str, int], ...] = (
+    ("p_rel", 3),
+    ("v_rel", 3),
+    ("force", 1),
+    ("p_null", 3),
+    ("phase", 2),
 )
 
 # The reward's weighted terms, in the order of the weights vector handed to C.
@@ -210,6 +220,8 @@ def _offsets(table) -> dict[str, slice]:
 
 
 OUT = _offsets(STEP_OUTPUTS)
+TARGET = _offsets(TARGET_COLUMNS)
+N_TARGET = sum(size for _, size in TARGET_COLUMNS)
 N_OUT = sum(size for _, size in STEP_OUTPUTS)
 EFFECT = _offsets(EFFECTS)
 N_EFFECTS = sum(size for _, size in EFFECTS)
@@ -265,7 +277,8 @@ def c_header() -> str:
         f"#define DAG_IN_CONTACT_FORCE ({IN_CONTACT_FORCE!r})",
     ]
     lines += [f"#define DAG_{name} {i}" for i, name in enumerate(STATUS)]
-    lines += [f"#define TRAJ_{name.upper()} {i}" for i, name in enumerate(TRAJECTORIES)]
+    lines.append(f"#define DAG_NTARGET {N_TARGET}")
+    lines += [f"#define TGT_{name.upper()} {TARGET[name].start}" for name, _ in TARGET_COLUMNS]
     lines += [f"#define FORCE_LAW_{name.upper()} {i}" for i, name in enumerate(FORCE_LAWS)]
     lines += [f"#define OBS_{e.name.upper()} {i} /* {e.doc} */" for i, e in enumerate(OBSERVATION)]
     lines += [f"#define OUT_{name.upper()} {OUT[name].start}" for name, _ in STEP_OUTPUTS]

@@ -20,6 +20,7 @@ pair stands), and :func:`task_for` gives a task its start poses on that robot (:
 from __future__ import annotations
 
 import dataclasses
+import json
 import re
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -43,104 +44,11 @@ ROBOTS_DIR = ASSETS_DIR / "robots"
 _ROBOT_INCLUDE = '<include file="robot.xml"/>'  # how the tasks' scenes take in the LWR pair
 
 # Start joint positions [rad] per arm model and task: each arm's end-effector (the stylus tip
-# site) at the LWR pair's start pose of the task, the same world position and orientation
-# (solve_start_pose from many starts, keeping a solution away from the joint limits and from
-# singularities; tests/test_robots.py checks the poses). Per task, "left" and "right" arms.
+# site) at the LWR pair's start pose of the task, the same world position and orientation. Per
+# task, "left" and "right" arms; the table and how it was found are in the JSON file.
 START_POSES: dict[str, dict[str, dict[str, tuple[float, ...]]]] = {
-    "panda": {
-        "table": {
-            "left": (
-                -0.4086128945,
-                1.3960804430,
-                0.9227602204,
-                -1.8752531871,
-                -0.8994803382,
-                2.3141930663,
-                -2.4458299027,
-            ),
-            "right": (
-                -0.7025959671,
-                0.6293728018,
-                0.3994129927,
-                -1.8335480768,
-                1.5437962325,
-                2.5654868904,
-                1.6643018922,
-            ),
-        },
-        "cabinet": {
-            "left": (
-                -0.4996898464,
-                1.0451941720,
-                0.9561992848,
-                -1.6954558959,
-                1.7845348186,
-                2.5230312132,
-                0.4984634935,
-            ),
-            "right": (
-                0.3321608800,
-                1.5711356665,
-                -1.4238069831,
-                -1.1141251737,
-                1.0028760383,
-                1.5527192067,
-                2.6555658959,
-            ),
-        },
-    },
-    "iiwa": {
-        "table": {
-            "left": (
-                -1.9987310257,
-                -1.6533768496,
-                2.0740851568,
-                -1.3523853046,
-                1.6920167264,
-                1.5661982980,
-                1.8316854652,
-            ),
-            "right": (
-                0.1824529314,
-                1.3818324820,
-                1.9603172901,
-                1.4815169393,
-                -0.7848719755,
-                1.5309817082,
-                1.2103878294,
-            ),
-        },
-        "cabinet": {
-            "left": (
-                0.8332344660,
-                1.5719842782,
-                1.9656334652,
-                1.4022409692,
-                -0.0806731041,
-                1.6004928461,
-                0.6144088273,
-            ),
-            "right": (
-                -0.0468645484,
-                1.5398691479,
-                1.9585043011,
-                0.5893381529,
-                0.7590043893,
-                -1.6247470162,
-                -1.0898762281,
-            ),
-        },
-    },
-    "ur5e": {
-        "table": {
-            "left": (3.9105845334, -4.1787395992, 1.9382981755, 3.6539703393, 2.0724174429, 1.2521807877),
-            "right": (2.9034830928, -3.9361154033, 1.7576192005, -1.6365378860, 2.2114722386, 1.1627064204),
-        },
-        "cabinet": {
-            "left": (-2.7148796411, -3.6312413565, 1.4655071445, 2.1657801985, -2.1912280375, -2.1378236591),
-            "right": (-3.2963158934, 2.7508333660, 1.2432526686, 3.4373175328, 1.2516644926, 0.9615312263),
-        },
-    },
+    arm: {task: {side: tuple(q) for side, q in sides.items()} for task, sides in by_task.items()}
+    for arm, by_task in json.loads((ASSETS_DIR / "robots" / "start_poses.json").read_text())["poses"].items()
 }
 
 # The torso and the two base frames of envs_assets/robot.xml (degrees, as there; its eulerseq is
@@ -370,12 +278,15 @@ class _ShippedPair(DualArmRobot):
 
 
 def _shipped(left: str, right: str) -> _ShippedPair:
+    # the tasks both arms have start poses for, each in its own scene
     poses = {
         task: {"left": START_POSES[left][task]["left"], "right": START_POSES[right][task]["right"]}
-        for task in ("table", "cabinet")
+        for task in START_POSES[left]
+        if task in START_POSES[right]
     }
+    scenes = {task: get_task(task).scene for task in poses}
     name = left if left == right else f"{left}_{right}"
-    return _ShippedPair(name, {"table": "table", "cabinet": "cabinet"}, poses, left_arm=left, right_arm=right)
+    return _ShippedPair(name, scenes, poses, left_arm=left, right_arm=right)
 
 
 # A mixed pair, the iiwa (7 joints) on the left and the UR5e (6) on the right: every arm's start

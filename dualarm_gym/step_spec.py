@@ -8,7 +8,8 @@ hooks, :meth:`dualarm_gym.envs.DualArmEnv._step_numpy`) reads these objects;
 C context's fields (``DAG_FIELDS`` in ``dualarm_step.c``), which
 :class:`dualarm_gym.native.NativeStep` sets by name. The robot side's settings, which change at
 each reset, come from :meth:`dualarm_gym.robot.RobotSide.context_fields` the same way; the task's
-start poses from :meth:`dualarm_gym.native.NativeStep.set_task_state`. ``tests/test_step_spec.py``
+start orientations and the episode's target table from
+:meth:`dualarm_gym.native.NativeStep.set_task_state`. ``tests/test_step_spec.py``
 checks that together they fill every setting of the context.
 """
 
@@ -46,6 +47,7 @@ class StepSpec:
         max_steps: env steps per episode.
         max_joint_speed: the joint speed beyond which the simulation has diverged [rad/s].
         tool_geom: the stylus tip's geom id; surface_geoms: the task's surfaces' geom ids.
+        success_sites: the (site, frame) site ids of the task's success, or ``(-1, -1)``.
     """
 
     config: EnvConfig
@@ -61,6 +63,7 @@ class StepSpec:
     max_joint_speed: float
     tool_geom: int
     surface_geoms: tuple[int, ...]
+    success_sites: tuple[int, int]
 
     @classmethod
     def build(cls, model: mujoco.MjModel, config: EnvConfig) -> StepSpec:
@@ -92,6 +95,9 @@ class StepSpec:
             max_joint_speed=MAX_JOINT_SPEED,
             tool_geom=tip_geom(model, task.tool),
             surface_geoms=tuple(model.geom(name).id for name in task.surfaces),
+            success_sites=(-1, -1)
+            if task.success is None
+            else (model.site(task.success.site).id, model.site(task.success.frame).id),
         )
 
     @property
@@ -170,13 +176,11 @@ class StepSpec:
             **{f"aim_{f.name}": getattr(g.adaptive, f.name) for f in dataclasses.fields(g.adaptive)},
             **{f"ind_{f.name}": getattr(g.indirect, f.name) for f in dataclasses.fields(g.indirect)},
             # the task
-            "trajectory": layout.TRAJECTORIES.index(task.trajectory),
-            "task_force": task.force,
-            "force_ramp": task.force_ramp,
-            "amplitude": task.amplitude,
-            "omega": task.omega,
-            "phase_lag": task.phase_lag,
-            "null_amplitude": task.null_amplitude,
+            # (its target table and start orientations come at each reset: set_task_state)
+            "success_site": self.success_sites[0],
+            "success_frame": self.success_sites[1],
+            "success_low": task.success.low if task.success is not None else zeros6[:3],
+            "success_high": task.success.high if task.success is not None else zeros6[:3],
             "motion_scale": task.motion_scale,
             "reward_weights": self.config.reward_weights.as_tuple(),
             "reward_contact": int(self.config.reward_force == "contact"),

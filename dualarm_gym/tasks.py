@@ -1,31 +1,24 @@
 """The paper's two experiments: start configurations, desired trajectories, contact metrics.
 
-* ``table`` (experiment I): the right arm's stylus presses -20 N on a table along ``y_R`` (the
-  left end-effector's y axis, which points up, out of the table) while ``z_R`` follows eq. (15),
-  ``z_R,des = z_R,0 + A (cos ωt - cos(ωt - φ))``, A = 0.5 m, ω = 0.15π rad/s, φ = 10°; the other
-  relative axes hold their initial values and the null space holds the left end-effector's pose.
-* ``mobile_table``: experiment I with each arm's base on a holonomic mobile base (planar x, y,
-  yaw), controlled through ``J_RT`` of eq. (4); the bases start at the torso mounting.
-* ``cabinet`` (experiment II): the roles swap. The right arm's gripper (the reference) holds door
-  1's handle (weld ``grasp``) and opens and closes it by moving along ``y_R`` (the door's outward
-  normal): its null-space target moves ``B (1 - cos ωt) / 2`` along ``y_R``, B = 0.10 m, and the
-  door's arc is absorbed by the null space. The left arm's stylus presses -30 N on door 2 along
-  ``y_R`` and oscillates along ``z_R`` as in eq. (15).
+``table`` (experiment I), ``mobile_table`` (experiment I on mobile bases, through ``J_RT``) and
+``cabinet`` (experiment II); each task's :attr:`Task.description` says what it is (the env pages
+print it).
 
 Start configurations (rad) were found by inverse kinematics on our model and are reached exactly;
 the stylus starts 1 mm from its surface (approaching).
 
 A task is data: one :class:`Task` entry in :data:`TASKS` (or :func:`register_task`) and one scene
-file. Its trajectory is one of the kinds of :data:`dualarm_gym.layout.TRAJECTORIES`, on which both
-backends dispatch; the scenes (:data:`SCENES`) and the Gymnasium ids (:func:`env_ids`) follow from
-the table.
+file. Its trajectory is a kind of :data:`TRAJECTORIES`, a Python function sampled once per episode
+into the target table that both backends read (:meth:`Task.target_table`), so that a new kind needs
+no edit of the compiled step; its success is a box (:class:`Success`); the scenes (:data:`SCENES`)
+and the Gymnasium ids (:func:`env_ids`) follow from the table.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable
 
 import gymnasium as gym
 import mujoco
@@ -35,127 +28,73 @@ from dualarm_gym import layout
 from dualarm_gym.controller import Target
 from dualarm_gym.errors import ConfigError, check_number, choice_error
 from dualarm_gym.model import ARMS, arm_index, other_arm, scene_path, tip_geom
+from dualarm_gym.rewards import MAX_WEIGHT, OBJECTIVES, Objective, RewardWeights  # noqa: F401 (re-exported)
+
+# -- kinds of relative trajectory ---------------------------------------------------------------
+# A kind maps (task, times (n,)) to the relative target's shift from its start pose and that
+# shift's time derivative, (n, 3) each, in S2 coordinates [m], [m/s]. It runs once per episode
+# (:meth:`Task.target_table`), in Python, for both backends: a new kind is one function here or
+# one :func:`register_trajectory` call, with no edit of the compiled step.
+Trajectory = Callable[["Task", np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _eq15(task: Task, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (15) along ``z_R``: ``A (cos ωt - cos(ωt - φ))``; the other axes hold."""
+    a, w, phi = task.amplitude, task.omega, task.phase_lag
+    shift, velocity = np.zeros((len(t), 3)), np.zeros((len(t), 3))
+    shift[:, 2] = a * (np.cos(w * t) - np.cos(w * t - phi))
+    velocity[:, 2] = -a * w * (np.sin(w * t) - np.sin(w * t - phi))
+    return shift, velocity
+
+
+def _hold(task: Task, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every relative axis holds its start value (force regulation on a still surface)."""
+    return np.zeros((len(t), 3)), np.zeros((len(t), 3))
+
+
+TRAJECTORIES: dict[str, Trajectory] = {"eq15": _eq15, "hold": _hold}
+
+
+def register_trajectory(name: str, trajectory: Trajectory, *, replace: bool = False) -> None:
+    """Add a kind of relative trajectory (``Task.trajectory``): ``trajectory(task, t)`` returns the
+    relative target's shift (n, 3) [m] and its velocity (n, 3) [m/s] at the times ``t`` (n,) [s],
+    in S2 coordinates. Both backends read it through :meth:`Task.target_table`."""
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"a trajectory's name must be a non-empty string, got {name!r}")
+    if not callable(trajectory):
+        raise ConfigError(f"trajectory {name!r} must be a function (task, t) -> (shift, velocity)")
+    if name in TRAJECTORIES and not replace:
+        raise ConfigError(f"a trajectory named {name!r} exists; pass replace=True to replace it")
+    TRAJECTORIES[name] = trajectory
 
 
 @dataclasses.dataclass(frozen=True)
-class RewardWeights:
-    """Weights of the reward's terms (each weighted term is reported in ``info``).
+class Success:
+    """Where an episode succeeds: site :attr:`site` inside a box in site :attr:`frame`'s frame.
+
+    Checked after every step on the physics' state (both backends: ``succeeded`` in
+    ``dualarm_step.c``, :meth:`Task.succeeded`); reaching it ends the episode (``terminated``,
+    ``info["is_success"]``).
 
     Attributes:
-        force: weight of ``-min((F_err / |F_des|)², 4)`` [-].
-        motion: weight of ``-min((‖(e_x, e_z)‖ / 0.02 m)², 4)`` [-].
-        action: weight of ``-‖a‖²`` [-].
+        site: the site that must arrive (e.g. a peg's tip).
+        frame: the site whose frame the box is in (e.g. a hole's bottom).
+        low, high: the box's corners in ``frame``'s coordinates [m].
     """
 
-    force: float = 1.0
-    motion: float = 1.0
-    action: float = 0.01
+    site: str
+    frame: str
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
 
     def __post_init__(self):
-        # each weighs a penalty: a negative weight would reward the error it stands for; a weight
-        # past MAX_WEIGHT would overflow an episode's return (the terms are capped, the weights not)
-        for field in dataclasses.fields(self):
-            value = check_number(f"reward_weights.{field.name}", getattr(self, field.name), 0.0, MAX_WEIGHT)
-            object.__setattr__(self, field.name, value)
-
-    @classmethod
-    def parse(
-        cls, value: RewardWeights | Mapping[str, float] | None, base: RewardWeights | None = None
-    ) -> RewardWeights:
-        """A :class:`RewardWeights`, or a mapping of some of its names to numbers (the others
-        ``base``'s, the defaults where ``base`` is ``None``)."""
-        if value is None:
-            return base if base is not None else cls()
-        if isinstance(value, cls):
-            return value
-        names = [f.name for f in dataclasses.fields(cls)]
-        if not isinstance(value, Mapping):
-            example = {"force": 1.0, "motion": 1.0, "action": 0.01}
-            raise ConfigError(f"reward_weights must be given by name, e.g. {example}, got {value!r}")
-        unknown = set(value) - set(names)
-        if unknown:
-            raise ConfigError(f"unknown reward_weights {sorted(unknown)}; valid names: {names}")
-        return dataclasses.replace(base, **value) if base is not None else cls(**value)
-
-    def as_tuple(self) -> tuple[float, ...]:
-        return tuple(getattr(self, f.name) for f in dataclasses.fields(self))
-
-
-MAX_WEIGHT = 1e6  # the largest reward weight [-]
-
-
-@dataclasses.dataclass(frozen=True)
-class Objective:
-    """What an episode's return counts (the env's ``reward``), so that it can be the score.
-
-    The reward's terms are :meth:`Task.reward`'s; an objective says over which steps they count,
-    in which unit the force error is, and when a loss of contact ends the episode. An ended
-    episode (``terminated``: a loss of contact, or a diverged simulation) gets, at its last step,
-    ``end_penalty`` for each step it no longer has (:meth:`end_penalty`): the worst reward a step
-    can have, so that ending an episode never pays.
-
-    Attributes:
-        name: the preset's name (:data:`OBJECTIVES`).
-        scored_window: the force and motion terms count only at ``t > force_ramp`` (the
-            evaluation's window: the metrics leave out the 1 s force ramp); else at every step.
-        force_unit: the force error's unit [N]; ``None``: ``max(|F_des|, 1 N)``. The squared
-            force error is capped at ``4 max(|F_des|, 1 N)² / unit²`` (an error of twice the
-            desired force) either way.
-        contact_loss_seconds: a loss of contact (the stylus's MuJoCo normal force above
-            ``layout.IN_CONTACT_FORCE``) this long within the window ends the episode
-            (``terminated``, ``info["contact_lost"]``); 0: never.
-        weights: the default :class:`RewardWeights` (``reward_weights`` given to the env
-            replace some or all of them).
-    """
-
-    name: str
-    scored_window: bool
-    force_unit: float | None
-    contact_loss_seconds: float
-    weights: RewardWeights
-
-    def force_scale(self, task: Task) -> float:
-        """The force error's unit for ``task`` [N]."""
-        return self.force_unit if self.force_unit is not None else max(abs(task.force), 1.0)
-
-    def force_cap(self, task: Task) -> float:
-        """The cap of the squared force error for ``task``, in units of :meth:`force_scale` squared."""
-        return 4.0 * (max(abs(task.force), 1.0) / self.force_scale(task)) ** 2
-
-    def reward_after(self, task: Task) -> float:
-        """The terms count at ``t > reward_after`` [s] (-1: at every step)."""
-        return task.force_ramp if self.scored_window else -1.0
-
-    def loss_steps(self, dt: float) -> int:
-        """Steps out of contact that end the episode at control period ``dt`` [s] (0: never)."""
-        return 0 if self.contact_loss_seconds <= 0 else max(1, int(round(self.contact_loss_seconds / dt)))
-
-    def end_penalty(self, task: Task, weights: RewardWeights, n_action: int) -> float:
-        """The reward of each step an ended episode no longer has: every term at its worst
-        (the action's: every entry at ±1)."""
-        return -(weights.force * self.force_cap(task) + weights.motion * 4.0 + weights.action * n_action)
-
-    @classmethod
-    def parse(cls, value: str | Objective) -> Objective:
-        """An :class:`Objective`, or the name of one of :data:`OBJECTIVES`."""
-        if isinstance(value, cls):
-            return value
-        if not isinstance(value, str) or value not in OBJECTIVES:
-            raise choice_error("reward", value, OBJECTIVES)
-        return OBJECTIVES[value]
-
-
-# The objectives by name (the env's ``reward``):
-#   dense: the reward of v0's first releases: every step counts, the force error in units of
-#          |F_des|, the motion term at weight 1; nothing ends an episode but divergence;
-#   score: the evaluation's own score, force RMSE on the contact after the 1 s ramp: only the
-#          steps the metrics keep count, the force error in N (its return is minus the sum of
-#          squared force errors, which orders episodes exactly as their force RMSE does), no
-#          motion or action term, and a contact lost for 0.25 s ends the episode.
-OBJECTIVES: dict[str, Objective] = {
-    "dense": Objective("dense", False, None, 0.0, RewardWeights()),
-    "score": Objective("score", True, 1.0, 0.25, RewardWeights(force=1.0, motion=0.0, action=0.0)),
-}
+        for name in ("low", "high"):
+            value = tuple(float(v) for v in getattr(self, name))
+            if len(value) != 3 or not all(math.isfinite(v) for v in value):
+                raise ConfigError(f"success.{name} must be 3 finite numbers [m], got {getattr(self, name)!r}")
+            object.__setattr__(self, name, value)
+        if not all(lo <= hi for lo, hi in zip(self.low, self.high, strict=True)):
+            raise ConfigError(f"success.low must not exceed success.high, got {self.low} and {self.high}")
 
 
 @dataclasses.dataclass
@@ -168,19 +107,25 @@ class TaskState:
     r_null0: np.ndarray
     tool_geom: int
     surface_geoms: np.ndarray
+    success_sites: tuple[int, int] = (-1, -1)  # (site, frame) ids of the task's Success, or -1
 
 
 @dataclasses.dataclass(frozen=True)
 class Task:
     """One experiment, with the hooks the env composes (in the spirit of dm_control's ``Task``).
 
-    The hooks: :meth:`initialize_episode` (start state), :meth:`target` (what the controller
-    tracks at time t), :meth:`phase` (the observation's trajectory phase), :meth:`reward` (the
-    reward and its named terms) and :meth:`contact_force` / :meth:`in_contact` (the contact
-    metric, from MuJoCo's own contacts). They are the numpy reference; the compiled step computes
-    the same from the same fields (``dualarm_step.c``: ``dag_target``, which dispatches on
-    :attr:`trajectory`, ``score``, ``contact_force``), which reach it through
-    :meth:`dualarm_gym.step_spec.StepSpec.context_fields`.
+    The hooks: :meth:`initialize_episode` (start state), :meth:`target_table` (what the
+    controller tracks at each control step, sampled once per episode; :meth:`target` is one of
+    its rows), :meth:`reward` (the reward and its named terms), :meth:`succeeded` (the episode's
+    success) and :meth:`contact_force` / :meth:`in_contact` (the contact metric, from MuJoCo's own
+    contacts). Both backends read the same target table, so a task's trajectory is written once,
+    in Python (:data:`TRAJECTORIES`); the reward, success and contact hooks are the numpy reference
+    of generic functions of the compiled step (``score``, ``succeeded``, ``contact_force`` in
+    ``dualarm_step.c``) that take the task's fields as data
+    (:meth:`dualarm_gym.step_spec.StepSpec.context_fields`). A subclass may override
+    :meth:`target_table` (both backends follow it) or :meth:`initialize_episode`; one that overrides
+    a hook the compiled step computes itself (:data:`NATIVE_HOOKS`) runs on the numpy backend only,
+    and the native backend refuses it (:meth:`native_refusal`).
 
     Attributes:
         name: task name.
@@ -188,8 +133,10 @@ class Task:
             ``envs_assets/scene_<name>.xml``, or a path to an MJCF file that includes the robot.
         env_id: the Gymnasium id registered for the task (``None``: none; ``gym.make`` of
             ``DualArmEnv`` with ``task=name`` still works).
-        trajectory: the kind of relative trajectory, a name of
-            :data:`dualarm_gym.layout.TRAJECTORIES` (``"eq15"`` or ``"hold"``).
+        trajectory: the kind of relative trajectory, a name of :data:`TRAJECTORIES` (``"eq15"``,
+            ``"hold"``, or one added by :func:`register_trajectory`).
+        success: where the episode succeeds and ends (:class:`Success`), or ``None``: never.
+        description: one sentence for the env pages (what the task is).
         reference: reference arm (its end-effector is S2).
         q_reference, q_tool: start joint positions [rad] of the reference and tool arms, one per
             joint (7 each on the LWR pair; :mod:`dualarm_gym.robots` has the other arms').
@@ -221,14 +168,18 @@ class Task:
     motion_scale: float = 0.02
     env_id: str | None = None
     trajectory: str = "eq15"
+    success: Success | None = None
+    description: str = ""
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
             raise ConfigError(f"a task's name must be a non-empty string, got {self.name!r}")
         if self.reference not in ARMS:
             raise choice_error(f"task {self.name!r}: reference", self.reference, ARMS)
-        if self.trajectory not in layout.TRAJECTORIES:
-            raise choice_error(f"task {self.name!r}: trajectory", self.trajectory, layout.TRAJECTORIES)
+        if self.trajectory not in TRAJECTORIES:
+            raise choice_error(f"task {self.name!r}: trajectory", self.trajectory, TRAJECTORIES)
+        if self.success is not None and not isinstance(self.success, Success):
+            raise ConfigError(f"task {self.name!r}: success must be a Success or None, got {self.success!r}")
         for name in ("q_reference", "q_tool"):
             value = getattr(self, name)
             if len(value) == 0 or not all(math.isfinite(float(v)) for v in value):
@@ -245,6 +196,14 @@ class Task:
         if len(self.surfaces) > layout.MAX_SURFACES:
             raise ConfigError(
                 f"task {self.name!r}: at most {layout.MAX_SURFACES} surfaces, got {len(self.surfaces)}"
+            )
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "target" in cls.__dict__:
+            raise TypeError(
+                f"{cls.__name__} overrides Task.target, which neither backend steps with: both read "
+                "the episode's target table; override target_table (or register a trajectory kind)"
             )
 
     @property
@@ -297,40 +256,81 @@ class Task:
             r_null0=r_2,
             tool_geom=tip_geom(model, self.tool),
             surface_geoms=np.array([model.geom(name).id for name in self.surfaces]),
+            success_sites=(-1, -1)
+            if self.success is None
+            else (model.site(self.success.site).id, model.site(self.success.frame).id),
         )
 
     def z_offset(self, t: float) -> tuple[float, float]:
-        """The relative target's shift along ``z_R`` and its time derivative [m], [m/s]: for
-        ``"eq15"``, ``A (cos ωt - cos(ωt - φ))``; for ``"hold"``, zero."""
-        if self.trajectory == "hold":
-            return 0.0, 0.0
-        a, w, phi = self.amplitude, self.omega, self.phase_lag
-        return (
-            a * (math.cos(w * t) - math.cos(w * t - phi)),
-            -a * w * (math.sin(w * t) - math.sin(w * t - phi)),
-        )
+        """The relative target's shift along ``z_R`` and its time derivative [m], [m/s] at time
+        ``t`` [s] (for ``"eq15"``, ``A (cos ωt - cos(ωt - φ))``; for ``"hold"``, zero)."""
+        shift, velocity = TRAJECTORIES[self.trajectory](self, np.array([float(t)]))
+        return float(shift[0, 2]), float(velocity[0, 2])
 
-    def target(self, state: TaskState, t: float) -> Target:
-        """The controller's target at time ``t`` [s] after the start."""
-        dz, vz = self.z_offset(t)
-        force = self.force * min(1.0, t / self.force_ramp) if self.force_ramp > 0 else self.force
-        p_null = state.p_null0.copy()
-        if self.null_amplitude:
-            p_null = (
-                p_null + self.null_amplitude * 0.5 * (1.0 - math.cos(self.omega * t)) * state.r_null0[:, 1]
-            )
+    def target_table(self, state: TaskState, times: np.ndarray) -> np.ndarray:
+        """The controller's targets at ``times`` (n,) [s] after the start, one row each, laid out
+        as :data:`dualarm_gym.layout.TARGET_COLUMNS` ((n, ``layout.N_TARGET``) float64).
+
+        The relative position is the start's plus the trajectory's shift (:attr:`trajectory`);
+        the desired force ramps from 0 to :attr:`force` over :attr:`force_ramp`; the reference
+        end-effector's null-space target travels ``B (1 - cos ωt) / 2`` along its start y axis
+        (:attr:`null_amplitude`); the phase is :meth:`phase`.
+        """
+        t = np.asarray(times, dtype=np.float64).reshape(-1)
+        shift, velocity = TRAJECTORIES[self.trajectory](self, t)
+        table = np.empty((len(t), layout.N_TARGET))
+        table[:, layout.TARGET["p_rel"]] = state.p_rel0 + shift
+        table[:, layout.TARGET["v_rel"]] = velocity
+        ramp = np.minimum(1.0, t / self.force_ramp) if self.force_ramp > 0 else np.ones_like(t)
+        table[:, layout.TARGET["force"].start] = self.force * ramp
+        travel = self.null_amplitude * 0.5 * (1.0 - np.cos(self.omega * t))
+        table[:, layout.TARGET["p_null"]] = state.p_null0 + travel[:, None] * state.r_null0[:, 1]
+        phase = self.phase(t)
+        table[:, layout.TARGET["phase"]] = np.stack([np.sin(phase), np.cos(phase)], axis=1)
+        return table
+
+    @staticmethod
+    def target_row(state: TaskState, row: np.ndarray) -> Target:
+        """The :class:`~dualarm_gym.controller.Target` of one row of :meth:`target_table`."""
         return Target(
-            p_rel=state.p_rel0 + np.array([0.0, 0.0, dz]),
+            p_rel=row[layout.TARGET["p_rel"]],
             r_rel=state.r_rel0,
-            v_rel=np.array([0.0, 0.0, vz]),
-            force=force,
-            p_null=p_null,
+            v_rel=row[layout.TARGET["v_rel"]],
+            force=float(row[layout.TARGET["force"].start]),
+            p_null=row[layout.TARGET["p_null"]],
             r_null=state.r_null0,
         )
 
-    def phase(self, t: float) -> float:
-        """The trajectory phase ``ω t`` [rad] (observed as its sine and cosine)."""
+    def target(self, state: TaskState, t: float) -> Target:
+        """The controller's target at time ``t`` [s] after the start (a row of :meth:`target_table`)."""
+        return self.target_row(state, self.target_table(state, np.array([float(t)]))[0])
+
+    def phase(self, t):
+        """The trajectory phase ``ω t`` [rad] at time(s) ``t`` [s] (observed as its sine and
+        cosine, through :meth:`target_table`)."""
         return self.omega * t
+
+    def succeeded(self, data: mujoco.MjData, state: TaskState) -> bool:
+        """Whether ``data`` (the physics' state, kinematics current) reaches :attr:`success`."""
+        site, frame = state.success_sites
+        if site < 0:
+            return False
+        local = data.site_xmat[frame].reshape(3, 3).T @ (data.site_xpos[site] - data.site_xpos[frame])
+        assert self.success is not None
+        return bool(np.all(local >= self.success.low) and np.all(local <= self.success.high))
+
+    def native_refusal(self) -> str | None:
+        """Why the compiled step cannot run this task (a subclass's override of a hook it
+        computes itself, :data:`NATIVE_HOOKS`), or ``None``."""
+        overridden = [h for h in NATIVE_HOOKS if getattr(type(self), h) is not getattr(Task, h)]
+        if not overridden:
+            return None
+        return (
+            f"task {self.name!r} ({type(self).__name__}) overrides {overridden}, which the compiled "
+            "step computes itself from the task's fields; run it with backend='numpy', or express "
+            "it as data (a trajectory kind through register_trajectory or an override of "
+            "target_table, which both backends follow; reward weights; a Success)"
+        )
 
     def reward(
         self,
@@ -397,6 +397,11 @@ class Task:
         return False
 
 
+# The hooks the compiled step computes itself from a task's fields: a subclass that overrides one
+# runs on the numpy backend only (:meth:`Task.native_refusal`).
+NATIVE_HOOKS = ("reward", "succeeded", "contact_force", "in_contact")
+
+
 TASKS: dict[str, Task] = {
     "table": Task(
         name="table",
@@ -407,6 +412,13 @@ TASKS: dict[str, Task] = {
         force=-20.0,
         surfaces=("table_top",),
         env_id="DualArmTable-v0",
+        description=(
+            "Experiment I: the right arm's stylus presses -20 N on a table along ``y_R`` (the left "
+            "end-effector's y axis, which points up, out of the table) while ``z_R`` follows eq. "
+            "(15), ``z_R,des = z_R,0 + A (cos ωt - cos(ωt - φ))``, A = 0.5 m, ω = 0.15π rad/s, "
+            "φ = 10°; the other relative axes hold their initial values and the null space holds "
+            "the left end-effector's pose."
+        ),
     ),
     "cabinet": Task(
         name="cabinet",
@@ -419,14 +431,33 @@ TASKS: dict[str, Task] = {
         surfaces=("door2_panel",),
         grasp="grasp",
         env_id="DualArmCabinet-v0",
+        description=(
+            "Experiment II: the roles swap. The right arm's gripper (the reference) holds door 1's "
+            "handle (weld ``grasp``) and opens and closes it by moving along ``y_R`` (the door's "
+            "outward normal): its null-space target moves ``B (1 - cos ωt) / 2`` along ``y_R``, "
+            "B = 0.10 m, and the door's arc is absorbed by the null space. The left arm's stylus "
+            "presses -30 N on door 2 along ``y_R`` and oscillates along ``z_R`` as in eq. (15)."
+        ),
     ),
 }
 
 
 # Experiment I with each arm on its own holonomic mobile base, controlled through J_RT (eq. 4).
 TASKS["mobile_table"] = dataclasses.replace(
-    TASKS["table"], name="mobile_table", scene="mobile_table", env_id="DualArmMobileTable-v0"
+    TASKS["table"],
+    name="mobile_table",
+    scene="mobile_table",
+    env_id="DualArmMobileTable-v0",
+    description=(
+        "Experiment I with each arm's base on a holonomic mobile base (planar x, y, yaw), "
+        "controlled through ``J_RT`` of eq. (4); the bases start at the torso mounting."
+    ),
 )
+
+# The paper's tasks, in the order of every table: its two experiments (the held-out study and the
+# ablation run these) and the mobile form of experiment I (the comparison adds it on the LWR pair).
+EXPERIMENTS: tuple[str, ...] = ("table", "cabinet")
+PAPER_TASKS: tuple[str, ...] = (*EXPERIMENTS, "mobile_table")
 
 # The scenes the tasks run in (``dualarm-info --scene``): task name -> scene.
 SCENES: dict[str, str] = {name: task.scene for name, task in TASKS.items()}

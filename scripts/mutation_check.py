@@ -146,8 +146,7 @@ PHYSICS: dict[str, list[Edit]] = {
         (C, "if (!(fabs(d->qvel[i]) < c->max_joint_speed[0])) diverged = 1;", "(void)i;"),
     ],
     "force ramp dropped": [
-        (TASKS, "force = self.force * min(1.0, t / self.force_ramp)", "force = self.force * 1.0"),
-        (C, "c->task_force[0] * fmin(1.0, t / ramp)", "c->task_force[0]"),
+        (TASKS, "ramp = np.minimum(1.0, t / self.force_ramp) if", "ramp = np.ones_like(t) if"),
     ],
     "contact force sign": [
         (TASKS, "                sign = 1.0\n", "                sign = -1.0\n"),
@@ -402,9 +401,22 @@ LAYERS: dict[str, Mutation] = {
     # -- the step's description, the tasks as data, the force laws, the privileged reward
     "step spec: a gain not given to the compiled step": _layer(("tests/test_step_spec.py",),
         ("dualarm_gym/step_spec.py", '            "kf": g.kf,\n', "")),
-    "tasks: the hold trajectory runs eq. (15) (both backends)": _layer(("tests/test_task_registry.py",),
-        (TASKS, '        if self.trajectory == "hold":\n', "        if False:\n"),
-        (C, "  if (c->trajectory[0] == TRAJ_EQ15) {", "  if (1) {")),
+    "tasks: the hold trajectory runs eq. (15)": _layer(("tests/test_task_registry.py",),
+        (TASKS, 'TRAJECTORIES: dict[str, Trajectory] = {"eq15": _eq15, "hold": _hold}',
+         'TRAJECTORIES: dict[str, Trajectory] = {"eq15": _eq15, "hold": _eq15}')),
+    "tasks: the compiled step reads the target table's first row only": _layer(
+        ("tests/test_tasks_as_data.py",),
+        (C, "(size_t)DAG_NTARGET * (step < last ? step : last);", "(size_t)DAG_NTARGET * 0;")),
+    "tasks: the compiled step's success box not checked": _layer(("tests/test_tasks_as_data.py",),
+        (C, "  if (c->success_site[0] < 0) return 0.0;", "  return 0.0;")),
+    "tasks: the numpy step's success box off by the frame's rotation": _layer(("tests/test_tasks_as_data.py",),
+        (TASKS, "local = data.site_xmat[frame].reshape(3, 3).T @", "local = np.eye(3) @")),
+    "tasks: a hook the compiled step ignores let through": _layer(("tests/test_tasks_as_data.py",),
+        ("dualarm_gym/envs/dual_arm_env.py", "        if refusal is not None:\n", "        if False:\n")),
+    "vector env: SAME_STEP returns the terminations after the autoreset cleared them": _layer(
+        ("tests/test_tasks_as_data.py",),
+        ("dualarm_gym/envs/vector.py", "return self._obs.copy(), self._rewards.copy(), terminations, truncations, infos",
+         "return self._obs.copy(), self._rewards.copy(), self._terminations.copy(), truncations, infos")),
     "adaptive impedance: the adaptation's sign (both backends)": _layer(
         ("tests/test_force_adaptation.py", "tests/test_force_laws.py"),
         ("dualarm_gym/force_adaptation.py", "self.phi += g.rate * rate_factor * self.dt * err",

@@ -53,10 +53,11 @@ def test_controller_update_equals_the_numpy_reference(task, jacobian, gains):
                 [rng.uniform(-5, 5)],
             ]
         )
-        t = float(rng.uniform(0.0, 5.0))
+        step = int(rng.integers(0, 600))
+        t = step * env.dt
         controller = C.RelativeController(m, cols, env.gains, env.mode, env.dt)
         for _ in range(2):  # twice: the integrators carry over
-            tau_native = nat.update(t, effect)
+            tau_native = nat.update(step, effect)
             target = env.task.target(env.task_state, t)
             wrench = C.tool_wrench(m, d, cols)
             tau = controller.torque(d, target, wrench, C.Residual.from_effects(effect))

@@ -541,5 +541,5 @@ def test_source_meshes_are_not_all_convex():
 def test_robot_assets_stay_small():
     files = [p for p in ROBOTS_DIR.rglob("*") if p.is_file()]
     assert sum(p.stat().st_size for p in files) < 2_000_000
-    assert {p.suffix for p in files} <= {".xml", ".stl", ".md", ""}
+    assert {p.suffix for p in files} <= {".xml", ".stl", ".md", ".json", ""}
     assert (ROBOTS_DIR / "LICENSE-robosuite").is_file() and (ROBOTS_DIR / "README.md").is_file()

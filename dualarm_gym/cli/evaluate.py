@@ -9,12 +9,14 @@ import sys
 from pathlib import Path
 
 from dualarm_gym.console import int_at_least
+from dualarm_gym.controller import JACOBIANS
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation.metrics import SETTLE_SECONDS, check_duration, check_settle_seconds
 from dualarm_gym.evaluation.report import format_table
 from dualarm_gym.evaluation.store import MAX_SEED
 from dualarm_gym.experiments import ablation, comparison, heldout
 from dualarm_gym.experiments import agents as agent_comparison
+from dualarm_gym.tasks import EXPERIMENTS, PAPER_TASKS
 
 DESCRIPTION = """\
 Score the analytic dual-arm controllers and trained policies, one episode per seed, into a
@@ -237,8 +239,8 @@ def main(argv: list[str] | None = None) -> int:
             only_lwr = robot_models == ("lwr",)
             comparison.evaluate(
                 out,
-                args.tasks or (("table", "cabinet", "mobile_table") if only_lwr else ("table", "cabinet")),
-                args.jacobians or ("JR", "JR_prime"),
+                args.tasks or (PAPER_TASKS if only_lwr else EXPERIMENTS),
+                args.jacobians or JACOBIANS,
                 args.rates or (125, 1000),
                 args.gains or ("paper", "tuned"),
                 seeds,

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import warnings
 from collections import OrderedDict
 from collections.abc import Mapping
@@ -49,17 +48,18 @@ from dualarm_gym.controller import (
     Target,
     rotation_error,
 )
-from dualarm_gym.envs.rendering import human_render_problem, make_camera, make_renderer
+from dualarm_gym.envs.rendering import make_camera, render
 from dualarm_gym.envs.step_info import check_tare, step_info
-from dualarm_gym.errors import InvalidAction, RenderError, StateError
+from dualarm_gym.errors import ConfigError, InvalidAction, StateError
 from dualarm_gym.kinematics import RelativeState, relative_state
 from dualarm_gym.model import tip_geom
 from dualarm_gym.robot import RobotConfig, RobotSide, add_joint_friction
 from dualarm_gym.step_spec import StepSpec
-from dualarm_gym.tasks import Objective, RewardWeights, TaskState, get_task
+from dualarm_gym.tasks import Objective, RewardWeights, Task, TaskState, get_task
 
 _OUT_REWARD = layout.OUT["reward"].start  # index into the step outputs, resolved once
 _OUT_CONTACT_LOST = layout.OUT["contact_lost"].start
+_OUT_SUCCESS = layout.OUT["success"].start
 _FALLBACK_WARNED = False
 
 
@@ -244,6 +244,7 @@ class DualArmEnv(gym.Env):
 
         self._state: TaskState | None = None
         self._target: Target | None = None
+        self._targets = np.zeros((1, layout.N_TARGET))  # the episode's target table (reset's)
         self._tau = np.zeros(self.cols.n)
         self._step_count = 0
         self._loss_count = 0  # the numpy step's steps out of contact in the scored window
@@ -259,6 +260,12 @@ class DualArmEnv(gym.Env):
 
     def _make_native(self, backend: str) -> native.NativeStep | None:
         if backend == "numpy":
+            return None
+        refusal = self.task.native_refusal()
+        if refusal is not None:
+            if backend == "native":
+                raise ConfigError(refusal)
+            _warn_numpy_fallback(refusal)
             return None
         try:
             return native.NativeStep(self.model, self.data, self.step_spec, self.robot, self._kin)
@@ -319,6 +326,8 @@ class DualArmEnv(gym.Env):
             self._native = nat = self._make_native("native")
             assert nat is not None  # "native" raises where it cannot be made
             nat.restore(snapshot)
+            if self._state is not None:  # the copy's own target table (a pointer)
+                nat.set_task_state(self._state, self._targets)
 
     # -- the env's relative-task interface -------------------------------------------------
     def relative_jacobian(self) -> np.ndarray:
@@ -368,12 +377,13 @@ class DualArmEnv(gym.Env):
             info["conditions"] = {
                 k: v.copy() if isinstance(v, np.ndarray) else v for k, v in conditions.items()
             }
+        self._targets = self.task.target_table(self._state, np.arange(self.max_steps + 1) * self.dt)
         if self._native is not None:
             nat = self._native
-            nat.set_task_state(self._state)
+            nat.set_task_state(self._state, self._targets)
             nat.reset()
             return nat.obs.copy(), info
-        self._target = self.task.target(self._state, 0.0)
+        self._target = self._target_now()
         self._wrench = self._measure_wrench()
         self._last_obs = self._observation_numpy()
         return self._last_obs.copy(), info
@@ -390,9 +400,9 @@ class DualArmEnv(gym.Env):
         else:
             reward, diverged, out = self._step_numpy(action)
             obs = self._last_obs.copy()
-        terminated = diverged or bool(out[_OUT_CONTACT_LOST])
+        terminated = diverged or bool(out[_OUT_CONTACT_LOST]) or bool(out[_OUT_SUCCESS])
         truncated = not terminated and self._step_count >= self.max_steps
-        info = self._info(out, diverged)
+        info = step_info(out, diverged, self.time, self.task.success is not None)
         check_tare(self.config.robot.ft_tare_seconds, info["time"], info["in_contact"])
         if self.render_mode == "human" and not diverged:
             self.render()
@@ -438,7 +448,7 @@ class DualArmEnv(gym.Env):
 
         m, d = self.model, self.data
         out = np.zeros(layout.N_OUT)
-        self._target = self.task.target(self._state, self.time)
+        self._target = self._target_now()
         diverged = False
         for k in range(self.n_substeps):
             if k > 0 or not self._fresh:
@@ -479,7 +489,7 @@ class DualArmEnv(gym.Env):
         mujoco.mj_step1(m, d)
         self._fresh = True
         self._wrench = self._measure_wrench()
-        self._target = self.task.target(self._state, self.time)
+        self._target = self._target_now()
         self._last_obs = self._observation_numpy()
         assert self._rel is not None  # made by _observation_numpy
         rel_err = self._target.p_rel - self._rel.p_rel
@@ -498,6 +508,10 @@ class DualArmEnv(gym.Env):
                 out[_OUT_CONTACT_LOST] = 1.0
                 out[layout.OUT["reward_end"]] = spec.end_penalty * (self.max_steps - self._step_count)
                 reward = reward + out[layout.OUT["reward_end"]]
+        if self.task.succeeded(d, self._state):  # ends the episode well, whatever else it did
+            out[_OUT_SUCCESS] = 1.0
+            reward -= out[layout.OUT["reward_end"]]
+            out[_OUT_CONTACT_LOST] = out[layout.OUT["reward_end"]] = 0.0
         out[layout.OUT["reward"]] = reward
         out[layout.OUT["normal_force"]] = normal
         out[layout.OUT["desired_force"]] = self._target.force
@@ -545,14 +559,13 @@ class DualArmEnv(gym.Env):
         self._rel = rel = self._relative_state()
         tgt = self._target
         assert tgt is not None
-        phase = self.task.phase(self.time)
         values = {
             "rel_pos_error": tgt.p_rel - rel.p_rel,
             "rel_rot_error": rotation_error(tgt.r_rel, rel.r_rel),
             "rel_twist": rel.jac @ d.qvel[self.cols.dofs],
             "wrench": self._wrench,
             "desired_force": tgt.force,
-            "phase": (math.sin(phase), math.cos(phase)),
+            "phase": self._targets[min(self._step_count, len(self._targets) - 1), layout.TARGET["phase"]],
             "episode_fraction": self._step_count / self.max_steps,
             "joint_pos": d.qpos[self.cols.qpos],
             "joint_vel": d.qvel[self.cols.dofs],
@@ -563,30 +576,17 @@ class DualArmEnv(gym.Env):
         obs = np.nan_to_num(obs, nan=0.0)
         return np.clip(obs, self.obs_layout.low, self.obs_layout.high).astype(np.float32)
 
-    def _info(self, out: np.ndarray, diverged: bool) -> dict[str, Any]:
-        """The step's ``info`` from its outputs (:func:`dualarm_gym.envs.step_info.step_info`)."""
-        return step_info(out, diverged, self.time)
+    def _target_now(self) -> Target:
+        """The target of the current control step: its row of the episode's target table (the
+        last row past the table's end), the rows the compiled step reads too."""
+        row = self._targets[min(self._step_count, len(self._targets) - 1)]
+        return Task.target_row(self._state, row)
 
     # -- rendering -------------------------------------------------------------------------
     def render(self):
         if self._closed:
             raise StateError("the environment is closed; make a new one")
-        if self.render_mode == "rgb_array":
-            if self._renderer is None:
-                self._renderer = make_renderer(self.model, self.config.width, self.config.height)
-            self._renderer.update_scene(self.data, camera=self._camera)
-            return self._renderer.render()
-        if self.render_mode == "human":
-            if self._viewer is None:
-                # GLFW ends the process (exit 1) where it finds no display: look first
-                problem = human_render_problem()
-                if problem:
-                    raise RenderError(problem)
-                from mujoco import viewer
-
-                self._viewer = viewer.launch_passive(self.model, self.data)
-            self._viewer.sync()
-        return None
+        return render(self)
 
     def close(self):
         if self._native is not None:

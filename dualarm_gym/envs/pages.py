@@ -37,6 +37,10 @@ VERSION_HISTORY: dict[str, tuple[str, ...]] = {
         'every missing step at its worst (it was -10); `reward="score"`, the evaluation\'s own '
         "score as the return, whose loss of contact ends the episode (`terminated`, "
         '`info["contact_lost"]`); truncation is only the time limit',
+        "a task may define a success (`tasks.Success`): reaching it ends the episode as `terminated` "
+        'with `info["is_success"]`; the shipped force-tracking tasks define none. The target is '
+        "the episode's target table (`Task.target_table`), read by both backends: past the time "
+        "limit it holds its last value",
     )
 }
 
@@ -76,16 +80,6 @@ def _docstring_section(doc: str, section: str) -> dict[str, str]:
         elif line.strip():
             current.append(line.strip())
     return {name: _md(" ".join(parts)) for name, parts in out.items()}
-
-
-def _task_descriptions() -> dict[str, str]:
-    """``task -> text`` of the bullets ``* ``name`` ...`` of the tasks module's docstring."""
-    doc = inspect.cleandoc(tasks.__doc__ or "")
-    out = {}
-    for m in re.finditer(r"^\* ``(\w+)``(.*?)(?=^\* |^\S|\Z)", doc, re.S | re.M):
-        rest = " ".join(m.group(2).split())
-        out[m.group(1)] = _md(rest if rest.startswith(":") else f" {rest}")
-    return out
 
 
 def _cell(text: str) -> str:
@@ -214,9 +208,8 @@ def env_page(env_id: str) -> str:
     task = tasks.get_task(ENV_IDS[env_id])
     config = EnvConfig(task=task.name)
     obs, action_sizes = _spaces(task)
-    descriptions = _task_descriptions()
-    if task.name not in descriptions:
-        raise ValueError(f"the tasks module's docstring has no bullet for task {task.name!r}")
+    if not task.description:
+        raise ValueError(f"task {task.name!r} has no description (Task.description) for its page")
     steps = round(config.episode_seconds * config.control_hz)
     args = _docstring_section(DualArmEnv.__doc__ or "", "Args")
     version = env_id.rsplit("-", 1)[1]
@@ -233,7 +226,7 @@ def env_page(env_id: str) -> str:
         "",
         "## Description",
         "",
-        f"Task `{task.name}`{descriptions[task.name]}",
+        f"Task `{task.name}`. {_md(task.description)}",
         "",
         "The two arms are controlled as one manipulator through the relative Jacobian "
         '(`jacobian="JR"`, with the wrench transformation matrix Ψ, or `"JR_prime"`, without); '
@@ -261,8 +254,15 @@ def env_page(env_id: str) -> str:
         f"{config.control_hz:g} Hz). It is terminated when the simulation diverges (a joint speed "
         f'above {MAX_JOINT_SPEED:g} rad/s or a non-finite state; then `info["diverged"]` is True) '
         'and, with `reward="score"`, when the stylus has lost contact for 0.25 s after the force '
-        'ramp (`info["contact_lost"]`). The task has no success to reach: `info` has no '
-        "`is_success`.",
+        'ramp (`info["contact_lost"]`). '
+        + (
+            'It is terminated with `info["is_success"]` True when the task\'s success is reached '
+            f"(site `{task.success.site}` inside a box in site `{task.success.frame}`'s frame, "
+            f'from {list(task.success.low)} to {list(task.success.high)} m); `info["is_success"]` '
+            "is False at every other step."
+            if task.success is not None
+            else "The task has no success to reach: `info` has no `is_success`."
+        ),
         "",
         "## Arguments",
         "",

@@ -79,3 +79,24 @@ def _gl_errors() -> tuple[type[BaseException], ...]:
     if isinstance(gl_error, type) and issubclass(gl_error, BaseException):
         errors += (gl_error,)
     return errors
+
+
+def render(env):
+    """One frame of ``env`` (a :class:`~dualarm_gym.envs.DualArmEnv`) in its ``render_mode``: an
+    RGB array (``"rgb_array"``), or MuJoCo's passive viewer brought up to date (``"human"``)."""
+    if env.render_mode == "rgb_array":
+        if env._renderer is None:
+            env._renderer = make_renderer(env.model, env.config.width, env.config.height)
+        env._renderer.update_scene(env.data, camera=env._camera)
+        return env._renderer.render()
+    if env.render_mode == "human":
+        if env._viewer is None:
+            # GLFW ends the process (exit 1) where it finds no display: look first
+            problem = human_render_problem()
+            if problem:
+                raise RenderError(problem)
+            from mujoco import viewer
+
+            env._viewer = viewer.launch_passive(env.model, env.data)
+        env._viewer.sync()
+    return None

@@ -23,6 +23,7 @@ _REWARD_TERM_COLUMNS = tuple(layout.OUT[key].start for key in REWARD_TERM_KEYS)
 INFO_KEYS = ("normal_force", "desired_force", "force_error", "contact_normal_force", "in_contact",
              "rel_pos_error", "time", "diverged", "contact_lost")  # fmt: skip
 _CONTACT_LOST = layout.OUT["contact_lost"].start
+_SUCCESS = layout.OUT["success"].start
 
 
 def _info(column: Callable[[Any], Any], measured: Callable[[Any], Any], time: Any, diverged: Any) -> dict:
@@ -46,7 +47,7 @@ def _info(column: Callable[[Any], Any], measured: Callable[[Any], Any], time: An
     }
 
 
-def step_info(out: np.ndarray, diverged: bool, time: float) -> dict[str, Any]:
+def step_info(out: np.ndarray, diverged: bool, time: float, success: bool = False) -> dict[str, Any]:
     """One step's ``info``: Python numbers, ``rel_pos_error`` a (3,) array; a diverged step has
     no ``reward_*`` entries.
 
@@ -54,6 +55,9 @@ def step_info(out: np.ndarray, diverged: bool, time: float) -> dict[str, Any]:
         out: (N_OUT,) the step's outputs.
         diverged: whether the step diverged.
         time: the time after the step [s].
+        success: the task defines a success (:class:`dualarm_gym.tasks.Success`): ``info`` has
+            ``is_success``, the key SB3 and Gymnasium's wrappers read (a task without one has none,
+            so that no success rate of 0 is logged for it).
     """
     o = out.tolist()
 
@@ -67,16 +71,21 @@ def step_info(out: np.ndarray, diverged: bool, time: float) -> dict[str, Any]:
     if diverged:
         for key in REWARD_TERM_KEYS:
             del info[key]
+    if success:
+        info["is_success"] = not diverged and o[_SUCCESS] > 0
     return info
 
 
-def step_infos(out: np.ndarray, diverged: np.ndarray, times: np.ndarray) -> dict[str, np.ndarray]:
+def step_infos(
+    out: np.ndarray, diverged: np.ndarray, times: np.ndarray, success: bool = False
+) -> dict[str, np.ndarray]:
     """The ``info`` values of ``k`` steps, each key a (k, ...) array (the reward terms too).
 
     Args:
         out: (k, N_OUT) the steps' outputs.
         diverged: (k,) bool, which steps diverged.
         times: (k,) the time after each step [s].
+        success: the task defines a success: ``is_success`` (k,) bool too (as :func:`step_info`).
     """
     ok = ~diverged
 
@@ -86,7 +95,10 @@ def step_infos(out: np.ndarray, diverged: np.ndarray, times: np.ndarray) -> dict
     def measured(x):
         return np.where(ok.reshape(-1, *([1] * (x.ndim - 1))), x, 0.0)
 
-    return _info(column, measured, np.array(times, dtype=float), np.array(diverged, dtype=bool))
+    info = _info(column, measured, np.array(times, dtype=float), np.array(diverged, dtype=bool))
+    if success:
+        info["is_success"] = ok & (out[:, _SUCCESS] > 0)
+    return info
 
 
 def check_tare(tare_seconds: float, time: Any, in_contact: Any, envs: Any = None) -> None:

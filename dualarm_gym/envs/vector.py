@@ -34,12 +34,13 @@ from gymnasium.vector.utils import batch_space
 
 from dualarm_gym import layout, native
 from dualarm_gym.envs.dual_arm_env import DualArmEnv
-from dualarm_gym.envs.step_info import INFO_KEYS, REWARD_TERM_KEYS, check_tare
+from dualarm_gym.envs.step_info import INFO_KEYS, REWARD_TERM_KEYS, check_tare, step_info
 from dualarm_gym.envs.step_info import step_infos as batch_infos
 from dualarm_gym.errors import ConfigError, InvalidAction, StateError, choice_error
 
 _REWARD = layout.OUT["reward"].start
 _CONTACT_LOST = layout.OUT["contact_lost"].start
+_SUCCESS = layout.OUT["success"].start
 _CONTACT = layout.OUT["contact_normal_force"].start
 
 
@@ -152,7 +153,8 @@ class DualArmVectorEnv(VectorEnv):
         self._actions = np.zeros((num_envs, *(first.action_space.shape or ())))
         self._rewards = np.zeros(num_envs)
         self._truncations = np.zeros(num_envs, dtype=bool)
-        self._terminations = np.zeros(num_envs, dtype=bool)  # divergence, a loss of contact
+        self._terminations = np.zeros(num_envs, dtype=bool)  # divergence, a loss of contact, success
+        self._has_success = self.envs[0].task.success is not None  # info has is_success
         self._diverged = np.zeros(num_envs, dtype=bool)
         self._times = np.zeros(num_envs)
         self._step_counts = np.zeros(num_envs, dtype=np.int64)  # each env's _step_count, mirrored
@@ -210,9 +212,10 @@ class DualArmVectorEnv(VectorEnv):
             resetting = self._autoreset_envs.copy()
         stepped = ~resetting if resetting is not None else self._all
         self.step_batch(actions, None if resetting is None else stepped)
-        truncations = self._truncations.copy()  # a reset below clears the env's own flag
+        # a reset below clears the env's own flags
+        truncations, terminations = self._truncations.copy(), self._terminations.copy()
         if mode is AutoresetMode.SAME_STEP:
-            ended = truncations | self._terminations
+            ended = truncations | terminations
             infos = self.step_infos(stepped & ~ended)
             for i in map(int, np.flatnonzero(ended)):
                 final = {"final_obs": self._obs[i].copy(), "final_info": self.env_info(i)}
@@ -225,15 +228,9 @@ class DualArmVectorEnv(VectorEnv):
                 for i in map(int, np.flatnonzero(resetting)):
                     infos = self._add_info(infos, self.reset_env(i), i)
                     self._rewards[i] = 0.0
-                    truncations[i] = False
-            self._autoreset_envs = truncations | self._terminations
-        return (
-            self._obs.copy(),
-            self._rewards.copy(),
-            self._terminations.copy(),
-            truncations,
-            infos,
-        )
+                    truncations[i] = terminations[i] = False
+            self._autoreset_envs = truncations | terminations
+        return self._obs.copy(), self._rewards.copy(), terminations, truncations, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """Each env's frame (``render_mode="rgb_array"``), as SyncVectorEnv returns them."""
@@ -321,7 +318,7 @@ class DualArmVectorEnv(VectorEnv):
         if self._tare > 0 and self._times[stepped].min() < self._tare:  # within the tare window only
             contact = ~diverged & (self._out[:, _CONTACT] < layout.IN_CONTACT_FORCE)
             check_tare(self._tare, self._times[stepped], contact[stepped], np.flatnonzero(stepped))
-        ended = diverged | (self._out[:, _CONTACT_LOST] > 0)
+        ended = diverged | (self._out[:, _CONTACT_LOST] > 0) | (self._out[:, _SUCCESS] > 0)
         self._terminations[stepped] = ended[stepped]
         self._truncations[stepped] = (~ended & (self._step_counts >= self._max_steps))[stepped]
 
@@ -338,7 +335,7 @@ class DualArmVectorEnv(VectorEnv):
 
     def env_info(self, i: int) -> dict[str, Any]:
         """Env ``i``'s ``info`` of its last step, as :meth:`DualArmEnv.step` returns it."""
-        return self.envs[i]._info(self._out[i], bool(self._diverged[i]))
+        return step_info(self._out[i], bool(self._diverged[i]), self.envs[i].time, self._has_success)
 
     def step_infos(self, mask: np.ndarray) -> dict[str, Any]:
         """The last step's ``info`` of the envs of ``mask`` in Gymnasium's vector convention:
@@ -347,10 +344,11 @@ class DualArmVectorEnv(VectorEnv):
         infos: dict[str, Any] = {}
         if not mask.any():
             return infos
-        values = batch_infos(self._out, self._diverged, self._times)
+        values = batch_infos(self._out, self._diverged, self._times, self._has_success)
+        keys = INFO_KEYS + (("is_success",) if self._has_success else ())
         ok = mask & ~self._diverged
         if ok.all():  # the usual case, every env stepped and none diverged: no entry to blank out
-            for key in INFO_KEYS + REWARD_TERM_KEYS:
+            for key in keys + REWARD_TERM_KEYS:
                 infos[key] = values[key]
                 infos[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
             return infos
@@ -360,7 +358,7 @@ class DualArmVectorEnv(VectorEnv):
             infos[key] = np.where(shaped, values[key], np.zeros((), values[key].dtype))
             infos[f"_{key}"] = where.copy()
 
-        for key in INFO_KEYS:
+        for key in keys:
             put(key, mask)
         if ok.any():
             for key in REWARD_TERM_KEYS:
@@ -387,7 +385,8 @@ class DualArmVectorEnv(VectorEnv):
     @property
     def terminations(self) -> np.ndarray:
         """(num_envs,) bool: the last step ended the episode: the simulation diverged, or the
-        objective's loss of contact (``info["contact_lost"]``)."""
+        objective's loss of contact (``info["contact_lost"]``), or the task's success
+        (``info["is_success"]``)."""
         return self._terminations
 
     @property

@@ -28,11 +28,13 @@ from typing import Any
 
 import numpy as np
 
+from dualarm_gym.controller import JACOBIANS
 from dualarm_gym.evaluation import stats
 from dualarm_gym.evaluation.metrics import SETTLE_SECONDS
 from dualarm_gym.evaluation.runner import Contender, load_metrics, run_all
 from dualarm_gym.evaluation.store import write_results
 from dualarm_gym.storage import json_text
+from dualarm_gym.tasks import EXPERIMENTS, get_task
 
 # (label, robot setting, control rate [Hz])
 ROWS: tuple[tuple[str, Any, int], ...] = (
@@ -57,7 +59,7 @@ ROWS: tuple[tuple[str, Any, int], ...] = (
     ("ideal, 1 kHz", "ideal", 1000),
     ("fri, 1 kHz", "fri", 1000),
 )  # fmt: skip
-TASKS = {"table": "DualArmTable-v0", "cabinet": "DualArmCabinet-v0"}
+TASKS = {name: get_task(name).env_id for name in EXPERIMENTS}
 PROJECTORS = ("dynamic", "static")
 PAPER = {
     "table_range_JR": (-4.0, -12.0),
@@ -84,7 +86,7 @@ def contenders(duration: float, rows=None) -> list[tuple[int, str, str, str, Con
             continue
         for task, env_id in TASKS.items():
             for projector in PROJECTORS:
-                for jac in ("JR", "JR_prime"):
+                for jac in JACOBIANS:
                     kwargs = {
                         "jacobian": jac,
                         "control_hz": hz,

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm_gym import controller
 from dualarm_gym.config import EnvConfig
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation import stats
@@ -46,7 +47,7 @@ from dualarm_gym.evaluation.runner import (
 )
 from dualarm_gym.evaluation.store import fingerprint, results_folder, start_run
 
-JACOBIANS = ("JR", "JR_prime")
+JACOBIANS = controller.JACOBIANS
 TARGET_FORCE_REDUCTION = 0.30
 
 

@@ -25,7 +25,7 @@ import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from dualarm_gym.controller import GAIN_PRESETS, JacobianMode
+from dualarm_gym.controller import GAIN_PRESETS, JACOBIANS, JacobianMode
 from dualarm_gym.envs import ENV_IDS
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation import stats
@@ -49,7 +49,7 @@ from dualarm_gym.evaluation.store import (
 from dualarm_gym.robots import LWR, task_for
 from dualarm_gym.robots import robot_models as known_robots
 from dualarm_gym.storage import claim_results_folder
-from dualarm_gym.tasks import TASKS
+from dualarm_gym.tasks import PAPER_TASKS, TASKS
 
 
 def check_distinct(options: Mapping[str, Sequence]) -> None:
@@ -90,8 +90,8 @@ class Case:
 
 def evaluate(
     out_dir: Path,
-    tasks=("table", "cabinet", "mobile_table"),
-    jacobians=("JR", "JR_prime"),
+    tasks=PAPER_TASKS,
+    jacobians=JACOBIANS,
     rates=(125, 1000),
     gains=("paper", "tuned"),
     seeds=(0, 1, 2),

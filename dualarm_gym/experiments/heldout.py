@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm_gym import controller
 from dualarm_gym.conditions import CONDITION_PRESETS, CONDITIONS, Conditions
 from dualarm_gym.console import int_at_least
 from dualarm_gym.errors import DualArmError
@@ -71,9 +72,10 @@ from dualarm_gym.experiments.heldout_rows import (  # noqa: F401  (re-exported: 
     ROWS,
 )
 from dualarm_gym.storage import json_text
+from dualarm_gym.tasks import EXPERIMENTS, get_task
 
-TASK_IDS = {"table": "DualArmTable-v0", "cabinet": "DualArmCabinet-v0"}
-JACOBIANS = ("JR", "JR_prime")
+TASK_IDS = {name: get_task(name).env_id for name in EXPERIMENTS}
+JACOBIANS = controller.JACOBIANS
 # the episodes every row runs (the learned rows' own env kwargs must agree, split aside; the
 # reward's weights, which shape training but not an episode, may differ)
 HELDOUT_ENV: dict[str, Any] = {

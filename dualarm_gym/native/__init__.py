@@ -94,16 +94,19 @@ class NativeStep:
                 raise DualArmError(f"context field {name!r} holds {len(field)} values, got {len(values)}")
             field[: len(values)] = values.tolist()
 
-    def set_task_state(self, state) -> None:
-        """The task's start poses (:class:`dualarm_gym.tasks.TaskState`), after each reset."""
-        self.set_fields(
-            {
-                "p_rel0": state.p_rel0,
-                "r_rel0": state.r_rel0,
-                "p_null0": state.p_null0,
-                "r_null0": state.r_null0,
-            }
-        )
+    def set_task_state(self, state, targets: np.ndarray) -> None:
+        """The task's start orientations (:class:`dualarm_gym.tasks.TaskState`) and the episode's
+        target table (:meth:`dualarm_gym.tasks.Task.target_table`: C-contiguous float64,
+        ``(n, layout.N_TARGET)``, kept alive here while the context points into it), at each reset."""
+        if targets.dtype != np.float64 or targets.ndim != 2 or targets.shape[1] != layout.N_TARGET:
+            raise DualArmError(
+                f"a target table is (n, {layout.N_TARGET}) float64, got {targets.shape} {targets.dtype}"
+            )
+        targets = np.ascontiguousarray(targets)
+        self._targets = targets
+        self.ctx.targets[0] = targets.ctypes.data
+        self.ctx.n_targets[0] = len(targets)
+        self.set_fields({"r_rel0": state.r_rel0, "r_null0": state.r_null0})
 
     def snapshot(self) -> dict[str, list]:
         """Every value of the context but its pointers: settings, episode state, buffers."""
@@ -128,8 +131,9 @@ class NativeStep:
         """Zero the integrators; target, wrench and observation at the (forwarded) start state."""
         self._lib.dag_reset(self.ptr)
 
-    def update(self, time: float, effect: np.ndarray | None = None) -> np.ndarray:
-        """One controller update at the current state (``mj_step1`` done): target at ``time`` [s],
+    def update(self, step: int, effect: np.ndarray | None = None) -> np.ndarray:
+        """One controller update at the current state (``mj_step1`` done): target of control step
+        ``step`` (its row of the target table),
         noise-free tool wrench, relative state and eq. 14's torque (n,), as
         :meth:`dualarm_gym.controller.RelativeController.torque` with the same action effects
         (:data:`dualarm_gym.layout.EFFECTS`; ``None``: none, the analytic law).
@@ -137,18 +141,18 @@ class NativeStep:
         For tests and benchmarks; :meth:`step` does this inside the environment step.
         """
         self.effect[:] = 0.0 if effect is None else effect
-        self._lib.dag_target(self.ptr, time)
+        self._lib.dag_target(self.ptr, step)
         self._lib.dag_measure_wrench(self.ptr, 0)
         self._lib.dag_relative_state(self.ptr)
         self._lib.dag_torque(self.ptr)
         return self.tau.copy()
 
-    def parts(self, time: float) -> dict[str, object]:
+    def parts(self, step: int) -> dict[str, object]:
         """Zero-argument callables, one per stage of :meth:`update` (for the benchmark's
         breakdown), plus ``"call overhead"``: an empty C function through the same interface."""
         lib, ptr = self._lib, self.ptr
         return {
-            "target": functools.partial(lib.dag_target, ptr, time),
+            "target": functools.partial(lib.dag_target, ptr, step),
             "tool_wrench": functools.partial(lib.dag_measure_wrench, ptr, 0),
             "relative_state (mj_jacSite x2, J_R)": functools.partial(lib.dag_relative_state, ptr),
             "eq. 14 (mj_solveM, Lambda, hybrid law, null space)": functools.partial(lib.dag_torque, ptr),

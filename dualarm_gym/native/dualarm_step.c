@@ -23,7 +23,7 @@
  * come from the tables in dualarm_gym/layout.py, which writes this header at build time. */
 #include "dualarm_layout.h"
 
-#define DAG_ABI 4
+#define DAG_ABI 5
 
 /* X(kind, type, name, count): kind P pointer, I int, D double, F float */
 #define DAG_FIELDS(X)                                                                            \
@@ -122,17 +122,16 @@
   X(D, double, base_kp, 6)                                                                     \
   X(D, double, base_kd, 6)                                                                     \
   X(D, double, base_home, 6)                                                                   \
-  X(I, int, trajectory, 1)     /* the task's kind of trajectory: TRAJ_* (layout.TRAJECTORIES) */ \
-  X(D, double, task_force, 1)                                                                  \
-  X(D, double, force_ramp, 1)                                                                  \
-  X(D, double, amplitude, 1)                                                                   \
-  X(D, double, omega, 1)                                                                       \
-  X(D, double, phase_lag, 1)                                                                   \
-  X(D, double, null_amplitude, 1)                                                              \
-  X(D, double, p_rel0, 3)                                                                      \
+  /* the task: its target table (tasks.Task.target_table), one row per control step, owned by   \
+     Python and set at each reset; the start orientations; its success (tasks.Success) */       \
+  X(P, double*, targets, 1)    /* (n_targets, DAG_NTARGET) */                                  \
+  X(I, int, n_targets, 1)                                                                      \
   X(D, double, r_rel0, 9)                                                                      \
-  X(D, double, p_null0, 3)                                                                     \
   X(D, double, r_null0, 9)                                                                     \
+  X(I, int, success_site, 1)   /* the site that must reach the box; -1: no success */          \
+  X(I, int, success_frame, 1)  /* the site whose frame the box is in */                        \
+  X(D, double, success_low, 3)                                                                 \
+  X(D, double, success_high, 3)                                                                \
   X(D, double, obs_low, DAG_MAXOBS)                                                            \
   X(D, double, obs_high, DAG_MAXOBS)                                                           \
   /* state */                                                                                  \
@@ -167,6 +166,7 @@
   X(D, double, t_v_rel, 3)                                                                     \
   X(D, double, t_force, 1)                                                                     \
   X(D, double, t_p_null, 3)                                                                    \
+  X(D, double, t_phase, 2)     /* the observed phase's sine and cosine */                      \
   X(D, double, action, DAG_MAXACTION) /* in: the policy's action (n_action entries) */        \
   X(D, double, effect, DAG_NEFFECT) /* what the action changes in this update (layout.py) */  \
   X(D, double, out, DAG_NOUT)  /* out: reward, its terms and the info values */                \
@@ -340,26 +340,19 @@ static void indirect_update(dag_ctx* c, double x, double v, double f_meas, doubl
   *accel = c->ind_kp[0] * kp_factor * (c->ind_ref[0] - x) - c->ind_kd[0] * kd_factor * v;
 }
 
-/* ---- the task's target at time t (tasks.Task.target), of its declared kind (TRAJ_*) ---- */
-void dag_target(dag_ctx* c, double t) {
-  double w = c->omega[0], a = c->amplitude[0], phi = c->phase_lag[0];
-  double dz = 0.0, vz = 0.0; /* TRAJ_HOLD */
-  if (c->trajectory[0] == TRAJ_EQ15) {
-    dz = a * (cos(w * t) - cos(w * t - phi));
-    vz = -a * w * (sin(w * t) - sin(w * t - phi));
+/* ---- the task's target at control step `step`: its table's row (tasks.Task.target_table);
+   past the table's end (stepping on after the time limit) the last row holds ---- */
+void dag_target(dag_ctx* c, int step) {
+  int last = c->n_targets[0] - 1;
+  const double* row = c->targets[0] + (size_t)DAG_NTARGET * (step < last ? step : last);
+  for (int i = 0; i < 3; i++) {
+    c->t_p_rel[i] = row[TGT_P_REL + i];
+    c->t_v_rel[i] = row[TGT_V_REL + i];
+    c->t_p_null[i] = row[TGT_P_NULL + i];
   }
-  double ramp = c->force_ramp[0];
-  c->t_force[0] = ramp > 0 ? c->task_force[0] * fmin(1.0, t / ramp) : c->task_force[0];
-  for (int i = 0; i < 3; i++) c->t_p_rel[i] = c->p_rel0[i];
-  c->t_p_rel[2] += dz;
-  c->t_v_rel[0] = c->t_v_rel[1] = 0.0;
-  c->t_v_rel[2] = vz;
-  if (c->null_amplitude[0] != 0.0) {
-    double travel = c->null_amplitude[0] * 0.5 * (1.0 - cos(w * t));
-    for (int i = 0; i < 3; i++) c->t_p_null[i] = c->p_null0[i] + travel * c->r_null0[3 * i + 1];
-  } else {
-    for (int i = 0; i < 3; i++) c->t_p_null[i] = c->p_null0[i];
-  }
+  c->t_force[0] = row[TGT_FORCE];
+  c->t_phase[0] = row[TGT_PHASE];
+  c->t_phase[1] = row[TGT_PHASE + 1];
 }
 
 /* The model and data the user side's kinematics come from (DualArmEnv._controller_kinematics):
@@ -776,9 +769,8 @@ static void observe(dag_ctx* c) {
   }
   for (int i = 0; i < 6; i++) b[off[OBS_WRENCH] + i] = c->wrench[i];
   b[off[OBS_DESIRED_FORCE]] = c->t_force[0];
-  double phase = c->omega[0] * (c->step_count[0] * c->dt[0]);
-  b[off[OBS_PHASE]] = sin(phase);
-  b[off[OBS_PHASE] + 1] = cos(phase);
+  b[off[OBS_PHASE]] = c->t_phase[0];
+  b[off[OBS_PHASE] + 1] = c->t_phase[1];
   b[off[OBS_EPISODE_FRACTION]] = (double)c->step_count[0] / c->max_steps[0];
   for (int k = 0; k < n; k++) {
     b[off[OBS_JOINT_POS] + k] = d->qpos[c->qpos_idx[k]];
@@ -827,6 +819,20 @@ static double contact_normal(dag_ctx* c) {
   return r2[fa] * total[0] + r2[3 + fa] * total[1] + r2[6 + fa] * total[2];
 }
 
+/* whether the task's success site lies in its box, in the frame site's coordinates, at the current
+   (physics) state (tasks.Success.reached); 0 where the task has no success */
+static double succeeded(const dag_ctx* c) {
+  if (c->success_site[0] < 0) return 0.0;
+  const mjData* d = c->d[0];
+  const double* ps = d->site_xpos + 3 * c->success_site[0];
+  const double* pf = d->site_xpos + 3 * c->success_frame[0];
+  double dp[3] = {ps[0] - pf[0], ps[1] - pf[1], ps[2] - pf[2]}, local[3];
+  mju_mulMatTVec3(local, d->site_xmat + 9 * c->success_frame[0], dp);
+  for (int k = 0; k < 3; k++)
+    if (!(local[k] >= c->success_low[k] && local[k] <= c->success_high[k])) return 0.0;
+  return 1.0;
+}
+
 /* reward terms (tasks.Task.reward) and info values into c->out; the window, the force unit and
    cap, and the contact-loss ending are the objective's (tasks.Objective) */
 static void score(dag_ctx* c, const double* action, double normal) {
@@ -850,6 +856,11 @@ static void score(dag_ctx* c, const double* action, double normal) {
       out[OUT_CONTACT_LOST] = 1.0;
       out[OUT_REWARD_END] = c->end_penalty[0] * (c->max_steps[0] - c->step_count[0]);
     }
+  }
+  out[OUT_SUCCESS] = succeeded(c);
+  if (out[OUT_SUCCESS] != 0.0) { /* reached: the episode ends well, whatever else this step did */
+    out[OUT_CONTACT_LOST] = 0.0;
+    out[OUT_REWARD_END] = 0.0;
   }
   out[OUT_REWARD] = out[OUT_REWARD_FORCE] + out[OUT_REWARD_MOTION] + out[OUT_REWARD_ACTION] + out[OUT_REWARD_END];
   out[OUT_NORMAL_FORCE] = c->wrench[fa];
@@ -882,7 +893,7 @@ void dag_reset(dag_ctx* c) {
     c->ft_state[3 + i] = sd[c->torque_adr[0] + i];
   }
   robot_cycle_terms(c); /* at the start state, as RobotSide.reset */
-  dag_target(c, 0.0);
+  dag_target(c, 0);
   dag_measure_wrench(c, 1);
   dag_relative_state(c);
   observe(c);
@@ -908,7 +919,7 @@ int dag_step(dag_ctx* c) {
     c->effect[r] = s;
   }
 
-  dag_target(c, c->step_count[0] * c->dt[0]);
+  dag_target(c, c->step_count[0]);
   int diverged = 0;
   for (int k = 0; k < c->n_substeps[0]; k++) {
     if (k > 0 || !c->fresh[0]) mj_step1(m, d);
@@ -950,7 +961,7 @@ int dag_step(dag_ctx* c) {
   mj_step1(m, d);
   c->fresh[0] = 1;
   dag_measure_wrench(c, 1);
-  dag_target(c, c->step_count[0] * c->dt[0]);
+  dag_target(c, c->step_count[0]);
   dag_relative_state(c);
   observe(c);
   score(c, action, normal);

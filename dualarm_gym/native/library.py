@@ -50,7 +50,7 @@ from dualarm_gym.errors import DualArmError
 
 SOURCE = Path(__file__).with_name("dualarm_step.c")
 HEADER_NAME = "dualarm_layout.h"  # written from dualarm_gym.layout at build time
-ABI = 4
+ABI = 5
 CC_TIMEOUT_ENV = "DUALARM_GYM_CC_TIMEOUT"
 # extra compiler flags, after the defaults (so ``-O0`` overrides ``-O2``): the cross-CPU drift check
 # builds the step at another optimisation level with it (docs/testing.md)
@@ -394,7 +394,7 @@ def _load() -> ctypes.CDLL:
         getattr(lib, name).restype = None
         getattr(lib, name).argtypes = ptr
     lib.dag_target.restype = None
-    lib.dag_target.argtypes = [ctypes.c_void_p, ctypes.c_double]
+    lib.dag_target.argtypes = [ctypes.c_void_p, ctypes.c_int]
     lib.dag_measure_wrench.restype = None
     lib.dag_measure_wrench.argtypes = [ctypes.c_void_p, ctypes.c_int]
     _set_batch_signatures(lib)
