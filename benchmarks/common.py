@@ -12,18 +12,25 @@ from importlib import metadata
 
 ENV_ID = "DualArmTable-v0"
 ENV_KWARGS = {"gains": "paper", "jacobian": "JR"}  # the configuration every number here is for
+INSERTION_ID = "DualArmInsertion-v0"  # experiment III, timed by the overhead section too
 
 
-def make_env(control_hz: float = 125, robot: str = "ideal", robot_model: str = "lwr"):
+def make_env(control_hz: float = 125, robot: str = "ideal", robot_model: str = "lwr", env_id: str = ENV_ID):
     """``gym.make`` of the benchmarked configuration (module level, so subprocess workers can
     unpickle it), with the ideal robot side or another (``robot``), on the LWR pair or another
-    dual-arm (``robot_model``, docs/robots.md)."""
+    dual-arm (``robot_model``, docs/robots.md); ``env_id``: another task's env (the insertion's
+    with its study's gains, :data:`dualarm_gym.experiments.insertion.GAINS`)."""
     import gymnasium as gym
 
     import dualarm_gym  # noqa: F401  (registers the env ids)
 
     extra = {} if robot_model == "lwr" else {"robot_model": robot_model}
-    return gym.make(ENV_ID, control_hz=control_hz, robot=robot, **ENV_KWARGS, **extra)
+    kwargs = dict(ENV_KWARGS)
+    if env_id == INSERTION_ID:
+        from dualarm_gym.experiments.insertion import GAINS
+
+        kwargs["gains"] = GAINS
+    return gym.make(env_id, control_hz=control_hz, robot=robot, **kwargs, **extra)
 
 
 def time_per_call_us(fn: Callable[[], object], calls: int, repeats: int) -> float:

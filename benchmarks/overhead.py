@@ -17,7 +17,7 @@ import time
 import mujoco
 import numpy as np
 
-from benchmarks.common import make_env
+from benchmarks.common import ENV_ID, make_env
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -88,12 +88,13 @@ def measure(
     seed: int = 0,
     robot: str = "ideal",
     robot_model: str = "lwr",
+    env_id: str = ENV_ID,
 ) -> dict:
     """Env step vs its bare physics at ``control_hz``, through ``env.unwrapped`` and ``gym.make``'s
     wrappers; medians over ``repeats`` interleaved repeats. The bare physics is the env's own model
     (with ``robot="fri"`` its joint friction too) replaying the env's trajectory; ``robot_model``:
     the dual-arm (docs/robots.md)."""
-    env = make_env(control_hz, robot, robot_model)
+    env = make_env(control_hz, robot, robot_model, env_id)
     u = env.unwrapped
     variants = {"unwrapped": (u.step, u.reset), "wrapped": (env.step, env.reset)}
     samples: dict[str, dict[str, list]] = {
@@ -122,6 +123,7 @@ def measure(
         "control_hz": control_hz,
         "robot": robot,
         "robot_model": robot_model,
+        "env_id": env_id,
         "physics_steps_per_env_step": physics_per_step,
         "n_steps": n_steps,
         "repeats": repeats,

@@ -33,6 +33,7 @@ if __package__ in (None, ""):  # run as ``python benchmarks/run.py``
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks import common  # noqa: E402
+from benchmarks.common import ENV_ID, INSERTION_ID  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 REPO_ROOT = HERE.parent
@@ -121,6 +122,7 @@ TARGETS = {
     "overhead_1k": Target("env overhead at 1 kHz", "<=", 3.0),
     "overhead_125_fri": Target("env overhead at 125 Hz, robot=fri", "<=", 1.5),
     "overhead_125_robots": Target("env overhead at 125 Hz, the other dual-arms (issue 23)", "<=", 1.25),
+    "overhead_125_insertion": Target("env overhead at 125 Hz, DualArmInsertion-v0 (issue 30)", "<=", 1.25),
     "controller_us": Target("controller update", "<=", 30.0, " us"),
     "vector_2_over_1": Target("2 workers vs 1", ">=", 1.7),
     "ours_over_robosuite": Target("ours / robosuite", ">=", 10.0),
@@ -185,10 +187,13 @@ def run_overhead(rep: Report, sizes: Sizes) -> None:
     ]
     for arm in ("panda", "iiwa", "ur5e", "iiwa_ur5e"):  # robots.ARM_MODELS and the mixed pair
         cases.append((f"{arm} 125", 125, "ideal", arm, sizes.overhead_125, ("overhead_125_robots",)))
+    cases.append(("insertion", 125, "ideal", "lwr", sizes.overhead_125, ("overhead_125_insertion",)))
     for label, hz, robot, robot_model, (n, warm, reps), keys in cases:
-        r = overhead.measure(hz, n, warm, reps, robot=robot, robot_model=robot_model)
+        env_id = INSERTION_ID if label == "insertion" else ENV_ID
+        r = overhead.measure(hz, n, warm, reps, robot=robot, robot_model=robot_model, env_id=env_id)
         name = str(hz) if robot == "ideal" else f"{hz}_{robot}"
-        out[name if robot_model == "lwr" else f"{hz}_{robot_model}"] = r
+        name = name if robot_model == "lwr" else f"{hz}_{robot_model}"
+        out[f"{hz}_insertion" if label == "insertion" else name] = r
         k = r["physics_steps_per_env_step"]
         for variant in ("unwrapped", "wrapped"):
             v = r[variant]

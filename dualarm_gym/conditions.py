@@ -31,7 +31,7 @@ import numpy as np
 
 from dualarm_gym.errors import ConfigError, choice_error, parse_settings
 from dualarm_gym.layout import MAX_DELAY_CYCLES
-from dualarm_gym.model import ArmIndices, tip_geom
+from dualarm_gym.model import ArmIndices
 from dualarm_gym.robot import set_joint_friction
 from dualarm_gym.tasks import Task
 
@@ -125,6 +125,17 @@ class Conditions:
     model_error: tuple[float, float] | None = _condition(
         1, "linear", "-", (0.0, 0.5), (0.0, 0.1),
         "RobotConfig.model_error for the episode (the bound the link-mass errors are drawn within)",
+    )  # fmt: skip
+    part_offset: tuple[float, float] | None = _condition(
+        2, "linear", "m", (-0.02, 0.02), (-0.004, 0.004),
+        "the pose error of the part the reference arm holds (a task's first hold, e.g. the "
+        "insertion's block): its position in the hand shifted along the part's own x, then z axis "
+        "(across its hole's axis); the controller is not told",
+    )  # fmt: skip
+    part_tilt: tuple[float, float] | None = _condition(
+        2, "linear", "rad", (-0.3, 0.3), (-0.035, 0.035),
+        "the held part's orientation error: turned about its own x, then z axis (a rotation "
+        "vector), tilting its hole's axis; the controller is not told",
     )  # fmt: skip
     heldout_fraction: float = 0.2
 
@@ -315,10 +326,24 @@ CONDITIONS: tuple[Condition, ...] = tuple(
     Condition(f.name, **f.metadata) for f in dataclasses.fields(Conditions) if "scale" in f.metadata
 )
 
-_DOCUMENTED: dict[str, Any] = {c.name: c.documented for c in CONDITIONS}
+# the conditions of a held part (a task with holds: the insertion); the other tasks' "all" has none
+_PART = ("part_offset", "part_tilt")
+_DOCUMENTED: dict[str, Any] = {c.name: c.documented for c in CONDITIONS if c.name not in _PART}
+_INSERTION: dict[str, Any] = {
+    **{k: v for k, v in _DOCUMENTED.items() if k not in ("surface_offset", "surface_tilt")},
+    **{c.name: c.documented for c in CONDITIONS if c.name in _PART},
+}
+# the peg-block contact is already as stiff as MuJoCo allows at the 1 ms step (its time constant
+# is 2 ms, two physics steps): it could only be softer, so its nominal value would be an end of
+# the range, held out; it stays nominal
+for _name in ("surface_stiffness", "surface_damping"):
+    del _INSERTION[_name]
 CONDITION_PRESETS: dict[str, Conditions] = {
     "none": Conditions(),
-    "all": Conditions(**_DOCUMENTED),  # every condition over its documented range
+    "all": Conditions(**_DOCUMENTED),  # every condition of a surface task over its documented range
+    # the insertion's: the held part's pose error in place of the surface's offset and tilt
+    # (which would move the hole's walls inside the block), with every other condition of "all"
+    "insertion": Conditions(**_INSERTION),
 }
 
 
@@ -360,7 +385,7 @@ class Randomizer:
         conditions.check_split(split)
         self.conditions, self.split, self.cols = conditions, split, cols
         c = conditions
-        self.tip = tip_geom(model, task.tool)
+        self.tip = task.contact_geom(model)
         self.surfaces = np.array([model.geom(name).id for name in task.surfaces])
         self.contact_geoms = np.concatenate([[self.tip], self.surfaces])
         self.solref0 = model.geom_solref[self.contact_geoms].copy()
@@ -406,6 +431,14 @@ class Randomizer:
                     f"{gap * 1e3:.3f} mm, or the stylus would start inside the surface"
                 )
         self.damping0 = model.dof_damping.copy()
+        self.hold = -1  # the weld of the part the reference arm holds (part_offset, part_tilt)
+        if c.part_offset is not None or c.part_tilt is not None:
+            if not task.holds:
+                raise ConfigError(
+                    f"conditions part_offset and part_tilt move a held part; task {task.name!r} holds none"
+                )
+            self.hold = model.equality(task.holds[0]).id
+        self.hold_data0 = model.eq_data[self.hold].copy() if self.hold >= 0 else None
         self.base_body = cols.tool.base_body
         self.base_pos0 = model.body_pos[self.base_body].copy()
         self.base_quat0 = model.body_quat[self.base_body].copy()
@@ -456,6 +489,19 @@ class Randomizer:
             model.body_subtreemass[self.tool_chain] += dm
         if "friction_scale" in drawn:
             set_joint_friction(model, self.cols, drawn["friction_scale"], self.damping0)
+        if self.hold_data0 is not None:
+            # the weld's relpose: the part's pose in the hand, before Task.initialize_episode
+            # places the part there
+            data0, (dx, dz), (tx, tz) = (
+                self.hold_data0,
+                drawn.get("part_offset", (0.0, 0.0)),
+                drawn.get("part_tilt", (0.0, 0.0)),
+            )
+            rel = _rotation_of_quat(data0[6:10])
+            model.eq_data[self.hold, 3:6] = data0[3:6] + rel @ np.array([dx, 0.0, dz])
+            quat = np.empty(4)
+            mujoco.mju_mulQuat(quat, data0[6:10], _quat(_rotation(np.array([tx, 0.0, tz]))))
+            model.eq_data[self.hold, 6:10] = quat
 
     def apply_surface(self, model: mujoco.MjModel, data: mujoco.MjData, drawn: dict[str, Any]) -> None:
         """At the start state (kinematics current): tilt the surfaces about the stylus tip's

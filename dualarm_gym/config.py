@@ -26,7 +26,7 @@ from dualarm_gym.layout import ACTION_MODES, REWARD_FORCES, action_map
 from dualarm_gym.robot import RobotConfig
 from dualarm_gym.robots import LWR, DualArmRobot, ensure_registered, robot_models
 from dualarm_gym.robots import task_for as get_task_for_robot
-from dualarm_gym.tasks import TASKS, Objective, RewardWeights
+from dualarm_gym.tasks import TASKS, TRAJECTORIES, Objective, RewardWeights
 
 BACKENDS = ("auto", "native", "numpy")
 RENDER_MODES = ("human", "rgb_array")
@@ -63,6 +63,7 @@ class EnvConfig:
     reward_force: str = "reading"
     robot_model: Any = "lwr"
     reward: Any = "dense"
+    trajectory: str | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -99,6 +100,10 @@ class EnvConfig:
         set_(self, "friction_range", (lo, hi))
         set_(self, "force_noise", check_number("force_noise", self.force_noise, 0.0))
         set_(self, "reward", Objective.parse(plain_name(self.reward)))
+        if self.trajectory is not None:
+            set_(self, "trajectory", plain_name(self.trajectory))
+            if self.trajectory not in TRAJECTORIES:
+                raise choice_error("trajectory", self.trajectory, TRAJECTORIES)
         set_(self, "reward_weights", RewardWeights.parse(self.reward_weights, self.reward.weights))
         if self.reward_force not in REWARD_FORCES:
             raise choice_error("reward_force", self.reward_force, REWARD_FORCES)

@@ -22,7 +22,7 @@ import numpy as np
 
 MAX_COLUMNS = 20  # controlled columns: 14 for the LWR pair, or 20 with mobile bases
 MAX_ARM_JOINTS = 7  # joints per arm that the compiled step holds (a dual-arm description's limit)
-MAX_SURFACES = 8  # surfaces a task's stylus may touch
+MAX_SURFACES = 16  # surfaces a task's stylus (or held tool) may touch
 # columns of the random block a sensor reading draws from: force/torque noise (6), F/T bias
 # random-walk steps (6), command jitter in physics steps (1)
 NOISE_COLUMNS = 13
@@ -173,6 +173,7 @@ STEP_OUTPUTS: tuple[tuple[str, int], ...] = (
     ("reward_force", 1),
     ("reward_motion", 1),
     ("reward_action", 1),
+    ("reward_time", 1),
     ("normal_force", 1),  # the F/T reading along y_R [N]
     ("desired_force", 1),
     ("contact_normal_force", 1),  # MuJoCo's contact force along y_R [N]
@@ -189,17 +190,19 @@ STEP_OUTPUTS: tuple[tuple[str, int], ...] = (
 # controller tracks at each control step, sampled once per episode. Both backends read the same
 # rows, so the compiled step holds no task's formula: the relative position and velocity targets
 # (S2 coordinates) [m], [m/s], the desired force along y_R [N], the reference end-effector's
-# null-space position target (world) [m], and the sine and cosine of the observed phase [-].
+# null-space position target (world) [m], the sine and cosine of the observed phase [-], and the
+# null-space orientation target (world, a rotation matrix by rows).
 TARGET_COLUMNS: tuple[tuple[str, int], ...] = (
     ("p_rel", 3),
     ("v_rel", 3),
     ("force", 1),
     ("p_null", 3),
     ("phase", 2),
+    ("r_null", 9),
 )
 
 # The reward's weighted terms, in the order of the weights vector handed to C.
-REWARD_TERMS: tuple[str, ...] = ("force", "motion", "action")
+REWARD_TERMS: tuple[str, ...] = ("force", "motion", "action", "time")
 
 # Status codes of one compiled step.
 STATUS: tuple[str, ...] = (

@@ -254,3 +254,38 @@ class ArmIndices:
         # dofs and their places among the columns, reference arm first
         self.arm_dofs = (np.asarray(ref.dof_adr), np.asarray(tool.dof_adr))
         self.arm_cols = tuple(np.array([list(self.dofs).index(d) for d in arm]) for arm in self.arm_dofs)
+
+
+def place_held(model: mujoco.MjModel, data: mujoco.MjData, welds: tuple[str, ...]) -> None:
+    """Put each weld's body2 (a free body) at body1's pose times the weld's relpose, at rest,
+    switch the weld on, and forward ``data``."""
+    for name in welds:
+        eq = model.equality(name).id
+        b1, b2 = model.eq_obj1id[eq], model.eq_obj2id[eq]
+        joint = model.body_jntadr[b2]
+        if joint < 0 or model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_FREE:
+            raise DualArmError(f"weld {name!r} holds body {model.body(b2).name!r}, which has no free joint")
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, data.xquat[b1], model.eq_data[eq, 6:10])
+        adr, dof = model.jnt_qposadr[joint], model.jnt_dofadr[joint]
+        data.qpos[adr : adr + 3] = data.xpos[b1] + data.xmat[b1].reshape(3, 3) @ model.eq_data[eq, 3:6]
+        data.qpos[adr + 3 : adr + 7] = quat / np.linalg.norm(quat)
+        data.qvel[dof : dof + 6] = 0.0
+        data.eq_active[eq] = 1
+    mujoco.mj_forward(model, data)
+
+
+def rotation_matrices(vectors: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotation matrices of (n, 3) rotation vectors [rad] (Rodrigues); exactly the
+    identity for a zero vector."""
+    angle = np.linalg.norm(vectors, axis=1)
+    out = np.tile(np.eye(3), (len(vectors), 1, 1))
+    moving = angle > 0
+    if moving.any():
+        k = vectors[moving] / angle[moving, None]
+        cross = np.zeros((len(k), 3, 3))
+        cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+        cross = cross - cross.transpose(0, 2, 1)
+        s, c = np.sin(angle[moving])[:, None, None], np.cos(angle[moving])[:, None, None]
+        out[moving] = np.eye(3) + s * cross + (1.0 - c) * (cross @ cross)
+    return out

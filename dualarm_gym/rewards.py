@@ -15,8 +15,11 @@ from dualarm_gym.errors import ConfigError, check_number, choice_error
 class Task(Protocol):
     """What an objective reads of a :class:`dualarm_gym.tasks.Task`."""
 
-    force: float  # the desired force [N]
-    force_ramp: float  # its ramp [s]
+    @property
+    def force(self) -> float: ...  # the desired force [N]
+
+    @property
+    def force_ramp(self) -> float: ...  # its ramp [s]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,11 +30,14 @@ class RewardWeights:
         force: weight of ``-min((F_err / |F_des|)², 4)`` [-].
         motion: weight of ``-min((‖(e_x, e_z)‖ / 0.02 m)², 4)`` [-].
         action: weight of ``-‖a‖²`` [-].
+        time: weight of ``-1`` at every step: the time a task takes (with a success that ends
+            the episode, the return counts the steps to it) [-].
     """
 
     force: float = 1.0
     motion: float = 1.0
     action: float = 0.01
+    time: float = 0.0
 
     def __post_init__(self):
         # each weighs a penalty: a negative weight would reward the error it stands for; a weight
@@ -115,7 +121,8 @@ class Objective:
     def end_penalty(self, task: Task, weights: RewardWeights, n_action: int) -> float:
         """The reward of each step an ended episode no longer has: every term at its worst
         (the action's: every entry at ±1)."""
-        return -(weights.force * self.force_cap(task) + weights.motion * 4.0 + weights.action * n_action)
+        worst = weights.force * self.force_cap(task) + weights.motion * 4.0 + weights.action * n_action
+        return -(worst + weights.time)
 
     @classmethod
     def parse(cls, value: str | Objective) -> Objective:
@@ -133,8 +140,14 @@ class Objective:
 #   score: the evaluation's own score, force RMSE on the contact after the 1 s ramp: only the
 #          steps the metrics keep count, the force error in N (its return is minus the sum of
 #          squared force errors, which orders episodes exactly as their force RMSE does), no
-#          motion or action term, and a contact lost for 0.25 s ends the episode.
+#          motion or action term, and a contact lost for 0.25 s ends the episode;
+#   insert: the score of a task with a success (the insertion's): -1 at every step until the
+#          success ends the episode, so the return is minus the steps it took (a failure: minus
+#          the episode's length; a divergence pays its missing steps too); nothing else counts.
 OBJECTIVES: dict[str, Objective] = {
     "dense": Objective("dense", False, None, 0.0, RewardWeights()),
     "score": Objective("score", True, 1.0, 0.25, RewardWeights(force=1.0, motion=0.0, action=0.0)),
+    "insert": Objective(
+        "insert", False, None, 0.0, RewardWeights(force=0.0, motion=0.0, action=0.0, time=1.0)
+    ),  # noqa: E501
 }

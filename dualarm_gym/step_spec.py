@@ -25,7 +25,7 @@ from dualarm_gym import layout, robots
 from dualarm_gym.config import EnvConfig
 from dualarm_gym.controller import Gains, JacobianMode, make_gains, substeps_per_control
 from dualarm_gym.errors import ConfigError
-from dualarm_gym.model import ArmIndices, tip_geom
+from dualarm_gym.model import ArmIndices
 from dualarm_gym.tasks import Task, get_task
 
 MAX_JOINT_SPEED = 20.0  # [rad/s]: beyond this (≈ 6× the LWR's limits) the simulation has diverged
@@ -69,6 +69,8 @@ class StepSpec:
     def build(cls, model: mujoco.MjModel, config: EnvConfig) -> StepSpec:
         """The spec of an env of ``config`` on ``model`` (compiled from the task's scene)."""
         task = robots.task_for(get_task(config.task), config.robot_model)
+        if config.trajectory is not None:  # another kind of relative trajectory (e.g. a search)
+            task = dataclasses.replace(task, trajectory=config.trajectory)
         n_substeps = substeps_per_control(model, config.control_hz)
         dt = n_substeps * model.opt.timestep
         max_steps = int(round(config.episode_seconds / dt))
@@ -93,7 +95,7 @@ class StepSpec:
             dt=dt,
             max_steps=max_steps,
             max_joint_speed=MAX_JOINT_SPEED,
-            tool_geom=tip_geom(model, task.tool),
+            tool_geom=task.contact_geom(model),
             surface_geoms=tuple(model.geom(name).id for name in task.surfaces),
             success_sites=(-1, -1)
             if task.success is None

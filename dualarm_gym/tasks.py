@@ -17,8 +17,8 @@ and the Gymnasium ids (:func:`env_ids`) follow from the table.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
-from collections.abc import Callable
 
 import gymnasium as gym
 import mujoco
@@ -26,46 +26,11 @@ import numpy as np
 
 from dualarm_gym import layout
 from dualarm_gym.controller import Target
+from dualarm_gym.envs_assets import ASSETS_DIR
 from dualarm_gym.errors import ConfigError, check_number, choice_error
-from dualarm_gym.model import ARMS, arm_index, other_arm, scene_path, tip_geom
+from dualarm_gym.model import ARMS, arm_index, other_arm, place_held, rotation_matrices, scene_path, tip_geom
 from dualarm_gym.rewards import MAX_WEIGHT, OBJECTIVES, Objective, RewardWeights  # noqa: F401 (re-exported)
-
-# -- kinds of relative trajectory ---------------------------------------------------------------
-# A kind maps (task, times (n,)) to the relative target's shift from its start pose and that
-# shift's time derivative, (n, 3) each, in S2 coordinates [m], [m/s]. It runs once per episode
-# (:meth:`Task.target_table`), in Python, for both backends: a new kind is one function here or
-# one :func:`register_trajectory` call, with no edit of the compiled step.
-Trajectory = Callable[["Task", np.ndarray], tuple[np.ndarray, np.ndarray]]
-
-
-def _eq15(task: Task, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. (15) along ``z_R``: ``A (cos ωt - cos(ωt - φ))``; the other axes hold."""
-    a, w, phi = task.amplitude, task.omega, task.phase_lag
-    shift, velocity = np.zeros((len(t), 3)), np.zeros((len(t), 3))
-    shift[:, 2] = a * (np.cos(w * t) - np.cos(w * t - phi))
-    velocity[:, 2] = -a * w * (np.sin(w * t) - np.sin(w * t - phi))
-    return shift, velocity
-
-
-def _hold(task: Task, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every relative axis holds its start value (force regulation on a still surface)."""
-    return np.zeros((len(t), 3)), np.zeros((len(t), 3))
-
-
-TRAJECTORIES: dict[str, Trajectory] = {"eq15": _eq15, "hold": _hold}
-
-
-def register_trajectory(name: str, trajectory: Trajectory, *, replace: bool = False) -> None:
-    """Add a kind of relative trajectory (``Task.trajectory``): ``trajectory(task, t)`` returns the
-    relative target's shift (n, 3) [m] and its velocity (n, 3) [m/s] at the times ``t`` (n,) [s],
-    in S2 coordinates. Both backends read it through :meth:`Task.target_table`."""
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"a trajectory's name must be a non-empty string, got {name!r}")
-    if not callable(trajectory):
-        raise ConfigError(f"trajectory {name!r} must be a function (task, t) -> (shift, velocity)")
-    if name in TRAJECTORIES and not replace:
-        raise ConfigError(f"a trajectory named {name!r} exists; pass replace=True to replace it")
-    TRAJECTORIES[name] = trajectory
+from dualarm_gym.trajectories import TRAJECTORIES, register_trajectory  # noqa: F401 (re-exported)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,6 +100,8 @@ class Task:
             ``DualArmEnv`` with ``task=name`` still works).
         trajectory: the kind of relative trajectory, a name of :data:`TRAJECTORIES` (``"eq15"``,
             ``"hold"``, or one added by :func:`register_trajectory`).
+        trajectory_params: the kind's own settings, ``(name, value)`` pairs (e.g. the spiral's
+            pitch; :mod:`dualarm_gym.trajectories`).
         success: where the episode succeeds and ends (:class:`Success`), or ``None``: never.
         description: one sentence for the env pages (what the task is).
         reference: reference arm (its end-effector is S2).
@@ -143,9 +110,16 @@ class Task:
         force: desired normal force along ``y_R`` [N] (negative presses).
         amplitude: A of eq. (15) [m]; omega: ω [rad/s]; phase_lag: φ [rad].
         null_amplitude: B, the reference end-effector's travel along ``y_R`` [m] (0: hold).
+        null_rotation: the reference end-effector's turn, a rotation vector in its start frame
+            [rad], reached with the same profile ``(1 - cos ωt) / 2`` (zero: it holds its start
+            orientation).
         duration: evaluation length [s] (the paper's plots show about 30 s).
         surfaces: geoms the stylus is meant to touch.
         grasp: equality constraint switched on at the start (the gripper's grasp), or ``None``.
+        holds: welds that hold a free body in a hand: at the start each weld's body2 is put at
+            body1's pose times the weld's ``relpose`` (MJCF) and the weld is switched on.
+        tool_geom: the geom whose contact with :attr:`surfaces` is the task's contact metric
+            (e.g. a held peg); ``None``: the tool arm's stylus tip.
         force_ramp: time over which the desired force ramps from 0 to ``force`` [s], so that the
             first contact is not an impact.
         motion_scale: relative position error that costs one unit of motion reward [m].
@@ -161,6 +135,7 @@ class Task:
     omega: float = 0.15 * math.pi
     phase_lag: float = math.radians(10.0)
     null_amplitude: float = 0.0
+    null_rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
     duration: float = 30.0
     surfaces: tuple[str, ...] = ()
     grasp: str | None = None
@@ -168,8 +143,11 @@ class Task:
     motion_scale: float = 0.02
     env_id: str | None = None
     trajectory: str = "eq15"
+    trajectory_params: tuple[tuple[str, float], ...] = ()
     success: Success | None = None
     description: str = ""
+    holds: tuple[str, ...] = ()
+    tool_geom: str | None = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -189,6 +167,12 @@ class Task:
                 )
         for name in ("force", "amplitude", "omega", "phase_lag", "null_amplitude"):
             check_number(f"task {self.name!r}: {name}", getattr(self, name))
+        rotation = tuple(float(v) for v in self.null_rotation)
+        if len(rotation) != 3 or not all(math.isfinite(v) for v in rotation):
+            raise ConfigError(
+                f"task {self.name!r}: null_rotation must be 3 finite numbers [rad], got {rotation!r}"
+            )
+        object.__setattr__(self, "null_rotation", rotation)
         for name in ("duration", "force_ramp"):
             check_number(f"task {self.name!r}: {name}", getattr(self, name), 0.0)
         if not self.motion_scale > 0:
@@ -209,6 +193,10 @@ class Task:
     @property
     def tool(self) -> str:
         return other_arm(self.reference)
+
+    def contact_geom(self, model: mujoco.MjModel) -> int:
+        """The id of the geom whose contact with the surfaces is measured (:attr:`tool_geom`)."""
+        return model.geom(self.tool_geom).id if self.tool_geom is not None else tip_geom(model, self.tool)
 
     # -- hooks ------------------------------------------------------------------------------
     def initialize_episode(
@@ -247,6 +235,8 @@ class Task:
             mujoco.mju_mulQuat(model.eq_data[eq, 6:10], q1_inv, data.xquat[b2])
             data.eq_active[eq] = 1
             mujoco.mj_forward(model, data)
+        if self.holds:
+            place_held(model, data, self.holds)
         r_2 = data.site_xmat[ref.ee_site].reshape(3, 3).copy()
         p_2 = data.site_xpos[ref.ee_site].copy()
         return TaskState(
@@ -254,7 +244,7 @@ class Task:
             r_rel0=r_2.T @ data.site_xmat[tool.ee_site].reshape(3, 3),
             p_null0=p_2,
             r_null0=r_2,
-            tool_geom=tip_geom(model, self.tool),
+            tool_geom=self.contact_geom(model),
             surface_geoms=np.array([model.geom(name).id for name in self.surfaces]),
             success_sites=(-1, -1)
             if self.success is None
@@ -264,7 +254,7 @@ class Task:
     def z_offset(self, t: float) -> tuple[float, float]:
         """The relative target's shift along ``z_R`` and its time derivative [m], [m/s] at time
         ``t`` [s] (for ``"eq15"``, ``A (cos ωt - cos(ωt - φ))``; for ``"hold"``, zero)."""
-        shift, velocity = TRAJECTORIES[self.trajectory](self, np.array([float(t)]))
+        shift, velocity, *_ = TRAJECTORIES[self.trajectory](self, np.array([float(t)]))
         return float(shift[0, 2]), float(velocity[0, 2])
 
     def target_table(self, state: TaskState, times: np.ndarray) -> np.ndarray:
@@ -277,16 +267,19 @@ class Task:
         (:attr:`null_amplitude`); the phase is :meth:`phase`.
         """
         t = np.asarray(times, dtype=np.float64).reshape(-1)
-        shift, velocity = TRAJECTORIES[self.trajectory](self, t)
+        shift, velocity, *force_scale = TRAJECTORIES[self.trajectory](self, t)
         table = np.empty((len(t), layout.N_TARGET))
         table[:, layout.TARGET["p_rel"]] = state.p_rel0 + shift
         table[:, layout.TARGET["v_rel"]] = velocity
         ramp = np.minimum(1.0, t / self.force_ramp) if self.force_ramp > 0 else np.ones_like(t)
-        table[:, layout.TARGET["force"].start] = self.force * ramp
+        table[:, layout.TARGET["force"].start] = self.force * ramp * (force_scale[0] if force_scale else 1.0)
         travel = self.null_amplitude * 0.5 * (1.0 - np.cos(self.omega * t))
         table[:, layout.TARGET["p_null"]] = state.p_null0 + travel[:, None] * state.r_null0[:, 1]
         phase = self.phase(t)
         table[:, layout.TARGET["phase"]] = np.stack([np.sin(phase), np.cos(phase)], axis=1)
+        turn = 0.5 * (1.0 - np.cos(self.omega * t))
+        rotations = rotation_matrices(turn[:, None] * np.asarray(self.null_rotation, dtype=float))
+        table[:, layout.TARGET["r_null"]] = (state.r_null0 @ rotations).reshape(len(t), 9)
         return table
 
     @staticmethod
@@ -298,7 +291,7 @@ class Task:
             v_rel=row[layout.TARGET["v_rel"]],
             force=float(row[layout.TARGET["force"].start]),
             p_null=row[layout.TARGET["p_null"]],
-            r_null=state.r_null0,
+            r_null=row[layout.TARGET["r_null"]].reshape(3, 3),
         )
 
     def target(self, state: TaskState, t: float) -> Target:
@@ -359,8 +352,10 @@ class Task:
             "reward_force": -weights.force * min(ef * ef, objective.force_cap(self)) if scored else 0.0,
             "reward_motion": -weights.motion * min(em * em, 4.0) if scored else 0.0,
             "reward_action": -weights.action * float(action @ action),
+            "reward_time": -weights.time,
         }
-        return terms["reward_force"] + terms["reward_motion"] + terms["reward_action"], terms
+        total = terms["reward_force"] + terms["reward_motion"] + terms["reward_action"] + terms["reward_time"]
+        return total, terms
 
     def contact_force(self, model: mujoco.MjModel, data: mujoco.MjData, state: TaskState) -> np.ndarray:
         """Total force (world, [N]) the stylus tip exerts on the task's surfaces, from MuJoCo's
@@ -454,6 +449,41 @@ TASKS["mobile_table"] = dataclasses.replace(
     ),
 )
 
+# Experiment III, ours: a bimanual peg-in-hole. The start poses come from
+# envs_assets/insertion_start_poses.json (scripts/insertion_start_poses.py).
+_INSERTION_POSES = json.loads((ASSETS_DIR / "insertion_start_poses.json").read_text())
+TASKS["insertion"] = Task(
+    name="insertion",
+    scene="insertion",
+    reference="left",
+    q_reference=tuple(_INSERTION_POSES["left"]),
+    q_tool=tuple(_INSERTION_POSES["right"]),
+    force=-15.0,
+    trajectory="hold",
+    trajectory_params=(("pitch", 0.002), ("speed", 0.02), ("start", 1.0), ("force_scale", 0.2)),
+    null_rotation=(0.0, 0.0, math.radians(15.0)),
+    duration=10.0,
+    surfaces=(
+        *(f"hole_wall_{i}_{part}" for i in range(1, 5) for part in ("low", "top")),
+        *(f"hole_chamfer_{i}" for i in range(1, 5)),
+        "hole_bottom",
+    ),
+    holds=("hold_block", "hold_peg"),
+    tool_geom="peg",
+    success=Success(
+        site="peg_tip", frame="hole_bottom", low=(-0.0105, -0.001, -0.0105), high=(0.0105, 0.002, 0.0105)
+    ),
+    env_id="DualArmInsertion-v0",
+    description=(
+        "Experiment III (ours, not the paper's): a bimanual peg-in-hole. The left arm (the "
+        "reference) holds a block with a blind square hole of 21 mm (0.5 mm clearance per side, "
+        "25 mm deep) and turns it by 15° about its own z axis (``(1 - cos ωt) / 2``) while the "
+        "right arm's 20 mm round peg, held 5 mm outside the mouth on the hole's axis ``y_R``, "
+        "presses -15 N along it and holds the other relative axes. It succeeds, and ends, when "
+        "the peg's end face is within 2 mm of the hole's bottom."
+    ),
+)
+
 # The paper's tasks, in the order of every table: its two experiments (the held-out study and the
 # ablation run these) and the mobile form of experiment I (the comparison adds it on the LWR pair).
 EXPERIMENTS: tuple[str, ...] = ("table", "cabinet")
@@ -469,6 +499,14 @@ def get_task(name: str) -> Task:
     if name not in TASKS:
         raise choice_error("task", name, TASKS)
     return TASKS[name]
+
+
+def env_id_of(name: str) -> str:
+    """The Gymnasium id of task ``name`` (an error naming the task where it declares none)."""
+    task = get_task(name)
+    if task.env_id is None:
+        raise ConfigError(f"task {name!r} declares no env_id (Task.env_id)")
+    return task.env_id
 
 
 def env_ids() -> dict[str, str]:
@@ -494,7 +532,14 @@ def register_task(task: Task, *, replace: bool = False) -> None:
     if task.env_id is not None and not replace and task.env_id in taken:
         raise ConfigError(f"the env id {task.env_id!r} is taken by task {taken[task.env_id]!r}")
     model = mujoco.MjModel.from_xml_path(str(scene_path(task.scene)))
-    wanted = [(mujoco.mjtObj.mjOBJ_GEOM, name) for name in (*task.surfaces, f"{task.tool}_tip")]
+    tool = task.tool_geom if task.tool_geom is not None else f"{task.tool}_tip"
+    wanted = [(mujoco.mjtObj.mjOBJ_GEOM, name) for name in (*task.surfaces, tool)]
+    wanted += [(mujoco.mjtObj.mjOBJ_EQUALITY, name) for name in task.holds]
+    if task.success is not None:
+        wanted += [
+            (mujoco.mjtObj.mjOBJ_SITE, task.success.site),
+            (mujoco.mjtObj.mjOBJ_SITE, task.success.frame),
+        ]
     if task.grasp is not None:
         wanted.append((mujoco.mjtObj.mjOBJ_EQUALITY, task.grasp))
     missing = [name for kind, name in wanted if mujoco.mj_name2id(model, kind, name) < 0]

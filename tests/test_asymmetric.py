@@ -32,7 +32,7 @@ def _by_hand(drawn: dict) -> np.ndarray:
     """Each drawn value's place in the "all" preset's range, -1 at its low end and 1 at its high,
     log-uniform conditions in log space (docs/conditions.md gives the ranges and scales)."""
     out = []
-    for cond in CONDITIONS:  # the draw order
+    for cond in (c for c in CONDITIONS if c.name in drawn):  # the draw order
         lo, hi = cond.documented
         for x in np.atleast_1d(drawn[cond.name]):
             if cond.scale == "log":

@@ -73,7 +73,10 @@ def _start_gap(env):
 def test_the_table_is_the_dataclass_and_the_preset_covers_it():
     names = [f.name for f in dataclasses.fields(Conditions)]
     assert [c.name for c in CONDITIONS] == names[:-1] and names[-1] == "heldout_fraction"
-    assert ALL.enabled == tuple(names[:-1])
+    part = ("part_offset", "part_tilt")  # a held part's (the insertion's preset), not a surface's
+    assert ALL.enabled == tuple(n for n in names[:-1] if n not in part)
+    insertion = CONDITION_PRESETS["insertion"].enabled
+    assert set(part) <= set(insertion) and not {"surface_offset", "surface_tilt"} & set(insertion)
     assert Conditions().enabled == () and CONDITION_PRESETS["none"] == Conditions()
 
 
@@ -121,6 +124,8 @@ def test_the_nominal_conditions_are_in_the_training_part():
         "ft_bias": 0.0,
         **{name: getattr(fri, name) for name in ("delay_cycles", "cartesian_damping", "ft_cutoff_hz")},
         **{name: getattr(fri, name) for name in ("friction_scale", "model_error")},
+        "part_offset": 0.0,
+        "part_tilt": 0.0,
     }
     assert list(nominal) == [c.name for c in CONDITIONS]
     for cond in CONDITIONS:
@@ -138,7 +143,7 @@ def test_the_log_conditions_split_in_log_space():
 def test_the_draws_are_seeded_and_made_only_for_enabled_conditions():
     rng = lambda seed: np.random.default_rng(seed)  # noqa: E731
     a, b, c = ALL.draw("train", rng(1)), ALL.draw("train", rng(1)), ALL.draw("train", rng(2))
-    assert list(a) == [cond.name for cond in CONDITIONS]
+    assert list(a) == list(ALL.enabled)
     for name in a:
         np.testing.assert_array_equal(a[name], b[name])
         if name != "delay_cycles":  # an integer of two training values may repeat
@@ -163,7 +168,7 @@ def test_same_seed_same_conditions_and_episode_other_seed_other(backend):
     assert not np.array_equal(first, other)
     assert info_other["conditions"]["surface_stiffness"] != info["conditions"]["surface_stiffness"]
     # what the reset reports lies in the training part of each range
-    for cond in CONDITIONS:
+    for cond in (c for c in CONDITIONS if c.name in ALL.enabled):
         values = np.ravel(info["conditions"][cond.name])
         parts = cond.parts(cond.documented, "train", ALL.heldout_fraction)
         if cond.name == "ft_bias":  # the moments are reported as applied: 0.05 m times the draw
@@ -482,7 +487,7 @@ def test_a_drawn_model_error_bounds_the_robot_models_errors():
 
 REJECTED = [
     ({"split": "train"}, r"split='train' needs randomised conditions"),
-    ({"conditions": "most"}, r"unknown conditions 'most'.*\['all', 'none'\]"),
+    ({"conditions": "most"}, r"unknown conditions 'most'.*\['all', 'insertion', 'none'\]"),
     ({"conditions": {"friction": (0.1, 0.8)}}, r"unknown conditions \['friction'\]; valid names"),
     ({"conditions": "all", "split": "test"}, r"unknown split 'test'.*\['heldout', 'indist', 'train'\]"),
     ({"conditions": {"surface_friction": (0.8, 0.1)}}, r"conditions\.surface_friction .*low <= high"),

@@ -670,11 +670,12 @@ def test_every_heldout_row_draws_the_same_heldout_conditions_per_seed(task, tmp_
         "JR_prime",
     }
     envs = [gym.make(heldout.TASK_IDS[task], **k) for k in kwargs]
-    sides = {c.name: set() for c in CONDITIONS}
+    drawn = [c for c in CONDITIONS if c.name in CONDITION_PRESETS["all"].enabled]  # the held-out study's
+    sides = {c.name: set() for c in drawn}
     for seed in heldout.SEEDS:
         infos = [env.reset(seed=seed)[1] for env in envs]
         first = infos[0]
-        for cond in CONDITIONS:
+        for cond in drawn:
             values = _reported(first, cond)
             assert _in_parts(cond, values, "heldout"), (seed, cond.name, values)
             assert not any(_in_parts(cond, [v], "train") for v in values), (seed, cond.name, values)
@@ -690,6 +691,6 @@ def test_every_heldout_row_draws_the_same_heldout_conditions_per_seed(task, tmp_
                 np.testing.assert_array_equal(info["conditions"][name], value, err_msg=f"{seed} {name}")
     for env in envs:
         env.close()
-    for cond in CONDITIONS:
+    for cond in drawn:
         if cond.size == 1:
             assert len(sides[cond.name]) == 2, (cond.name, sides[cond.name])  # both ends drawn

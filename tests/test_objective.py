@@ -171,13 +171,14 @@ def test_objectives_and_weights_are_checked():
 def test_the_in_distribution_split_draws_the_training_part_from_a_stream_of_its_own(cond):
     """``"indist"`` draws inside the training part of every range (never the held-out part), and
     its draws for a seed are not the training split's for that seed."""
-    value, fraction = cond.documented, ALL.heldout_fraction
+    preset = ALL if cond.name in ALL.enabled else CONDITION_PRESETS["insertion"]  # a held part's
+    value, fraction = cond.documented, preset.heldout_fraction
     train = cond.parts(value, "train", fraction)
     draws = {}
     for split in ("train", "indist"):
         values = []
         for seed in range(200):
-            drawn = ALL.draw(split, np.random.default_rng(seed))
+            drawn = preset.draw(split, np.random.default_rng(seed))
             values.append(np.ravel(drawn[cond.name]))
         draws[split] = np.array(values)
     if cond.scale == "integer":

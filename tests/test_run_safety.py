@@ -366,7 +366,8 @@ def test_dualarm_info_of_a_pair_in_a_scene_it_cannot_stand_in_is_a_clear_error()
         cwd=ROOT, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    assert "scene 'mobile_table'" in proc.stderr and "can stand in: ['cabinet', 'table']" in proc.stderr
+    assert "scene 'mobile_table'" in proc.stderr
+    assert "can stand in: ['cabinet', 'insertion', 'table']" in proc.stderr
 
 
 def _pressed_table(depth: float):

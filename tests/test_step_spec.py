@@ -12,9 +12,9 @@ from dualarm_gym.step_spec import StepSpec
 
 # set by NativeStep with the pointers they go with (the noise block's length)
 WITH_POINTERS = {"noise_len"}
-# the task's start orientations and the target table's length, set at each reset
+# the task's relative start orientation and the target table's length, set at each reset
 # (NativeStep.set_task_state)
-TASK_STATE = {"n_targets", "r_rel0", "r_null0"}
+TASK_STATE = {"n_targets", "r_rel0"}
 
 
 def _settings():

@@ -104,7 +104,7 @@ def test_register_task_names_what_is_wrong(registry, changes, message):
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
-        ({"trajectory": "spiral"}, "trajectory"),
+        ({"trajectory": "no_such_kind"}, "trajectory"),
         ({"reference": "middle"}, "reference"),
         ({"q_tool": ()}, "q_tool"),
         ({"q_tool": (0.0, float("inf"))}, "q_tool"),

@@ -12,7 +12,7 @@ from dualarm_gym.cli.info import summary
 from dualarm_gym.model import arm_index
 
 
-@pytest.mark.parametrize("name", sorted(T.TASKS))
+@pytest.mark.parametrize("name", sorted(n for n, t in T.TASKS.items() if not t.holds))  # the surface tasks
 def test_start_configuration_is_reachable_and_at_the_surface(name):
     spec = T.get_task(name)
     model = load_model(spec.scene)

@@ -14,7 +14,7 @@ from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation.metrics import SETTLE_SECONDS, check_duration, check_settle_seconds
 from dualarm_gym.evaluation.report import format_table
 from dualarm_gym.evaluation.store import MAX_SEED
-from dualarm_gym.experiments import ablation, comparison, heldout
+from dualarm_gym.experiments import ablation, comparison, heldout, insertion
 from dualarm_gym.experiments import agents as agent_comparison
 from dualarm_gym.tasks import EXPERIMENTS, PAPER_TASKS
 
@@ -64,6 +64,13 @@ def build_parser(prog: str = "dualarm-eval") -> argparse.ArgumentParser:
         action="store_true",
         help="the robot-side ablation instead: paper gains, both experiments, J_R and J'_R, both "
         "projectors, from the ideal robot to robot='fri'",
+    )
+    mode.add_argument(
+        "--insertion",
+        action="store_true",
+        help="experiment III instead, the bimanual peg-in-hole: J_R and J'_R alone and with the "
+        "spiral search, ideal and FRI robot, in- and out-of-distribution block pose errors; success "
+        "rate, time to insert, peak force (results/insertion; --agent adds learned rows)",
     )
     mode.add_argument(
         "--heldout",
@@ -193,6 +200,17 @@ def main(argv: list[str] | None = None) -> int:
                     split=split,
                 )
                 print(heldout.format_report(report))
+        elif args.insertion:
+            if args.ablation or args.robot is not None or args.settle_seconds is not None:
+                raise DualArmError(
+                    "--insertion runs its own rows on the LWR pair; give no --ablation, --robot or "
+                    "--settle-seconds"
+                )
+            out = args.out or Path("results/insertion")
+            duration = check_duration(10.0 if args.episode_seconds is None else args.episode_seconds)
+            agents = [(f"residual {Path(p).name}", p, insertion.agent_kwargs(p)) for p in (args.agent or ())]
+            insertion.run(out, seeds, duration=duration, workers=args.workers, agents=agents)
+            print(f"results in {out}/")
         elif args.ablation:
             if agent_mode:
                 raise DualArmError("--ablation scores the analytic controllers; give no --agent")

@@ -48,11 +48,11 @@ from dualarm_gym.controller import (
     Target,
     rotation_error,
 )
+from dualarm_gym.envs.copies import CopiedWithItsStep
 from dualarm_gym.envs.rendering import make_camera, render
 from dualarm_gym.envs.step_info import check_tare, step_info
 from dualarm_gym.errors import ConfigError, InvalidAction, StateError
 from dualarm_gym.kinematics import RelativeState, relative_state
-from dualarm_gym.model import tip_geom
 from dualarm_gym.robot import RobotConfig, RobotSide, add_joint_friction
 from dualarm_gym.step_spec import StepSpec
 from dualarm_gym.tasks import Objective, RewardWeights, Task, TaskState, get_task
@@ -60,6 +60,7 @@ from dualarm_gym.tasks import Objective, RewardWeights, Task, TaskState, get_tas
 _OUT_REWARD = layout.OUT["reward"].start  # index into the step outputs, resolved once
 _OUT_CONTACT_LOST = layout.OUT["contact_lost"].start
 _OUT_SUCCESS = layout.OUT["success"].start
+_OUT_END = layout.OUT["reward_end"].start
 _FALLBACK_WARNED = False
 
 
@@ -76,7 +77,7 @@ def _warn_numpy_fallback(reason: str) -> None:
         )
 
 
-class DualArmEnv(gym.Env):
+class DualArmEnv(CopiedWithItsStep, gym.Env):
     """One of the paper's experiments under the analytic controller, with residual-gain actions.
 
     Args:
@@ -139,7 +140,11 @@ class DualArmEnv(gym.Env):
         reward: what the return counts (:data:`dualarm_gym.tasks.OBJECTIVES`): ``"dense"`` (every
             step: force, motion and action terms) or ``"score"`` (the squared force error [N²] after
             the 1 s ramp only, a contact lost for 0.25 s ending the episode; with
-            ``reward_force="contact"`` it is the evaluation's score), or an ``Objective``.
+            ``reward_force="contact"`` it is the evaluation's score), ``"insert"`` (-1 a step until
+            a task's success ends the episode: minus the steps it took), or an ``Objective``.
+        trajectory: the kind of relative trajectory (:data:`dualarm_gym.tasks.TRAJECTORIES`) in
+            place of the task's own, ``None``: the task's; e.g. ``"spiral"``, the classical search
+            of industrial insertion (a spiral across the pressing axis, from the force ramp's end).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -169,6 +174,7 @@ class DualArmEnv(gym.Env):
         reward_force: str = "reading",
         robot_model: str | robots.DualArmRobot = "lwr",
         reward: str | Objective = "dense",
+        trajectory: str | None = None,
     ):
         self._config = config = EnvConfig(
             task=task,
@@ -194,6 +200,7 @@ class DualArmEnv(gym.Env):
             reward_force=reward_force,
             robot_model=robot_model,
             reward=reward,
+            trajectory=trajectory,
         )
         self.render_mode = config.render_mode
         self.model = robots.scene_model(config.robot_model, get_task(config.task).scene)
@@ -228,7 +235,7 @@ class DualArmEnv(gym.Env):
             model_kin = copy.deepcopy(self.model)
             self._kin = (model_kin, mujoco.MjData(model_kin))
         self.obs_layout = spec.obs_layout
-        self._friction_geoms = [tip_geom(self.model, self.task.tool)] + [
+        self._friction_geoms = [self.task.contact_geom(self.model)] + [
             self.model.geom(name).id for name in self.task.surfaces
         ]
         joints = (
@@ -306,28 +313,6 @@ class DualArmEnv(gym.Env):
     def task_state(self) -> TaskState | None:
         """What the task remembers from the episode's start (``None`` before the first reset)."""
         return self._state
-
-    # -- copies and pickles ----------------------------------------------------------------
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        # The compiled step points into this env's model and data; a copy gets its own, made
-        # from its copied model and data, carrying the episode's state over.
-        state["_native"] = None
-        state["_native_snapshot"] = None if self._native is None else self._native.snapshot()
-        state["_renderer"] = state["_viewer"] = state["_camera"] = None
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        snapshot = state.pop("_native_snapshot", None)
-        self.__dict__.update(state)
-        description.register(self.model, self._description)
-        self._camera = make_camera()
-        if snapshot is not None:
-            self._native = nat = self._make_native("native")
-            assert nat is not None  # "native" raises where it cannot be made
-            nat.restore(snapshot)
-            if self._state is not None:  # the copy's own target table (a pointer)
-                nat.set_task_state(self._state, self._targets)
 
     # -- the env's relative-task interface -------------------------------------------------
     def relative_jacobian(self) -> np.ndarray:
@@ -506,12 +491,11 @@ class DualArmEnv(gym.Env):
             self._loss_count = 0 if contact_normal < layout.IN_CONTACT_FORCE else self._loss_count + 1
             if self._loss_count >= spec.loss_steps:  # the episode ends, its missing steps at worst
                 out[_OUT_CONTACT_LOST] = 1.0
-                out[layout.OUT["reward_end"]] = spec.end_penalty * (self.max_steps - self._step_count)
-                reward = reward + out[layout.OUT["reward_end"]]
+                out[_OUT_END] = spec.end_penalty * (self.max_steps - self._step_count)
         if self.task.succeeded(d, self._state):  # ends the episode well, whatever else it did
             out[_OUT_SUCCESS] = 1.0
-            reward -= out[layout.OUT["reward_end"]]
-            out[_OUT_CONTACT_LOST] = out[layout.OUT["reward_end"]] = 0.0
+            out[_OUT_CONTACT_LOST] = out[_OUT_END] = 0.0
+        reward = reward + float(out[_OUT_END])
         out[layout.OUT["reward"]] = reward
         out[layout.OUT["normal_force"]] = normal
         out[layout.OUT["desired_force"]] = self._target.force
@@ -580,6 +564,7 @@ class DualArmEnv(gym.Env):
         """The target of the current control step: its row of the episode's target table (the
         last row past the table's end), the rows the compiled step reads too."""
         row = self._targets[min(self._step_count, len(self._targets) - 1)]
+        assert self._state is not None  # made by reset
         return Task.target_row(self._state, row)
 
     # -- rendering -------------------------------------------------------------------------

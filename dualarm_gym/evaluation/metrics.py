@@ -47,7 +47,28 @@ METRICS = {
 SWEEP_METRICS = tuple(
     m for m in METRICS if m not in ("episode_return", "sensor_offset")
 )  # the J_R/J'_R tables' columns
+# what an episode of a task with a success scores (dualarm_gym.tasks.Success, the insertion)
+INSERTION_METRICS = {
+    "success": ("success rate", "%", 100.0),
+    "insert_time": ("time to insert", "s", 1.0),
+    "peak_force": ("peak contact force", "N", 1.0),
+}
 AGENT_METRICS = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z", "episode_return")
+
+
+def insertion_metrics(log: np.ndarray, diverged: bool, success: bool, end_time: float) -> dict[str, float]:
+    """The :data:`INSERTION_METRICS` of one episode: whether it reached the task's success (0 or
+    1; a diverged episode: nan), the time it took [s] (nan where it did not), and the peak of the
+    pressing contact force on the task's surfaces, ``max(-contact_normal_force)`` over every
+    logged sample, the force ramp too [N] (0 where it never touched; nan if diverged)."""
+    if diverged:
+        return {name: math.nan for name in INSERTION_METRICS}
+    contact = log[:, LOG_COLUMNS.index("contact_normal_force")]
+    return {
+        "success": float(bool(success)),
+        "insert_time": float(end_time) if success else math.nan,
+        "peak_force": float(max(0.0, -contact.min())) if len(contact) else 0.0,
+    }
 
 
 def episode_metrics(

@@ -25,7 +25,13 @@ from tqdm.auto import tqdm
 from dualarm_gym.agents.agent_files import AgentSnapshot
 from dualarm_gym.errors import CorruptFile
 from dualarm_gym.evaluation import ray_tasks
-from dualarm_gym.evaluation.metrics import LOG_COLUMNS, LOG_HZ, SETTLE_SECONDS, episode_metrics
+from dualarm_gym.evaluation.metrics import (
+    LOG_COLUMNS,
+    LOG_HZ,
+    SETTLE_SECONDS,
+    episode_metrics,
+    insertion_metrics,
+)
 from dualarm_gym.evaluation.store import (
     LOCK_FILE,
     StaleEpisode,
@@ -56,6 +62,9 @@ class Episode:
         steps: env steps taken.
         diverged: the episode ended because the simulation diverged.
         friction: the contact friction the reset drew [-].
+        success: the episode reached the task's success (``info["is_success"]`` at its last
+            step; False for a task without one).
+        end_time: the time after its last step [s] (for a success, the time it took).
     """
 
     log: np.ndarray
@@ -63,6 +72,8 @@ class Episode:
     steps: int
     diverged: bool
     friction: float
+    success: bool = False
+    end_time: float = 0.0
 
 
 def run_episode(agent, env, seed: int, log_hz: float = LOG_HZ, video: Path | None = None) -> Episode:
@@ -85,6 +96,7 @@ def run_episode(agent, env, seed: int, log_hz: float = LOG_HZ, video: Path | Non
     state, start = None, np.ones(1, dtype=bool)
     rows, frames, rewards = [], [], []
     diverged = False
+    info: dict = {}
     log_every = frame_every = 1
     for k in itertools.count():
         action, state = agent.predict(obs, state=state, episode_start=start, deterministic=True)
@@ -122,6 +134,8 @@ def run_episode(agent, env, seed: int, log_hz: float = LOG_HZ, video: Path | Non
         steps=len(rewards),
         diverged=diverged,
         friction=float(reset_info["friction"]),
+        success=bool(info.get("is_success", False)),
+        end_time=float(info.get("time", 0.0)),
     )
 
 
@@ -311,6 +325,8 @@ def episode_arrays(c: Contender, seed: int, key: str) -> dict[str, np.ndarray]:
         "friction": np.array(ep.friction),
         "episode_return": np.array(ep.episode_return),
         "steps": np.array(ep.steps),
+        "success": np.array(ep.success),
+        "end_time": np.array(ep.end_time),
         "fingerprint": np.array(key),
         "seed": np.array(int(seed)),
         "contender": np.array(c.name),
@@ -414,4 +430,5 @@ def load_metrics(
     except CorruptFile as e:
         raise CorruptFile(f"{e}; {again}") from None
     m = episode_metrics(ep["log"], ep["diverged"], ep["episode_return"], settle_seconds)
+    m.update(insertion_metrics(ep["log"], ep["diverged"], ep["success"], ep["end_time"]))
     return {"seed": int(seed), **m, "steps": ep["steps"], "friction": ep["friction"]}

@@ -55,6 +55,20 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float, float]:
     return mean, mean - half, mean + half
 
 
+def wilson_ci(successes: int, n: int) -> tuple[float, float, float]:
+    """``(rate, lo, hi)``: a success rate and its 95 % Wilson score interval (which stays inside
+    [0, 1] and is not empty at 0 or n successes); all nan for ``n = 0``."""
+    if n <= 0:
+        return math.nan, math.nan, math.nan
+    if not 0 <= successes <= n:
+        raise DualArmError(f"successes must lie in [0, {n}], got {successes}")
+    z = 1.959963984540054
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return p, max(0.0, centre - half), min(1.0, centre + half)
+
+
 def bootstrap_ci(
     statistic: Callable[..., float],
     samples: Sequence[Sequence[float]],

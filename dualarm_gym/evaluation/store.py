@@ -47,7 +47,7 @@ LOCK_FILE = ".dualarm-eval.lock"  # in the results folder, held while an evaluat
 # what a results folder holds, as its manifest (dualarm_gym.storage.RESULTS_MANIFEST) says: the
 # J_R/J'_R comparison (dualarm-eval), the agent table (--agent), the ablation (--ablation), the
 # held-out comparison (--heldout), or episodes alone (run_all called by itself)
-RESULT_KINDS = ("eval", "agent_eval", "ablation", "heldout", "episodes")
+RESULT_KINDS = ("eval", "agent_eval", "ablation", "heldout", "insertion", "episodes")
 
 
 # -- what an episode's numbers depend on -------------------------------------------------------
@@ -210,6 +210,8 @@ EPISODE_ARRAYS = (
     "friction",
     "episode_return",
     "steps",
+    "success",
+    "end_time",
     "fingerprint",
     "seed",
     "contender",
@@ -237,12 +239,14 @@ def _episode_problem(raw: dict[str, Any]) -> str | None:
         return f"'log' has {int((~np.isfinite(log)).sum())} non-finite values"
     if len(log) and not (log[0, 0] > 0 and (np.diff(log[:, 0]) > 0).all()):
         return "'log' times do not increase from above 0"
-    kinds = {"diverged": "b", "friction": "f", "episode_return": "f", "steps": "iu", "fingerprint": "U",
-             "seed": "iu", "contender": "U"}  # fmt: skip
+    kinds = {"diverged": "b", "friction": "f", "episode_return": "f", "steps": "iu", "success": "b",
+             "end_time": "f", "fingerprint": "U", "seed": "iu", "contender": "U"}  # fmt: skip
     for name, kind in kinds.items():
         value = raw[name]
         if value.shape != () or value.dtype.kind not in kind:
             return f"{name!r} is a {value.dtype} array of shape {value.shape}, not a scalar of kind {kind!r}"
+    if raw["success"] and (raw["diverged"] or not np.isfinite(raw["end_time"]) or raw["end_time"] <= 0):
+        return f"a success of a diverged episode or at time {raw['end_time']}"
     if not np.isfinite(raw["friction"]) or int(raw["steps"]) < len(log):
         return f"friction {raw['friction']} or steps {raw['steps']} impossible for {len(log)} logged samples"
     return None
@@ -292,6 +296,8 @@ def read_episode(
         "friction": float(raw["friction"]),
         "episode_return": float(raw["episode_return"]),
         "steps": int(raw["steps"]),
+        "success": bool(raw["success"]),
+        "end_time": float(raw["end_time"]),
         "fingerprint": str(raw["fingerprint"]),
         "seed": found[1],
         "contender": found[0],

@@ -34,7 +34,7 @@ from dualarm_gym.evaluation.metrics import SETTLE_SECONDS
 from dualarm_gym.evaluation.runner import Contender, load_metrics, run_all
 from dualarm_gym.evaluation.store import write_results
 from dualarm_gym.storage import json_text
-from dualarm_gym.tasks import EXPERIMENTS, get_task
+from dualarm_gym.tasks import EXPERIMENTS, env_id_of
 
 # (label, robot setting, control rate [Hz])
 ROWS: tuple[tuple[str, Any, int], ...] = (
@@ -59,7 +59,7 @@ ROWS: tuple[tuple[str, Any, int], ...] = (
     ("ideal, 1 kHz", "ideal", 1000),
     ("fri, 1 kHz", "fri", 1000),
 )  # fmt: skip
-TASKS = {name: get_task(name).env_id for name in EXPERIMENTS}
+TASKS = {name: env_id_of(name) for name in EXPERIMENTS}
 PROJECTORS = ("dynamic", "static")
 PAPER = {
     "table_range_JR": (-4.0, -12.0),

@@ -72,9 +72,9 @@ from dualarm_gym.experiments.heldout_rows import (  # noqa: F401  (re-exported: 
     ROWS,
 )
 from dualarm_gym.storage import json_text
-from dualarm_gym.tasks import EXPERIMENTS, get_task
+from dualarm_gym.tasks import EXPERIMENTS, env_id_of
 
-TASK_IDS = {name: get_task(name).env_id for name in EXPERIMENTS}
+TASK_IDS = {name: env_id_of(name) for name in EXPERIMENTS}
 JACOBIANS = controller.JACOBIANS
 # the episodes every row runs (the learned rows' own env kwargs must agree, split aside; the
 # reward's weights, which shape training but not an episode, may differ)

@@ -95,7 +95,7 @@ class NativeStep:
             field[: len(values)] = values.tolist()
 
     def set_task_state(self, state, targets: np.ndarray) -> None:
-        """The task's start orientations (:class:`dualarm_gym.tasks.TaskState`) and the episode's
+        """The task's relative start orientation (:class:`dualarm_gym.tasks.TaskState`) and the episode's
         target table (:meth:`dualarm_gym.tasks.Task.target_table`: C-contiguous float64,
         ``(n, layout.N_TARGET)``, kept alive here while the context points into it), at each reset."""
         if targets.dtype != np.float64 or targets.ndim != 2 or targets.shape[1] != layout.N_TARGET:
@@ -106,7 +106,7 @@ class NativeStep:
         self._targets = targets
         self.ctx.targets[0] = targets.ctypes.data
         self.ctx.n_targets[0] = len(targets)
-        self.set_fields({"r_rel0": state.r_rel0, "r_null0": state.r_null0})
+        self.set_fields({"r_rel0": state.r_rel0})
 
     def snapshot(self) -> dict[str, list]:
         """Every value of the context but its pointers: settings, episode state, buffers."""

@@ -23,7 +23,7 @@
  * come from the tables in dualarm_gym/layout.py, which writes this header at build time. */
 #include "dualarm_layout.h"
 
-#define DAG_ABI 5
+#define DAG_ABI 6
 
 /* X(kind, type, name, count): kind P pointer, I int, D double, F float */
 #define DAG_FIELDS(X)                                                                            \
@@ -127,7 +127,6 @@
   X(P, double*, targets, 1)    /* (n_targets, DAG_NTARGET) */                                  \
   X(I, int, n_targets, 1)                                                                      \
   X(D, double, r_rel0, 9)                                                                      \
-  X(D, double, r_null0, 9)                                                                     \
   X(I, int, success_site, 1)   /* the site that must reach the box; -1: no success */          \
   X(I, int, success_frame, 1)  /* the site whose frame the box is in */                        \
   X(D, double, success_low, 3)                                                                 \
@@ -167,6 +166,7 @@
   X(D, double, t_force, 1)                                                                     \
   X(D, double, t_p_null, 3)                                                                    \
   X(D, double, t_phase, 2)     /* the observed phase's sine and cosine */                      \
+  X(D, double, t_r_null, 9)    /* the null-space orientation target (world, by rows) */        \
   X(D, double, action, DAG_MAXACTION) /* in: the policy's action (n_action entries) */        \
   X(D, double, effect, DAG_NEFFECT) /* what the action changes in this update (layout.py) */  \
   X(D, double, out, DAG_NOUT)  /* out: reward, its terms and the info values */                \
@@ -353,6 +353,7 @@ void dag_target(dag_ctx* c, int step) {
   c->t_force[0] = row[TGT_FORCE];
   c->t_phase[0] = row[TGT_PHASE];
   c->t_phase[1] = row[TGT_PHASE + 1];
+  for (int i = 0; i < 9; i++) c->t_r_null[i] = row[TGT_R_NULL + i];
 }
 
 /* The model and data the user side's kinematics come from (DualArmEnv._controller_kinematics):
@@ -525,7 +526,7 @@ void dag_torque(dag_ctx* c) {
     double x = 0.0;
     for (int i = 0; i < 3; i++) {
       double p3 = c->p_2[i] + c->r_2[3 * i] * c->p_rel[0] + c->r_2[3 * i + 1] * c->p_rel[1] + c->r_2[3 * i + 2] * c->p_rel[2];
-      x += c->r_null0[3 * i + fa] * p3;
+      x += c->t_r_null[3 * i + fa] * p3;
     }
     double v = c->ind_started[0] ? (x - c->ind_xprev[0]) / c->dt[0] : 0.0;
     c->ind_xprev[0] = x;
@@ -552,7 +553,7 @@ void dag_torque(dag_ctx* c) {
   const double* r2 = d->site_xmat + 9 * c->ref_ee[0];
   double f_null[6];
   for (int i = 0; i < 3; i++) f_null[i] = c->t_p_null[i] - p2[i];
-  rotation_error(f_null + 3, c->r_null0, r2);
+  rotation_error(f_null + 3, c->t_r_null, r2);
   if (c->null_ki_any[0])
     for (int i = 0; i < 6; i++) {
       c->null_integral[i] += c->null_ki[i] * f_null[i] * c->dt[0];
@@ -848,6 +849,7 @@ static void score(dag_ctx* c, const double* action, double normal) {
   out[OUT_REWARD_FORCE] = scored ? -c->reward_weights[W_FORCE] * fmin(ef * ef, c->force_cap[0]) : 0.0;
   out[OUT_REWARD_MOTION] = scored ? -c->reward_weights[W_MOTION] * fmin(em * em, 4.0) : 0.0;
   out[OUT_REWARD_ACTION] = -c->reward_weights[W_ACTION] * aa;
+  out[OUT_REWARD_TIME] = -c->reward_weights[W_TIME];
   out[OUT_REWARD_END] = 0.0;
   out[OUT_CONTACT_LOST] = 0.0;
   if (c->loss_steps[0] > 0 && scored) {
@@ -862,7 +864,8 @@ static void score(dag_ctx* c, const double* action, double normal) {
     out[OUT_CONTACT_LOST] = 0.0;
     out[OUT_REWARD_END] = 0.0;
   }
-  out[OUT_REWARD] = out[OUT_REWARD_FORCE] + out[OUT_REWARD_MOTION] + out[OUT_REWARD_ACTION] + out[OUT_REWARD_END];
+  out[OUT_REWARD] = out[OUT_REWARD_FORCE] + out[OUT_REWARD_MOTION] + out[OUT_REWARD_ACTION] +
+                    out[OUT_REWARD_TIME] + out[OUT_REWARD_END];
   out[OUT_NORMAL_FORCE] = c->wrench[fa];
   out[OUT_DESIRED_FORCE] = c->t_force[0];
   out[OUT_CONTACT_NORMAL_FORCE] = normal;

@@ -1,0 +1,165 @@
+"""Experiment III, DualArmInsertion-v0: the env checkers, both backends over whole episodes to
+the success, success only at the depth it claims (read from MuJoCo's site poses), the held block's
+pose error where the drawn condition puts it (and the controller not told), the metrics and the
+study's table."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from test_native import _assert_same_rollout
+
+import dualarm_gym  # noqa: F401  (registers the ids)
+from dualarm_gym import tasks
+from dualarm_gym.conditions import CONDITION_PRESETS
+from dualarm_gym.envs import DualArmEnv
+from dualarm_gym.evaluation import stats
+from dualarm_gym.evaluation.metrics import LOG_COLUMNS, insertion_metrics
+from dualarm_gym.experiments import insertion
+
+ENV_ID = "DualArmInsertion-v0"
+
+
+def _local(env, site, frame):
+    m, d = env.model, env.data
+    r = d.site_xmat[m.site(frame).id].reshape(3, 3)
+    return r.T @ (d.site_xpos[m.site(site).id] - d.site_xpos[m.site(frame).id])
+
+
+def test_both_env_checkers_pass():
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = gym.make(ENV_ID)
+    gym_check(env.unwrapped, skip_render_check=True)
+    sb3_check(env.unwrapped, warn=True)
+    env.close()
+
+
+def _to_the_end(backend, jacobian="JR", seed=0, **kwargs):
+    env = DualArmEnv(task="insertion", jacobian=jacobian, gains="tuned", backend=backend, **kwargs)
+    env.reset(seed=seed)
+    depth_before = None
+    for k in range(env.max_steps):
+        depth_before = _local(env, "peg_tip", "hole_bottom")[1]
+        _, _, terminated, truncated, info = env.step(np.zeros(6, np.float32))
+        if terminated or truncated:
+            out = (k, info["is_success"], depth_before, _local(env, "peg_tip", "hole_bottom"))
+            env.close()
+            return out
+    raise AssertionError("the time limit ends every episode")
+
+
+def test_the_aligned_peg_is_inserted_and_success_is_at_the_claimed_depth():
+    """With the block where the controller believes it, J_R inserts the peg: the episode ends
+    ``terminated`` with ``is_success`` at the first step where the peg's end face is within 2 mm of
+    the hole's bottom (MuJoCo's site poses), not before, and inside the hole's opening."""
+    k, success, depth_before, local = _to_the_end("native")
+    box = tasks.TASKS["insertion"].success
+    assert success and k * 0.008 < 5.0
+    assert local[1] <= box.high[1] and depth_before > box.high[1]
+    assert np.all(np.abs(local[[0, 2]]) <= 0.0105)  # within the 21 mm opening: it went in
+    assert local[1] > -0.0005, "the peg never passes through the bottom"
+
+
+def _episode(backend, seed, steps, **kwargs):
+    """One episode (to its end, or ``steps``) of random residual actions, some outside the Box."""
+    env = DualArmEnv(task="insertion", jacobian="JR", gains="tuned", backend=backend, **kwargs)
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [(obs, 0.0, False, False, info)]
+    for k in range(steps):
+        action = rng.uniform(-1.3, 1.3, 6).astype(np.float32) if k % 2 else np.zeros(6, np.float32)
+        out.append(env.step(action))
+        if out[-1][2] or out[-1][3]:
+            break
+    env.close()
+    return out
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_both_backends_agree_over_whole_episodes(seed):
+    """On the nominal block, every step of the episode to its success (observations, rewards,
+    flags, info)."""
+    a, b = _episode("numpy", seed, 1250), _episode("native", seed, 1250)
+    assert a[-1][2] and a[-1][4]["is_success"]
+    _assert_same_rollout(a, b)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_both_backends_agree_through_the_search_s_first_seconds(seed):
+    """With the spiral search on held-out block pose errors the peg slides on the block's top face
+    for seconds; sliding contact amplifies the backends' rounding (the same equations, summed in
+    another order): measured here, they agree to the tolerance of the other tests for 2.4 s
+    (300 steps) and part by up to 4e-3 in the observation after 2.5-4 s of it (seed 4)."""
+    kwargs = {"trajectory": "spiral", "conditions": "insertion", "split": "heldout"}
+    _assert_same_rollout(_episode("numpy", seed, 300, **kwargs), _episode("native", seed, 300, **kwargs))
+
+
+def test_the_two_backends_end_the_same_episode_at_the_same_step():
+    assert _to_the_end("numpy")[:2] == _to_the_end("native")[:2]
+
+
+def test_the_block_s_pose_error_is_where_the_condition_puts_it_and_the_controller_is_not_told():
+    nominal = DualArmEnv(task="insertion")
+    nominal.reset(seed=3)
+    mouth0 = _local(nominal, "hole_mouth", "left_ee")
+    part = {
+        name: tuple(CONDITION_PRESETS["insertion"].__getattribute__(name))
+        for name in ("part_offset", "part_tilt")
+    }
+    moved = DualArmEnv(task="insertion", conditions=part, split="heldout")
+    _, info = moved.reset(seed=3)
+    dx, dz = info["conditions"]["part_offset"]
+    tx, tz = info["conditions"]["part_tilt"]
+    assert min(abs(dx), abs(dz)) > 0.0032  # the held-out split: the outer 20 % of +-4 mm
+    mouth = _local(moved, "hole_mouth", "left_ee")
+    # the block's frame has left_tool's orientation (the scene): the offset is along left_ee's x, z
+    np.testing.assert_allclose(mouth - mouth0, [dx, 0.0, dz], atol=2e-5)
+    axis = moved.data.site_xmat[moved.model.site("hole_mouth").id].reshape(3, 3)[:, 1]
+    ref_y = moved.data.site_xmat[moved.model.site("left_ee").id].reshape(3, 3)[:, 1]
+    assert math.degrees(math.acos(axis @ ref_y)) == pytest.approx(math.degrees(math.hypot(tx, tz)), abs=0.05)
+    # the controller holds the relative pose it starts from: the same with and without the error
+    np.testing.assert_allclose(moved.task_state.p_rel0, nominal.task_state.p_rel0, atol=1e-4)
+    nominal.close()
+    moved.close()
+
+
+def test_the_part_conditions_need_a_task_that_holds_a_part():
+    with pytest.raises(dualarm_gym.DualArmError, match="holds none"):
+        DualArmEnv(task="table", conditions={"part_offset": (-0.001, 0.001)})
+
+
+def test_insertion_metrics_from_a_log():
+    log = np.zeros((5, len(LOG_COLUMNS)))
+    log[:, 0] = np.arange(1, 6) * 0.008
+    log[:, LOG_COLUMNS.index("contact_normal_force")] = [0.0, -3.0, -21.5, -15.0, 0.4]
+    m = insertion_metrics(log, diverged=False, success=True, end_time=0.04)
+    assert m == {"success": 1.0, "insert_time": 0.04, "peak_force": 21.5}
+    m = insertion_metrics(log, diverged=False, success=False, end_time=10.0)
+    assert m["success"] == 0.0 and math.isnan(m["insert_time"])
+    assert all(math.isnan(v) for v in insertion_metrics(log, True, False, 0.1).values())
+
+
+def test_the_wilson_interval():
+    # values of the closed form, z = 1.96
+    assert stats.wilson_ci(15, 30) == pytest.approx((0.5, 0.33153, 0.66847), abs=1e-4)
+    rate, lo, hi = stats.wilson_ci(0, 30)
+    assert rate == 0.0 and lo == 0.0 and hi == pytest.approx(0.11351, abs=1e-4)
+    assert stats.wilson_ci(30, 30)[1] == pytest.approx(0.88649, abs=1e-4)
+    with pytest.raises(dualarm_gym.DualArmError, match="successes"):
+        stats.wilson_ci(31, 30)
+
+
+def test_the_study_writes_its_table(tmp_path):
+    """Two seeds of 1.5 s (the aligned case succeeds within it on the in-distribution split for
+    some rows): every fixed row is in the table, with the paired J_R - J'_R lines."""
+    report = insertion.run(
+        tmp_path / "ins", seeds=(0, 1), duration=1.5, workers=1, progress=False, splits=("indist",)
+    )
+    assert len(report["rows"]) == len(insertion.ROBOTS) * len(insertion.SEARCHES) * 2
+    text = (tmp_path / "ins" / "insertion.md").read_text()
+    assert "split `indist`" in text and "J'_R + spiral search" in text
+    for row in report["rows"]:
+        assert row["episodes"] == 2 and 0.0 <= row["success"][0] <= 1.0
