@@ -3,6 +3,7 @@ the success, success only at the depth it claims (read from MuJoCo's site poses)
 pose error where the drawn condition puts it (and the controller not told), the metrics and the
 study's table."""
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -163,3 +164,37 @@ def test_the_study_writes_its_table(tmp_path):
     assert "split `indist`" in text and "J'_R + spiral search" in text
     for row in report["rows"]:
         assert row["episodes"] == 2 and 0.0 <= row["success"][0] <= 1.0
+
+
+def test_an_episode_records_its_success_and_the_time_it_took():
+    """The evaluation's episode (the path ``dualarm-eval --insertion`` runs): the nominal block's
+    insertion succeeds, at the time of its last step; the same env with the block 4 mm off and
+    no search does not, and runs to the time limit."""
+    from dualarm_gym.evaluation.runner import Contender, run_contender
+
+    ok = run_contender(Contender("a", "a", "analytic", ENV_ID, {"gains": "tuned", "episode_seconds": 3.0}), 0)
+    assert ok.success and ok.end_time == pytest.approx(ok.steps * 0.008) and ok.steps < 375
+    off = {"gains": "tuned", "episode_seconds": 1.5, "conditions": {"part_offset": (0.004, 0.004)}}
+    miss = run_contender(Contender("b", "b", "analytic", ENV_ID, off), 0)
+    assert not miss.success and miss.steps == round(1.5 * 125) and miss.end_time == pytest.approx(miss.steps * 0.008)
+
+
+def test_the_spiral_search_s_target_table():
+    """From its start the spiral's radius grows as sqrt(pitch speed τ / π) across y_R (x and z of
+    S2) and the desired force drops to force_scale of the task's; before it, the task's own."""
+    task = tasks.TASKS["insertion"]
+    params = dict(task.trajectory_params)
+    spiral = dataclasses.replace(task, trajectory="spiral")
+    env = DualArmEnv(task="insertion")
+    env.reset(seed=0)
+    t = np.array([0.5, params["start"] + 1.0, params["start"] + 4.0])
+    table = spiral.target_table(env.task_state, t)
+    shift = table[:, 0:3] - env.task_state.p_rel0
+    radius = np.hypot(shift[:, 0], shift[:, 2])
+    tau = np.maximum(t - params["start"], 0.0)
+    np.testing.assert_allclose(radius, np.sqrt(params["pitch"] * params["speed"] * tau / np.pi), atol=1e-12)
+    np.testing.assert_allclose(shift[:, 1], 0.0, atol=1e-15)
+    force = table[:, 6]
+    assert force[0] == pytest.approx(task.force * 0.5 / task.force_ramp)
+    np.testing.assert_allclose(force[1:], params["force_scale"] * task.force)
+    env.close()

@@ -141,8 +141,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     agent_mode = bool(args.agent)
-    n_seeds = args.seeds if args.seeds is not None else (20 if agent_mode else 3)
-    seed_start = args.seed_start if args.seed_start is not None else (1000 if agent_mode else 0)
+    n_seeds = args.seeds if args.seeds is not None else (30 if args.insertion else 20 if agent_mode else 3)
+    # the insertion's learned rows are scored on the fixed rows' seeds (its splits' conditions are
+    # drawn apart from training's: docs/insertion.md)
+    start = 0 if args.insertion else 1000 if agent_mode else 0
+    seed_start = args.seed_start if args.seed_start is not None else start
     settle = SETTLE_SECONDS if args.settle_seconds is None else args.settle_seconds
     try:
         # every conflict up front, before any episode runs or any folder is made

@@ -41,6 +41,9 @@ VERSION_HISTORY: dict[str, tuple[str, ...]] = {
         'with `info["is_success"]`; the shipped force-tracking tasks define none. The target is '
         "the episode's target table (`Task.target_table`), read by both backends: past the time "
         "limit it holds its last value",
+        "`DualArmInsertion-v0` added: experiment III, a bimanual peg-in-hole that ends at its success; "
+        '`trajectory="spiral"` (the classical search), `reward="insert"` (-1 a step until the success) '
+        'and the `"insertion"` conditions (the held block\'s pose error)',
     )
 }
 
