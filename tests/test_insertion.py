@@ -5,6 +5,7 @@ study's table."""
 
 import dataclasses
 import math
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -176,7 +177,11 @@ def test_an_episode_records_its_success_and_the_time_it_took():
     assert ok.success and ok.end_time == pytest.approx(ok.steps * 0.008) and ok.steps < 375
     off = {"gains": "tuned", "episode_seconds": 1.5, "conditions": {"part_offset": (0.004, 0.004)}}
     miss = run_contender(Contender("b", "b", "analytic", ENV_ID, off), 0)
-    assert not miss.success and miss.steps == round(1.5 * 125) and miss.end_time == pytest.approx(miss.steps * 0.008)
+    assert (
+        not miss.success
+        and miss.steps == round(1.5 * 125)
+        and miss.end_time == pytest.approx(miss.steps * 0.008)
+    )
 
 
 def test_the_spiral_search_s_target_table():
@@ -198,3 +203,29 @@ def test_the_spiral_search_s_target_table():
     assert force[0] == pytest.approx(task.force * 0.5 / task.force_ramp)
     np.testing.assert_allclose(force[1:], params["force_scale"] * task.force)
     env.close()
+
+
+@pytest.mark.parametrize("name", ["JR_fri_spiral_search", "JR_fri_spiral_search_force"])
+def test_the_shipped_learned_rows_load_and_act(name):
+    """Each shipped schedule is an agent of DualArmInsertion-v0 with the spiral search (what
+    ``dualarm-eval --insertion --agent`` scores), acts inside the Box, is not the zero action, and
+    has its card."""
+    from dualarm_gym.agents import load_constant
+
+    path = (
+        Path(insertion.__file__).resolve().parents[2] / "agents" / "pretrained" / "insertion" / f"{name}.json"
+    )
+    agent, env_id, kwargs = load_constant(path)
+    assert env_id == ENV_ID and kwargs["trajectory"] == "spiral" and kwargs["split"] == "train"
+    assert insertion.agent_kwargs(path)["jacobian"] == "JR"
+    env = gym.make(ENV_ID, **{**insertion.agent_kwargs(path), "conditions": "insertion", "split": "indist"})
+    obs, _ = env.reset(seed=0)
+    moved = False
+    for _ in range(150):
+        action, _ = agent.predict(obs, deterministic=True)
+        assert env.action_space.contains(np.asarray(action, dtype=np.float32))
+        moved |= bool(np.abs(action).max() > 0.05)
+        obs, *_ = env.step(action)
+    assert moved
+    env.close()
+    assert path.with_suffix(".md").is_file()
