@@ -174,6 +174,7 @@ STEP_OUTPUTS: tuple[tuple[str, int], ...] = (
     ("reward_motion", 1),
     ("reward_action", 1),
     ("reward_time", 1),
+    ("reward_overforce", 1),
     ("normal_force", 1),  # the F/T reading along y_R [N]
     ("desired_force", 1),
     ("contact_normal_force", 1),  # MuJoCo's contact force along y_R [N]
@@ -202,7 +203,7 @@ TARGET_COLUMNS: tuple[tuple[str, int], ...] = (
 )
 
 # The reward's weighted terms, in the order of the weights vector handed to C.
-REWARD_TERMS: tuple[str, ...] = ("force", "motion", "action", "time")
+REWARD_TERMS: tuple[str, ...] = ("force", "motion", "action", "time", "overforce")
 
 # Status codes of one compiled step.
 STATUS: tuple[str, ...] = (

@@ -32,12 +32,16 @@ class RewardWeights:
         action: weight of ``-‖a‖²`` [-].
         time: weight of ``-1`` at every step: the time a task takes (with a success that ends
             the episode, the return counts the steps to it) [-].
+        overforce: weight of ``-(max(0, P - P_max) / F_unit)²``, uncapped: ``P`` the pressing
+            contact force on the task's surfaces (MuJoCo's, along ``y_R``), ``P_max`` twice the
+            task's force (:meth:`Objective.force_limit`): a peak, not a tracking error [-].
     """
 
     force: float = 1.0
     motion: float = 1.0
     action: float = 0.01
     time: float = 0.0
+    overforce: float = 0.0
 
     def __post_init__(self):
         # each weighs a penalty: a negative weight would reward the error it stands for; a weight
@@ -110,6 +114,10 @@ class Objective:
         """The cap of the squared force error for ``task``, in units of :meth:`force_scale` squared."""
         return 4.0 * (max(abs(task.force), 1.0) / self.force_scale(task)) ** 2
 
+    def force_limit(self, task: Task) -> float:
+        """The pressing force above which the ``overforce`` term counts: twice the task's [N]."""
+        return 2.0 * max(abs(task.force), 1.0)
+
     def reward_after(self, task: Task) -> float:
         """The terms count at ``t > reward_after`` [s] (-1: at every step)."""
         return task.force_ramp if self.scored_window else -1.0
@@ -120,7 +128,7 @@ class Objective:
 
     def end_penalty(self, task: Task, weights: RewardWeights, n_action: int) -> float:
         """The reward of each step an ended episode no longer has: every term at its worst
-        (the action's: every entry at ±1)."""
+        (the action's: every entry at ±1; the uncapped ``overforce`` term at zero)."""
         worst = weights.force * self.force_cap(task) + weights.motion * 4.0 + weights.action * n_action
         return -(worst + weights.time)
 

@@ -189,6 +189,7 @@ class StepSpec:
             "reward_after": self.config.reward.reward_after(task),
             "force_unit": self.config.reward.force_scale(task),
             "force_cap": self.config.reward.force_cap(task),
+            "force_limit": self.config.reward.force_limit(task),
             "loss_steps": self.loss_steps,
             "end_penalty": self.end_penalty,
             "tool_geom": self.tool_geom,

@@ -333,6 +333,7 @@ class Task:
         action: np.ndarray,
         objective: Objective | None = None,
         t: float = 0.0,
+        press: float = 0.0,
     ) -> tuple[float, dict[str, float]]:
         """The reward and its weighted terms (keys ``reward_<term>``, each reported in ``info``).
 
@@ -343,6 +344,8 @@ class Task:
             action: the clipped action.
             objective: the :class:`Objective` (default: ``"dense"``); its ending is the env's.
             t: the time after the step [s] (the objective's window).
+            press: the pressing contact force on the surfaces, ``-contact_normal_force`` [N]
+                (the ``overforce`` term).
         """
         objective = OBJECTIVES["dense"] if objective is None else objective
         scored = t > objective.reward_after(self)
@@ -354,8 +357,10 @@ class Task:
             "reward_action": -weights.action * float(action @ action),
             "reward_time": -weights.time,
         }
+        excess = max(0.0, press - objective.force_limit(self)) / objective.force_scale(self)
+        terms["reward_overforce"] = -weights.overforce * excess * excess
         total = terms["reward_force"] + terms["reward_motion"] + terms["reward_action"] + terms["reward_time"]
-        return total, terms
+        return total + terms["reward_overforce"], terms
 
     def contact_force(self, model: mujoco.MjModel, data: mujoco.MjData, state: TaskState) -> np.ndarray:
         """Total force (world, [N]) the stylus tip exerts on the task's surfaces, from MuJoCo's

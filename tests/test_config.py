@@ -31,7 +31,7 @@ REJECTED = [
     ({"reward_weights": 1.0}, r"reward_weights must be given by name.*got 1\.0"),
     (
         {"reward_weights": {"forces": 1.0}},
-        r"unknown reward_weights \['forces'\].*\['force', 'motion', 'action', 'time'\]",
+        r"unknown reward_weights \['forces'\].*\['force', 'motion', 'action', 'time', 'overforce'\]",
     ),
     ({"force_noise": NAN}, r"force_noise .*finite.*>= 0.*got nan"),
     ({"force_noise": INF}, r"force_noise .*got inf"),

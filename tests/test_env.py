@@ -62,7 +62,7 @@ def test_env_contract(env_id, jacobian):
         assert INFO_KEYS <= info.keys()
         assert info["rel_pos_error"].shape == (3,)
         terms = [v for k, v in info.items() if k.startswith("reward_")]
-        assert len(terms) == 5  # force, motion, action, time and the end penalty
+        assert len(terms) == 6  # force, motion, action, time, overforce and the end penalty
         assert reward == pytest.approx(sum(terms), abs=1e-12)
         previous = obs
         if terminated or truncated:
@@ -113,7 +113,8 @@ def test_bad_input_is_a_clear_error():
         gym.make("DualArmTable-v0", jacobian="JRR")
     with pytest.raises(DualArmError, match=r"unknown gains preset 'best'"):
         gym.make("DualArmTable-v0", gains="best")
-    with pytest.raises(DualArmError, match=r"unknown task 'sink'.*'cabinet', 'insertion', 'mobile_table', 'table'"):
+    tasks = r"'cabinet', 'insertion', 'mobile_table', 'table'"
+    with pytest.raises(DualArmError, match=rf"unknown task 'sink'.*{tasks}"):
         DualArmEnv(task="sink")
     with pytest.raises(DualArmError, match=r"control_hz=300"):
         gym.make("DualArmTable-v0", control_hz=300)

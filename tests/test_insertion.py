@@ -229,3 +229,34 @@ def test_the_shipped_learned_rows_load_and_act(name):
     assert moved
     env.close()
     assert path.with_suffix(".md").is_file()
+
+
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+def test_the_overforce_term_is_the_press_beyond_twice_the_task_s_force(backend):
+    """``reward_weights={"overforce": w}``: each step's term is ``-w (max(0, P - 2|F|) / |F|)²`` of
+    the pressing contact force ``P`` that ``info`` reports, and the reward is the sum of the terms;
+    the learned schedule's hard first contact (docs/insertion.md) makes it nonzero."""
+    from dualarm_gym.agents import load_constant
+
+    path = Path(insertion.__file__).resolve().parents[2] / "agents" / "pretrained" / "insertion"
+    agent, _, _ = load_constant(path / "JR_fri_spiral_search.json")
+    kwargs = {
+        **insertion.agent_kwargs(path / "JR_fri_spiral_search.json"),
+        "reward_weights": {"overforce": 2.0},
+    }
+    env = gym.make(ENV_ID, backend=backend, conditions="insertion", split="heldout", **kwargs)
+    obs, _ = env.reset(seed=3)
+    force = abs(tasks.TASKS["insertion"].force)
+    hit = False
+    for _ in range(150):
+        action, _ = agent.predict(obs, deterministic=True)
+        obs, reward, *_, info = env.step(action)
+        press = -info["contact_normal_force"]
+        assert info["reward_overforce"] == pytest.approx(
+            -2.0 * (max(0.0, press - 2 * force) / force) ** 2, rel=1e-12
+        )
+        hit |= info["reward_overforce"] < 0
+        terms = [info[k] for k in info if k.startswith("reward_")]
+        assert reward == pytest.approx(sum(terms), rel=1e-12, abs=1e-12)
+    assert hit
+    env.close()

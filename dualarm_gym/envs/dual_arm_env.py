@@ -482,7 +482,13 @@ class DualArmEnv(CopiedWithItsStep, gym.Env):
         scored = contact_normal if self.config.reward_force == "contact" else normal
         objective = self.config.reward
         reward, terms = self.task.reward(
-            self.reward_weights, self._target.force - scored, rel_err, action, objective, self.time
+            self.reward_weights,
+            self._target.force - scored,
+            rel_err,
+            action,
+            objective,
+            self.time,
+            -contact_normal,
         )
         for name, value in terms.items():
             out[layout.OUT[name]] = value

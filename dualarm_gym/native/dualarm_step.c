@@ -23,7 +23,7 @@
  * come from the tables in dualarm_gym/layout.py, which writes this header at build time. */
 #include "dualarm_layout.h"
 
-#define DAG_ABI 6
+#define DAG_ABI 7
 
 /* X(kind, type, name, count): kind P pointer, I int, D double, F float */
 #define DAG_FIELDS(X)                                                                            \
@@ -108,6 +108,7 @@
   X(D, double, reward_after, 1) /* the force and motion terms count at t > this [s] */         \
   X(D, double, force_unit, 1)  /* the force error's unit [N] */                                \
   X(D, double, force_cap, 1)   /* the cap of the squared force error, in force_unit^2 */       \
+  X(D, double, force_limit, 1) /* the press above which the overforce term counts [N] */       \
   X(I, int, loss_steps, 1)     /* steps out of contact in the window that end it; 0: never */  \
   X(D, double, end_penalty, 1) /* the reward of each step an ended episode no longer has */    \
   X(D, double, kp, 6)                                                                          \
@@ -850,6 +851,8 @@ static void score(dag_ctx* c, const double* action, double normal) {
   out[OUT_REWARD_MOTION] = scored ? -c->reward_weights[W_MOTION] * fmin(em * em, 4.0) : 0.0;
   out[OUT_REWARD_ACTION] = -c->reward_weights[W_ACTION] * aa;
   out[OUT_REWARD_TIME] = -c->reward_weights[W_TIME];
+  double excess = fmax(0.0, -normal - c->force_limit[0]) / c->force_unit[0];
+  out[OUT_REWARD_OVERFORCE] = -c->reward_weights[W_OVERFORCE] * excess * excess;
   out[OUT_REWARD_END] = 0.0;
   out[OUT_CONTACT_LOST] = 0.0;
   if (c->loss_steps[0] > 0 && scored) {
@@ -865,7 +868,7 @@ static void score(dag_ctx* c, const double* action, double normal) {
     out[OUT_REWARD_END] = 0.0;
   }
   out[OUT_REWARD] = out[OUT_REWARD_FORCE] + out[OUT_REWARD_MOTION] + out[OUT_REWARD_ACTION] +
-                    out[OUT_REWARD_TIME] + out[OUT_REWARD_END];
+                    out[OUT_REWARD_TIME] + out[OUT_REWARD_OVERFORCE] + out[OUT_REWARD_END];
   out[OUT_NORMAL_FORCE] = c->wrench[fa];
   out[OUT_DESIRED_FORCE] = c->t_force[0];
   out[OUT_CONTACT_NORMAL_FORCE] = normal;

@@ -50,7 +50,7 @@ from dualarm_gym.errors import DualArmError
 
 SOURCE = Path(__file__).with_name("dualarm_step.c")
 HEADER_NAME = "dualarm_layout.h"  # written from dualarm_gym.layout at build time
-ABI = 6
+ABI = 7
 CC_TIMEOUT_ENV = "DUALARM_GYM_CC_TIMEOUT"
 # extra compiler flags, after the defaults (so ``-O0`` overrides ``-O2``): the cross-CPU drift check
 # builds the step at another optimisation level with it (docs/testing.md)
