@@ -133,7 +133,7 @@ class DualArmEnv(CopiedWithItsStep, gym.Env):
         robot_model: the dual-arm robot (:func:`dualarm_gym.robots.robot_models`): ``"lwr"``
             (the paper's KUKA LWR 4+ pair), ``"panda"``, ``"iiwa"`` (the LBR iiwa 7 R800),
             ``"ur5e"`` (6 joints per arm) or ``"iiwa_ur5e"`` (7 + 6), each mounted in the LWR
-            pair's place (docs/robots.md); the table and the cabinet tasks. The joint friction
+            pair's place (docs/robots.md); the table, cabinet and insertion tasks. The joint friction
             of ``robot="fri"`` is the LWR's, so the other arms take the FRI robot side without
             it. A :class:`~dualarm_gym.robots.DualArmRobot` of your own is registered
             (:func:`~dualarm_gym.robots.register_robot`) and then named by its ``name``.
