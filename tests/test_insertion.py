@@ -205,7 +205,9 @@ def test_the_spiral_search_s_target_table():
     env.close()
 
 
-@pytest.mark.parametrize("name", ["JR_fri_spiral_search", "JR_fri_spiral_search_force"])
+@pytest.mark.parametrize(
+    "name", ["JR_fri_spiral_search", "JR_fri_spiral_search_force", "JR_fri_spiral_search_overforce"]
+)
 def test_the_shipped_learned_rows_load_and_act(name):
     """Each shipped schedule is an agent of DualArmInsertion-v0 with the spiral search (what
     ``dualarm-eval --insertion --agent`` scores), acts inside the Box, is not the zero action, and
