@@ -262,3 +262,14 @@ def test_the_overforce_term_is_the_press_beyond_twice_the_task_s_force(backend):
         assert reward == pytest.approx(sum(terms), rel=1e-12, abs=1e-12)
     assert hit
     env.close()
+
+
+@pytest.mark.parametrize(
+    "extra", [["--heldout"], ["--ablation"], ["--robot", "panda"], ["--settle-seconds", "2"]]
+)
+def test_the_insertion_study_refuses_what_it_does_not_run(extra, capsys):
+    from dualarm_gym.cli import evaluate
+
+    with pytest.raises(SystemExit) as exc:
+        evaluate.main(["--insertion", *extra])
+    assert exc.value.code == 2 and "--insertion" in capsys.readouterr().err

@@ -169,8 +169,10 @@ def main(argv: list[str] | None = None) -> int:
                 "KUKA LWR under FRI (docs/fri.md) and run the LWR pair"
             )
         if args.heldout:
-            if agent_mode or args.ablation:
-                raise DualArmError("--heldout scores its own rows; give no --agent or --ablation")
+            if agent_mode or args.ablation or args.insertion:
+                raise DualArmError(
+                    "--heldout scores its own rows; give no --agent, --ablation or --insertion"
+                )
             if args.settle_seconds is not None:
                 raise DualArmError(
                     f"--heldout scores every row after the first {SETTLE_SECONDS:g} s, as its "
