@@ -45,7 +45,8 @@ class RewardWeights:
 
     def __post_init__(self):
         # each weighs a penalty: a negative weight would reward the error it stands for; a weight
-        # past MAX_WEIGHT would overflow an episode's return (the terms are capped, the weights not)
+        # past MAX_WEIGHT would overflow an episode's return (the terms but overforce are capped,
+        # the weights not)
         for field in dataclasses.fields(self):
             value = check_number(f"reward_weights.{field.name}", getattr(self, field.name), 0.0, MAX_WEIGHT)
             object.__setattr__(self, field.name, value)

@@ -52,6 +52,15 @@ def _circle(task, t):
     return shift, velocity
 
 
+def _stepped(task: str, steps: int, seed: int = 0) -> DualArmEnv:
+    """A native env of ``task`` after ``steps`` zero-action steps."""
+    env = DualArmEnv(task=task, backend="native")
+    env.reset(seed=seed)
+    for _ in range(steps):
+        env.step(np.zeros(6, np.float32))
+    return env
+
+
 def _slab_task(tmp_path, **changes):
     scene = tmp_path / "scene_slab.xml"
     scene.write_text(_SLAB_SCENE.format(robot=ASSETS_DIR / "robot.xml"))
@@ -77,10 +86,7 @@ def test_a_new_task_is_one_entry_and_one_file_on_both_backends(registry, tmp_pat
         _rollout("numpy", "slab", "JR", "tuned", 200), _rollout("native", "slab", "JR", "tuned", 200)
     )
     # the compiled step tracks the kind's target: the relative x target after k steps, from _circle
-    env = DualArmEnv(task="slab", backend="native")
-    env.reset(seed=2)
-    for _ in range(300):
-        env.step(np.zeros(6, np.float32))
+    env = _stepped("slab", 300, seed=2)
     expected = env.task_state.p_rel0[0] + 0.01 * np.sin(env.task.omega * env.time)
     assert env.native.ctx.t_p_rel[0] == pytest.approx(expected, abs=1e-12)
     assert abs(expected - env.task_state.p_rel0[0]) > 5e-3  # the circle has moved it
@@ -98,10 +104,7 @@ def test_a_subclass_overriding_target_table_is_followed_by_both_backends(registr
     _assert_same_rollout(
         _rollout("numpy", "fast", "JR", "tuned", 150), _rollout("native", "fast", "JR", "tuned", 150)
     )
-    env = DualArmEnv(task="fast", backend="native")
-    env.reset(seed=0)
-    for _ in range(100):
-        env.step(np.zeros(6, np.float32))
+    env = _stepped("fast", 100)
     dz, _ = tasks.TASKS["table"].z_offset(2.0 * env.time)
     assert env.native.ctx.t_p_rel[2] == pytest.approx(env.task_state.p_rel0[2] + dz, abs=1e-12)
     env.close()
