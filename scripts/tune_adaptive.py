@@ -13,9 +13,10 @@ import itertools
 
 import numpy as np
 
-from dualarm_gym.controller import GAIN_PRESETS
+from dualarm_gym.controller import GAIN_PRESETS, JACOBIANS
 from dualarm_gym.envs import DualArmEnv
 from dualarm_gym.evaluation.metrics import SETTLE_SECONDS
+from dualarm_gym.tasks import EXPERIMENTS
 
 DAMPING = (15.0, 30.0, 60.0)
 RATE = (0.05, 0.1, 0.2, 0.4)
@@ -46,12 +47,7 @@ def main() -> None:
         gains = dataclasses.replace(
             base, adaptive=dataclasses.replace(base.adaptive, damping=damping, rate=rate)
         )
-        scores = [
-            force_rmse(gains, task, jac, s)
-            for task in ("table", "cabinet")
-            for jac in ("JR", "JR_prime")
-            for s in SEEDS
-        ]
+        scores = [force_rmse(gains, task, jac, s) for task in EXPERIMENTS for jac in JACOBIANS for s in SEEDS]
         diverged = int(np.sum(np.isinf(scores)))
         results[(damping, rate)] = float(np.mean(scores))  # inf where an episode diverged
         finite = np.mean([x for x in scores if np.isfinite(x)])
