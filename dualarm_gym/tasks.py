@@ -277,9 +277,12 @@ class Task:
         table[:, layout.TARGET["p_null"]] = state.p_null0 + travel[:, None] * state.r_null0[:, 1]
         phase = self.phase(t)
         table[:, layout.TARGET["phase"]] = np.stack([np.sin(phase), np.cos(phase)], axis=1)
-        turn = 0.5 * (1.0 - np.cos(self.omega * t))
-        rotations = rotation_matrices(turn[:, None] * np.asarray(self.null_rotation, dtype=float))
-        table[:, layout.TARGET["r_null"]] = (state.r_null0 @ rotations).reshape(len(t), 9)
+        if any(self.null_rotation):
+            turn = 0.5 * (1.0 - np.cos(self.omega * t))
+            rotations = rotation_matrices(turn[:, None] * np.asarray(self.null_rotation, dtype=float))
+            table[:, layout.TARGET["r_null"]] = (state.r_null0 @ rotations).reshape(len(t), 9)
+        else:  # it holds its start orientation (r_null0 times the identity, without the products)
+            table[:, layout.TARGET["r_null"]] = state.r_null0.reshape(9)
         return table
 
     @staticmethod
