@@ -145,17 +145,9 @@ def test_a_subclass_overriding_target_is_a_type_error():
                 return super().target(state, t)
 
 
-def _reach(tmp_path, **changes):
-    """The slab task with a success: the tool's end-effector 3 cm beyond its start along z_R,
-    the direction the circle's first quarter... here eq. (15)'s first swing takes it."""
-    return _slab_task(tmp_path, trajectory="eq15", env_id=None, **changes)
-
-
-@pytest.mark.parametrize("backend", ["numpy", "native"])
-def test_success_ends_the_episode_where_the_physics_reaches_the_box(registry, tmp_path, backend):
-    """A Success box on the tool end-effector's position in the reference end-effector's frame:
-    the episode is ``terminated`` with ``info["is_success"]`` at the first step where that
-    position, read here from MuJoCo's site poses, lies in the box, and not before."""
+def _register_reach(registry, tmp_path) -> tasks.Success:
+    """Register ``"reach"``: the slab task on eq. (15), succeeding when the tool's end-effector is
+    3 cm beyond its start along -z_R (eq. (15)'s first swing takes it there); returns the box."""
     probe = DualArmEnv(task="table", backend="numpy")
     probe.reset(seed=0)
     z0 = probe.task_state.p_rel0[2]
@@ -163,7 +155,16 @@ def test_success_ends_the_episode_where_the_physics_reaches_the_box(registry, tm
     box = tasks.Success(
         site="right_ee", frame="left_ee", low=(-1.0, -1.0, z0 - 1.0), high=(1.0, 1.0, z0 - 0.03)
     )
-    registry.register_task(_reach(tmp_path, success=box, name="reach"))
+    registry.register_task(_slab_task(tmp_path, trajectory="eq15", env_id=None, success=box, name="reach"))
+    return box
+
+
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+def test_success_ends_the_episode_where_the_physics_reaches_the_box(registry, tmp_path, backend):
+    """A Success box on the tool end-effector's position in the reference end-effector's frame:
+    the episode is ``terminated`` with ``info["is_success"]`` at the first step where that
+    position, read here from MuJoCo's site poses, lies in the box, and not before."""
+    box = _register_reach(registry, tmp_path)
     env = DualArmEnv(task="reach", backend=backend)
     _, info = env.reset(seed=0)
     d = env.data
@@ -186,14 +187,7 @@ def test_success_ends_the_episode_where_the_physics_reaches_the_box(registry, tm
 
 
 def test_success_is_the_same_step_on_both_backends_and_in_the_vector_env(registry, tmp_path):
-    probe = DualArmEnv(task="table", backend="numpy")
-    probe.reset(seed=0)
-    z0 = probe.task_state.p_rel0[2]
-    probe.close()
-    box = tasks.Success(
-        site="right_ee", frame="left_ee", low=(-1.0, -1.0, z0 - 1.0), high=(1.0, 1.0, z0 - 0.03)
-    )
-    registry.register_task(_reach(tmp_path, success=box, name="reach"))
+    _register_reach(registry, tmp_path)
     ends = {}
     for backend in ("numpy", "native"):
         env = DualArmEnv(task="reach", backend=backend)
