@@ -97,9 +97,7 @@ class StepSpec:
             max_joint_speed=MAX_JOINT_SPEED,
             tool_geom=task.contact_geom(model),
             surface_geoms=tuple(model.geom(name).id for name in task.surfaces),
-            success_sites=(-1, -1)
-            if task.success is None
-            else (model.site(task.success.site).id, model.site(task.success.frame).id),
+            success_sites=task.success_site_ids(model),
         )
 
     @property

@@ -194,6 +194,12 @@ class Task:
     def tool(self) -> str:
         return other_arm(self.reference)
 
+    def success_site_ids(self, model: mujoco.MjModel) -> tuple[int, int]:
+        """The (site, frame) ids of :attr:`success` in ``model``, or ``(-1, -1)`` without one."""
+        if self.success is None:
+            return -1, -1
+        return model.site(self.success.site).id, model.site(self.success.frame).id
+
     def contact_geom(self, model: mujoco.MjModel) -> int:
         """The id of the geom whose contact with the surfaces is measured (:attr:`tool_geom`)."""
         return model.geom(self.tool_geom).id if self.tool_geom is not None else tip_geom(model, self.tool)
@@ -246,9 +252,7 @@ class Task:
             r_null0=r_2,
             tool_geom=self.contact_geom(model),
             surface_geoms=np.array([model.geom(name).id for name in self.surfaces]),
-            success_sites=(-1, -1)
-            if self.success is None
-            else (model.site(self.success.site).id, model.site(self.success.frame).id),
+            success_sites=self.success_site_ids(model),
         )
 
     def z_offset(self, t: float) -> tuple[float, float]:
