@@ -95,6 +95,27 @@ def test_every_row_runs_the_same_heldout_episodes(rows, tmp_path):
     assert {int(k): v["force_rmse"] for k, v in saved.items()} == per_seed["impedance"]
 
 
+def test_a_subset_of_rows_is_the_same_rows_of_the_whole_table(rows, tmp_path):
+    """``--rows``/``--jacobians``: only those rows run, each on the episodes of the whole table, and
+    the best fixed row and the oracle's room are of the rows given."""
+    d, const, oracle = rows
+    whole = heldout.heldout(tmp_path / "all", d, SEEDS, ["table"], workers=1, n_resamples=200, env=ENV)
+    part = heldout.heldout(tmp_path / "part", d, SEEDS, ["table"], workers=1, n_resamples=200, env=ENV,
+                           rows=["tuned", "constant", "oracle"], jacobians=["JR"])  # fmt: skip
+    assert list(part["cases"]) == ["table JR"]
+    case, full = part["cases"]["table JR"], whole["cases"]["table JR"]
+    assert set(case["per_seed"]) == {"tuned", "constant", "oracle"}
+    for r in case["per_seed"]:
+        assert case["per_seed"][r] == full["per_seed"][r]
+    means = {r: np.mean([e["force_rmse"] for e in case["per_seed"][r]]) for r in ("tuned", "constant")}
+    assert case["best_fixed"] == min(means, key=means.get)
+    for bad, match in ((["constant", "nope"], r"unknown \['nope'\]"), (["oracle"], "no fixed row")):
+        with pytest.raises(DualArmError, match=match):
+            heldout.heldout(tmp_path / "x", d, SEEDS, ["table"], workers=1, env=ENV, rows=bad)
+    with pytest.raises(DualArmError, match=r"unknown \['J'\]"):
+        heldout.heldout(tmp_path / "x", d, SEEDS, ["table"], workers=1, env=ENV, jacobians=["J"])
+
+
 def test_a_row_made_for_other_episodes_is_refused(rows, tmp_path):
     d, const, _ = rows
     other = tmp_path / "other"

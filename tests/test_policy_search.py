@@ -4,6 +4,7 @@ schedule is the analytic controller, the zero action is always a candidate of th
 interrupted search resumes to the same result."""
 
 import json
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 
 pytest.importorskip("cma")
 
+from dualarm_gym.agents.constant import ConstantAgent  # noqa: E402
 from dualarm_gym.agents.policies import AnalyticAgent  # noqa: E402
 from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, load_schedule  # noqa: E402
 from dualarm_gym.errors import DualArmError  # noqa: E402
@@ -78,3 +80,51 @@ def test_the_search_and_the_schedule_refuse_what_they_cannot_do(tmp_path):
     (tmp_path / "bad.json").write_text(json.dumps(bad))
     with pytest.raises(DualArmError, match="'schedule' is not a linear gain schedule"):
         load_schedule(tmp_path / "bad.json")
+
+
+def test_the_cvar_share_scores_the_worst_episodes_and_a_start_is_a_candidate(tmp_path):
+    """``--cvar``: the choice scores each candidate by its worst episodes, here the worse of two
+    single-env episodes; ``--start``: a constant residual is where the search starts and a
+    candidate of the choice, scored as that constant's own agent scores."""
+    assert policy_search.cvar(np.array([[3.0, -1.0, 2.0, 0.0]]), 0.5) == pytest.approx(-0.5)
+    assert policy_search.cvar(np.array([3.0, -1.0, 2.0]), 1.0) == pytest.approx(4.0 / 3.0)
+    action = [0.2, -0.1, 0.3, 0.0, -0.2, 0.4]
+    start = tmp_path / "constant.json"
+    doc = {"env_id": "DualArmTable-v0", "env_kwargs": SHORT, "constant_action": action}
+    start.write_text(json.dumps(doc))
+    small = dict(popsize=4, episodes_per_generation=2, validation_episodes=2, progress=False)
+    rec = policy_search.search("DualArmTable-v0", {"episode_seconds": 1.6}, tmp_path / "s.json", 1600,
+                               cvar_alpha=0.5, start=start, **small)  # fmt: skip
+    zero = [_single_return(np.zeros((6, N_FEATURES + 1)), s) for s in (20_000, 20_001)]
+    constant = [
+        run_episode(ConstantAgent(action), gym.make("DualArmTable-v0", **SHORT), s).episode_return
+        for s in (20_000, 20_001)
+    ]
+    val = rec["validation"]
+    assert val["candidates"] == ["zero action", "start", "generation 1"]
+    assert val["returns"][0] == pytest.approx(min(zero), rel=1e-12)
+    assert val["returns"][1] == pytest.approx(min(constant), rel=1e-6)
+    assert rec["cvar"] == 0.5 and np.asarray(rec["start"])[:, -1] == pytest.approx(action)
+    assert rec["selected"] == val["candidates"][int(np.argmax(val["returns"]))]
+    # the first generation is drawn around the start: its mean moved from it by sigma's scale only
+    state = pickle.loads((tmp_path / "s.json.state").read_bytes())
+    first = np.asarray(state["means"][0]).reshape(6, -1)
+    assert np.abs(first[:, -1] - action).max() < 0.05 and np.abs(first[:, :-1]).max() < 0.05
+
+
+def test_a_cvar_share_or_a_start_the_search_cannot_use_is_refused(tmp_path):
+    for alpha in (0.0, 1.5):
+        with pytest.raises(DualArmError, match=r"CVaR share is in \(0, 1\]"):
+            policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, cvar_alpha=alpha)
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"env_id": "DualArmCabinet-v0", "constant_action": [0.0] * 6}))
+    with pytest.raises(DualArmError, match="made for 'DualArmCabinet-v0', the search runs 'DualArmTable-v0'"):
+        policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, start=other)
+    neither = tmp_path / "neither.json"
+    neither.write_text(json.dumps({"env_id": "DualArmTable-v0", "actions_by_seed": {}}))
+    with pytest.raises(DualArmError, match="neither a constant residual"):
+        policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, start=neither)
+    wide = tmp_path / "wide.json"
+    wide.write_text(json.dumps({"env_id": "DualArmTable-v0", "constant_action": [2.0] + [0.0] * 5}))
+    with pytest.raises(DualArmError, match=r"6 finite entries in \[-1, 1\]"):
+        policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, start=wide)

@@ -163,6 +163,8 @@ def contenders(
     tasks: Sequence[str] = tuple(TASK_IDS),
     env: dict[str, Any] | None = None,
     diagnostic: str | None = None,
+    rows: Sequence[str] | None = None,
+    jacobians: Sequence[str] = JACOBIANS,
 ) -> tuple[list, list[str]]:
     """The rows that exist in ``directory`` as evaluation contenders, and notes on those missing.
 
@@ -172,15 +174,17 @@ def contenders(
     (:data:`DIAGNOSTICS`) every row runs on the diagnostic's conditions instead, and the oracle
     row is the one searched on them; a learned or constant row may be made on the held-out
     table's conditions (``"all"``) or on the diagnostic's own (its label then ends in
-    :data:`MADE_ON_DIAGNOSTIC`).
+    :data:`MADE_ON_DIAGNOSTIC`). ``rows`` and ``jacobians`` keep only those (default: all).
     """
     env = HELDOUT_ENV if env is None else env
     override = None if diagnostic is None else diagnostic_conditions(diagnostic)
     out, missing = [], []
     for task in tasks:
         env_id = TASK_IDS[task]
-        for jac in JACOBIANS:
+        for jac in jacobians:
             for row, (label, _) in ROWS.items():
+                if rows is not None and row not in rows:
+                    continue
                 path = source(directory, task, jac, row, diagnostic, env["split"])
                 kwargs = {**env, "jacobian": jac, **ANALYTIC.get(row, {})}
                 if path is not None:
@@ -338,12 +342,16 @@ def heldout(
     env: dict[str, Any] | None = None,
     split: str = "heldout",
     diagnostic: str | None = None,
+    rows: Sequence[str] | None = None,
+    jacobians: Sequence[str] = JACOBIANS,
 ) -> dict[str, Any]:
     """Run (or resume) every row on ``seeds``; write ``report.json`` and ``table.md``; return the
     report. ``env``: the episodes' env kwargs (default :data:`HELDOUT_ENV`); ``split``: which
     conditions they draw (``"train"``: the training conditions, to tell a policy's extrapolation
     from what it learned; the oracle is then left out); ``diagnostic``: a name of
-    :data:`DIAGNOSTICS`, the same episodes with some conditions held at zero. ``out_dir`` is a
+    :data:`DIAGNOSTICS`, the same episodes with some conditions held at zero; ``rows`` and
+    ``jacobians``: only those (the best fixed row and the oracle then of the rows given, with at
+    least one fixed row). ``out_dir`` is a
     results folder of kind ``"heldout"`` (:func:`dualarm_gym.evaluation.store.results_folder`: a folder
     of other files is refused)."""
     out_dir = Path(out_dir)
@@ -351,14 +359,20 @@ def heldout(
     for t in tasks:
         if t not in TASK_IDS:
             raise DualArmError(f"unknown task {t!r}; valid choices: {list(TASK_IDS)}")
+    unknown = sorted(set(rows or ()) - set(ROWS)) + sorted(set(jacobians) - set(JACOBIANS))
+    if unknown or (rows is not None and not any(ROWS[r][1] == "fixed" for r in rows)):
+        raise DualArmError(
+            f"rows {list(rows or [])}, Jacobians {list(jacobians)}: unknown {unknown}, or no fixed row to "
+            f"compare with; valid rows: {list(ROWS)}, Jacobians: {list(JACOBIANS)}"
+        )
     seeds = [int(s) for s in seeds]
     if len(seeds) < 2:
         raise DualArmError(f"give at least two seeds for intervals, got {seeds}")
     env = {**(HELDOUT_ENV if env is None else env), "split": split}
-    rows, missing = contenders(directory, tasks, env, diagnostic)
-    keys = run_all(out_dir, rows, seeds, workers, progress, kind="heldout")
+    runs, missing = contenders(directory, tasks, env, diagnostic, rows, jacobians)
+    keys = run_all(out_dir, runs, seeds, workers, progress, kind="heldout")
     metrics = {
-        c.name: [load_metrics(out_dir, c, s, SETTLE_SECONDS, keys[c.name]) for s in seeds] for c in rows
+        c.name: [load_metrics(out_dir, c, s, SETTLE_SECONDS, keys[c.name]) for s in seeds] for c in runs
     }
     report: dict[str, Any] = {
         "seeds": seeds,
@@ -372,8 +386,8 @@ def heldout(
         "cases": {},
     }
     for task in tasks:
-        for jac in JACOBIANS:
-            mine = [c for c in rows if c.env_id == TASK_IDS[task] and c.jacobian == jac]
+        for jac in jacobians:
+            mine = [c for c in runs if c.env_id == TASK_IDS[task] and c.jacobian == jac]
             here = {c.kind: metrics[c.name] for c in mine}
             if not any(ROWS[r][1] == "fixed" for r in here):
                 continue
@@ -483,6 +497,11 @@ def build_parser(prog: str = "python -m dualarm_gym.experiments.heldout") -> arg
     )
     p.add_argument("--seed-start", type=int_at_least(0), default=SEEDS[0], help="first seed (default 1000)")
     p.add_argument("--tasks", nargs="+", default=list(TASK_IDS), help="table cabinet")
+    p.add_argument("--jacobians", nargs="+", default=list(JACOBIANS), help=" ".join(JACOBIANS))
+    p.add_argument(
+        "--rows", nargs="+", help="only these rows, with at least one fixed row (default: all; "
+        "the best fixed row and the oracle are then of these)",
+    )  # fmt: skip
     p.add_argument("--workers", type=int_at_least(1), help="worker processes (default: all cores)")
     p.add_argument(
         "--split",
@@ -538,6 +557,8 @@ def main(argv: list[str] | None = None) -> int:
             args.workers,
             split=args.split,
             diagnostic=args.diagnostic,
+            rows=args.rows,
+            jacobians=args.jacobians,
         )
         if args.cards:
             for card in write_model_cards(report):

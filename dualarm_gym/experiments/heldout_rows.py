@@ -32,6 +32,10 @@ ROWS: dict[str, tuple[str, str]] = {
     ),
     "search": ("policy search on the score on the best analytic row (CMA-ES, linear schedule)", "learned"),
     "search_fallback": ("policy search on the score on the best analytic row, with its fallback", "learned"),
+    "search_constant": (
+        "policy search on the score from the best constant residual (CMA-ES, linear schedule)",
+        "learned",
+    ),
     "distilled_best": ("oracle distilled from a 0.32 s probe on the best analytic row", "learned"),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
@@ -66,4 +70,5 @@ OWN_CARDS = {
     "residual_score",
     "residual_score_fallback",
     "search",
+    "search_constant",
 }  # rows whose cards are both splits' (experiments/score_cards.py)

@@ -18,6 +18,16 @@ written; the zero action wins where nothing beats it::
         --env-kwargs '{"jacobian": "JR", "robot": "fri_tare", "gains": "tuned"}' \\
         --budget 1500000 --out agents/pretrained/heldout/table_JR_search.json
 
+Two variants, for a base that a zero start does not reach and for conditions beyond training's:
+
+* ``--start FILE`` starts the search's mean at another agent's action (a constant residual's
+  file, as the best constant of ``baselines/``, or another schedule), which is then a candidate
+  of the choice beside the zero action;
+* ``--cvar ALPHA`` scores a candidate by the mean of its worst ``ALPHA`` share of the paired
+  episodes, in the search and in the choice (the conditional value at risk; EPOpt, Rajeswaran et
+  al. 2017): the search then pays most for the training conditions it handles worst, those
+  nearest the edge of the training ranges.
+
 The search's state is written after every generation (``<out>.state``): an interrupted search
 resumes where it stopped.
 """
@@ -35,7 +45,13 @@ import gymnasium as gym
 import numpy as np
 
 from dualarm_gym.agents.residual_setup import VALIDATION_SEED
-from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, actions, write_schedule
+from dualarm_gym.agents.schedule import (
+    N_FEATURES,
+    LinearScheduleAgent,
+    actions,
+    load_schedule,
+    write_schedule,
+)
 from dualarm_gym.console import say
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.storage import atomic_write_bytes
@@ -84,6 +100,48 @@ def batch_returns(venv, params: np.ndarray, seeds: list[int]) -> np.ndarray:
     return returns[:rows_used].reshape(n, k)
 
 
+def cvar(returns: np.ndarray, alpha: float) -> np.ndarray:
+    """The mean of the worst ``ceil(alpha k)`` of each row's ``k`` returns (``alpha = 1``: the mean)."""
+    returns = np.asarray(returns, dtype=float)
+    if not 0.0 < alpha <= 1.0:
+        raise DualArmError(f"the CVaR share is in (0, 1] (1: the mean), got {alpha!r}")
+    worst = max(1, int(np.ceil(alpha * returns.shape[-1] - 1e-9)))
+    return np.sort(returns, axis=-1)[..., :worst].mean(axis=-1)
+
+
+def start_params(path: Path, env_id: str) -> np.ndarray:
+    """The schedule ``(6, N_FEATURES + 1)`` a search starts from: a constant residual's action as the
+    bias (``W = 0``: that constant exactly), or another schedule's weights, from ``path``.
+
+    Raises:
+        DualArmError: the file is unreadable, of another env, or neither a constant nor a schedule.
+    """
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise DualArmError(f"cannot read the search's start {str(path)!r}: {e}") from None
+    if not isinstance(doc, dict) or doc.get("env_id") != env_id:
+        got = doc.get("env_id") if isinstance(doc, dict) else None
+        raise DualArmError(f"the start {str(path)!r} was made for {got!r}, the search runs {env_id!r}")
+    if isinstance(doc.get("schedule"), dict):
+        params = np.asarray(load_schedule(path).params, dtype=float)
+    elif "constant_action" in doc:
+        action = np.asarray(doc["constant_action"], dtype=float)
+        if action.shape != (N_ACTION,) or not np.all(np.isfinite(action)) or np.abs(action).max() > 1:
+            raise DualArmError(
+                f"{str(path)!r}: 'constant_action' is not {N_ACTION} finite entries in [-1, 1]"
+            )
+        params = np.zeros((N_ACTION, N_FEATURES + 1))
+        params[:, -1] = action
+    else:
+        raise DualArmError(
+            f"the start {str(path)!r} is neither a constant residual ('constant_action') nor a schedule"
+        )
+    if params.shape != (N_ACTION, N_FEATURES + 1):
+        raise DualArmError(f"the start {str(path)!r} acts on {params.shape[0]} entries, not {N_ACTION}")
+    return params
+
+
 def search(
     env_id: str,
     env_kwargs: dict[str, Any],
@@ -95,10 +153,15 @@ def search(
     validation_episodes: int = 8,
     seed: int = 0,
     progress: bool = True,
+    cvar_alpha: float = 1.0,
+    start: Path | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume) the search; write ``out`` (a schedule agent) and return its record."""
+    """Run (or resume) the search; write ``out`` (a schedule agent) and return its record.
+    ``cvar_alpha`` < 1 scores the candidates by :func:`cvar`; ``start`` is a file of
+    :func:`start_params`."""
     import cma
 
+    cvar(np.zeros(1), cvar_alpha)  # the share's check, before anything runs
     kwargs = {**TRAINING_ENV, **env_kwargs}
     if kwargs.get("split") != "train":
         raise DualArmError(f"the policy search trains on split 'train', got {kwargs.get('split')!r}")
@@ -107,6 +170,7 @@ def search(
     if budget_steps < per_generation:
         raise DualArmError(f"budget {budget_steps} is below one generation's {per_generation} env steps")
     dim = N_ACTION * (N_FEATURES + 1)
+    x0 = np.zeros(dim) if start is None else start_params(start, env_id).ravel()
     if out.exists():
         try:
             theirs = "schedule" in json.loads(out.read_text())
@@ -115,17 +179,16 @@ def search(
         if not theirs:
             raise DualArmError(f"--out {out} exists and is not a schedule's result file; give a new file")
     state_path = out.with_name(out.name + ".state")
+    # the start by its content (a file changed under the same name is another search)
+    settings = (env_id, kwargs, popsize, episodes_per_generation, sigma0, seed, cvar_alpha, x0.tolist())
     if state_path.is_file():
         with state_path.open("rb") as f:
             state = pickle.load(f)
-        if state["settings"] != (env_id, kwargs, popsize, episodes_per_generation, sigma0, seed):
+        if state["settings"] != settings:
             raise DualArmError(f"{state_path} is another search's state; remove it to start anew")
     else:
-        es = cma.CMAEvolutionStrategy(
-            np.zeros(dim), sigma0, {"popsize": popsize, "seed": seed + 1, "verbose": -9}
-        )
-        state = {"settings": (env_id, kwargs, popsize, episodes_per_generation, sigma0, seed), "es": es,
-                 "steps": 0, "seconds": 0.0, "means": [], "history": []}  # fmt: skip
+        es = cma.CMAEvolutionStrategy(x0, sigma0, {"popsize": popsize, "seed": seed + 1, "verbose": -9})
+        state = {"settings": settings, "es": es, "steps": 0, "seconds": 0.0, "means": [], "history": []}
     es = state["es"]
     rng = np.random.default_rng(seed)
     for _ in range(len(state["history"])):  # the same seeds after a resume
@@ -140,7 +203,7 @@ def search(
 
 def _search(state, es, rng, venv, env_id, kwargs, out, budget_steps, per_generation, validation_episodes,
             steps_per_episode, progress) -> dict[str, Any]:  # fmt: skip
-    popsize, episodes_per_generation, sigma0, seed = state["settings"][2:]
+    popsize, episodes_per_generation, sigma0, seed, alpha, x0 = state["settings"][2:]
     dim = N_ACTION * (N_FEATURES + 1)
     state_path = out.with_name(out.name + ".state")
     while state["steps"] + per_generation <= budget_steps:
@@ -148,7 +211,7 @@ def _search(state, es, rng, venv, env_id, kwargs, out, budget_steps, per_generat
         seeds = [int(s) for s in rng.integers(0, 2**31 - 1, episodes_per_generation)]
         xs = es.ask()
         params = np.array(xs).reshape(popsize, N_ACTION, N_FEATURES + 1)
-        returns = batch_returns(venv, params, seeds).mean(axis=1)
+        returns = cvar(batch_returns(venv, params, seeds), alpha)
         es.tell(xs, list(-returns))  # CMA-ES minimises
         state["steps"] += per_generation
         state["seconds"] += time.perf_counter() - t0
@@ -159,17 +222,21 @@ def _search(state, es, rng, venv, env_id, kwargs, out, budget_steps, per_generat
             g = len(state["history"])
             say(f"generation {g}: best {returns.max():.1f}, mean {returns.mean():.1f} "
                 f"({state['steps']} env steps, {state['steps'] / state['seconds']:.0f} steps/s)")  # fmt: skip
-    # the choice, on the validation episodes (PPO's): every generation's mean and the zero action
-    candidates = np.array([np.zeros(dim), *state["means"]]).reshape(-1, N_ACTION, N_FEATURES + 1)
+    # the choice, on the validation episodes (PPO's): the zero action, the start (where it is
+    # another), every generation's mean
+    starts = [np.zeros(dim)] + ([np.asarray(x0)] if np.any(x0) else [])
+    candidates = np.array([*starts, *state["means"]]).reshape(-1, N_ACTION, N_FEATURES + 1)
     val_seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + validation_episodes))
     chunk = venv.num_envs // validation_episodes  # candidates per batch
     validation = np.concatenate(
         [
-            batch_returns(venv, candidates[i : i + chunk], val_seeds).mean(axis=1)
+            cvar(batch_returns(venv, candidates[i : i + chunk], val_seeds), alpha)
             for i in range(0, len(candidates), chunk)
         ]
     )
     pick = int(np.argmax(validation))
+    names = ["zero action", "start"][: len(starts)]
+    names += [f"generation {g + 1}" for g in range(len(state["means"]))]
     record = {
         "budget_steps": budget_steps,
         "env_steps": state["steps"],
@@ -180,14 +247,20 @@ def _search(state, es, rng, venv, env_id, kwargs, out, budget_steps, per_generat
         "episodes_per_generation": episodes_per_generation,
         "sigma0": sigma0,
         "seed": seed,
+        "cvar": alpha,  # 1: the mean return
+        "start": None if len(starts) == 1 else np.asarray(x0).reshape(N_ACTION, -1).tolist(),
         "validation": {
             "seed": VALIDATION_SEED,
             "episodes": validation_episodes,
             "split": "train",
             "returns": [float(v) for v in validation],
+            "candidates": names,
         },  # fmt: skip
-        "selected_generation": pick,  # 0: the zero action
+        "selected": names[pick],  # the candidate of validation.returns[selected_index]
+        "selected_index": pick,
+        "selected_generation": max(pick - len(starts) + 1, 0),  # 0: the zero action or the start
         "zero_action_won": pick == 0,
+        "start_won": names[pick] == "start",
         "history": state["history"],
     }
     agent = LinearScheduleAgent(candidates[pick], get_task(_task_of(env_id)).force, env_id, kwargs)
@@ -212,6 +285,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=4, help="paired training episodes per generation")
     parser.add_argument("--sigma", type=float, default=0.01, help="CMA-ES's initial step size")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--cvar",
+        type=float,
+        default=1.0,
+        help="score by the mean of the worst share of the episodes (1: the mean)",
+    )
+    parser.add_argument("--start", type=Path, help="start at this constant residual's or schedule's action")
+    parser.add_argument("--validation-episodes", type=int, default=8)
     parser.add_argument("--out", type=Path, required=True, help="the schedule's JSON")
     args = parser.parse_args(argv)
     try:
@@ -222,10 +303,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--env-kwargs must be a JSON object of env kwargs: {e}")
     try:
         record = search(args.env_id, kwargs, args.out, args.budget, args.popsize, args.episodes, args.sigma,
-                        seed=args.seed)  # fmt: skip
+                        args.validation_episodes, seed=args.seed, cvar_alpha=args.cvar,
+                        start=args.start)  # fmt: skip
     except DualArmError as e:
         parser.error(str(e))
-    say(f"wrote {args.out}: generation {record['selected_generation']} (0: the zero action), "
+    say(f"wrote {args.out}: {record['selected']} chosen, "
         f"{record['env_steps']} env steps in {record['seconds']} s")  # fmt: skip
     return 0
 

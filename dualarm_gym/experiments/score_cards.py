@@ -24,7 +24,7 @@ from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
 from dualarm_gym.experiments.heldout import ANALYTIC, BASE_KEYS, LABELS
 from dualarm_gym.storage import atomic_write_json, atomic_write_text
 
-SCORE_ROWS = ("residual_score", "residual_score_fallback", "search", "search_fallback")
+SCORE_ROWS = ("residual_score", "residual_score_fallback", "search", "search_fallback", "search_constant")
 SPLIT_NAMES = {"indist": "in distribution (split indist)", "heldout": "extrapolation (split heldout)"}
 _METRICS = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
 
@@ -74,15 +74,21 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         doc = json.loads(path.read_text())
         searched = path.name.replace("_fallback", "")  # the search's own file
         env_id, kwargs, rec = doc["env_id"], doc["env_kwargs"], doc["search"]
+        start = f" --start baselines/constant_{task}_{jac}_best.json" if rec.get("start") else ""
+        robust = f" --cvar {rec['cvar']}" if rec.get("cvar", 1.0) != 1.0 else ""
+        chosen = rec.get("selected") or (
+            "the zero action" if rec["zero_action_won"] else f"generation {rec['selected_generation']}"
+        )
+        also = "the zero action and the start also candidates" if start else "the zero action also one"
         made = [
             f"- made by: `python -m dualarm_gym.experiments.policy_search {env_id} --env-kwargs "
             f"'{json.dumps({k: kwargs[k] for k in ('jacobian', 'robot', 'gains')})}' --budget "
-            f"{rec['budget_steps']} --out {searched}` (CMA-ES, popsize {rec['popsize']}, "
+            f"{rec['budget_steps']}{start}{robust} --out {searched}` (CMA-ES, popsize {rec['popsize']}, "
             f"{rec['episodes_per_generation']} paired training episodes each, sigma0 {rec['sigma0']})",
             f"- budget: {rec['env_steps']} env steps in {rec['seconds']:.0f} s "
             f"({rec['steps_per_second']:.0f} env steps/s), then {rec['validation_steps']} for the choice",
-            f"- choice: generation {rec['selected_generation']} of {len(rec['history'])} (0 is the zero "
-            f"action) on {rec['validation']['episodes']} validation episodes of the training conditions",
+            f"- choice: {chosen} of {len(rec['history'])} generations ({also}) on "
+            f"{rec['validation']['episodes']} validation episodes of the training conditions",
         ]
         what = "A linear gain schedule (`agents/schedule.py`) found by CMA-ES on the score itself"
         if "fallback" in doc:
