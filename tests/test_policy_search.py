@@ -106,6 +106,16 @@ def test_the_cvar_share_scores_the_worst_episodes_and_a_start_is_a_candidate(tmp
     assert val["returns"][1] == pytest.approx(min(constant), rel=1e-6)
     assert rec["cvar"] == 0.5 and np.asarray(rec["start"])[:, -1] == pytest.approx(action)
     assert rec["selected"] == val["candidates"][int(np.argmax(val["returns"]))]
+    # the generation's candidates, drawn again from CMA-ES's own seed around the start, each
+    # scored by the worse of its two paired single-env episodes
+    import cma
+
+    x0 = np.zeros((6, N_FEATURES + 1))
+    x0[:, -1] = action
+    es = cma.CMAEvolutionStrategy(x0.ravel(), 0.01, {"popsize": 4, "seed": 1, "verbose": -9})
+    gen = rec["history"][0]
+    worst = [min(_single_return(np.reshape(x, (6, -1)), s) for s in gen["seeds"]) for x in es.ask()]
+    assert gen["best"] == pytest.approx(max(worst), rel=1e-9) and gen["mean"] == pytest.approx(np.mean(worst))
     # the first generation is drawn around the start: its mean moved from it by sigma's scale only
     state = pickle.loads((tmp_path / "s.json.state").read_bytes())
     first = np.asarray(state["means"][0]).reshape(6, -1)
