@@ -13,6 +13,8 @@ import json
 import subprocess
 from pathlib import Path
 
+from dualarm_gym.experiments.insertion import best_fixed
+
 ROOT = Path(__file__).resolve().parent.parent
 FOLDER = ROOT / "agents" / "pretrained" / "insertion"
 
@@ -30,6 +32,10 @@ def card(path: Path, report: dict) -> str:
     doc = json.loads(path.read_text())
     search, kwargs = doc["search"], doc["env_kwargs"]
     label = f"residual {path.name}"
+    alpha = search.get("cvar", 1.0)
+    robust = f" --cvar {alpha} --validation-episodes {search['validation']['episodes']}" if alpha != 1 else ""
+    score = "return" if alpha == 1 else f"mean return of the worst {alpha:.0%} of the episodes (CVaR)"
+    picked = search.get("selected_index", search["selected_generation"])
     env_kwargs = json.dumps({k: v for k, v in kwargs.items() if k not in ("control_hz", "episode_seconds")})
     lines = [
         f"# {path.stem}: a linear gain schedule on `DualArmInsertion-v0`",
@@ -45,16 +51,17 @@ def card(path: Path, report: dict) -> str:
         "python -m dualarm_gym.experiments.policy_search DualArmInsertion-v0 \\",
         f"    --env-kwargs '{env_kwargs}' \\",
         f"    --budget {search['budget_steps']} --popsize {search['popsize']} "
-        f"--episodes {search['episodes_per_generation']} --sigma {search['sigma0']} --out {path.name}",
+        f"--episodes {search['episodes_per_generation']} --sigma {search['sigma0']}{robust} "
+        f"--out {path.name}",
         "```",
         "",
         f"- budget: {search['env_steps']} env steps as counted by the search (every episode at its "
         "full length; an episode that succeeds ends sooner, so fewer were stepped), "
         f"{search['seconds']} s of search on this machine (2 cores), seed {search['seed']};",
         f"- validation ({search['validation']['episodes']} episodes of the training split from seed "
-        f"{search['validation']['seed']}): return {search['validation']['returns'][0]:.1f} for the zero "
-        f"action, {search['validation']['returns'][search['selected_generation']]:.1f} for the "
-        f"selected generation {search['selected_generation']} (the return is minus the steps to "
+        f"{search['validation']['seed']}): {score} {search['validation']['returns'][0]:.1f} for the "
+        f"zero action, {search['validation']['returns'][picked]:.1f} for the selected "
+        f"{search.get('selected', 'generation ' + str(picked))} (the return is minus the steps to "
         "the success, less the force term where it has one);",
         "",
         "| split | row | success (%) [95 % Wilson] | time to insert (s) | peak force (N) |",
@@ -62,13 +69,20 @@ def card(path: Path, report: dict) -> str:
     ]
     for split in dict.fromkeys(r["split"] for r in report["rows"]):
         mine = [r for r in report["rows"] if r["split"] == split and r["label"] == label]
-        fixed = [r for r in report["rows"] if r["split"] == split and r["row"] == "fixed"
-                 and r["robot"] == kwargs["robot"]]  # fmt: skip
-        best = max(fixed, key=lambda r: (r["success"][0], -(r["insert_time"][0] or 1e9)))
-        for r, name in ((mine[0], "this schedule"), (best, f"best fixed: {best['label']}")):
+        best = best_fixed(report["rows"], split)
+        for r, name in ((mine[0], "this schedule"), (best, f"best fixed: {best['robot']}, {best['label']}")):
             lines.append(
                 f"| {split} | {name} | {_ci(r['success'], 100, 0)} | {_ci(r['insert_time'], 1, 2)} | "
                 f"{_ci(r['peak_force'])} |"
+            )
+    lines += ["", "Paired with the best fixed row (95 % bootstrap over the seeds):", "",
+              "| split | success (points) | time (ratio, seeds where both succeed) | peak force (N) |",
+              "|---|---|---|---|"]  # fmt: skip
+    for p in report["learned"]:
+        if p["label"] == label:
+            lines.append(
+                f"| {p['split']} | {_ci(p['success'], 100, 0)} | {_ci(p['time_ratio'], 1, 2)} "
+                f"({p['both_succeeded']}) | {_ci(p['peak_force'])} |"
             )
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
     lines += ["", f"Scored by `dualarm-eval --insertion --agent ...` on {len(report['settings']['seeds'])} "

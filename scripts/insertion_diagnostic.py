@@ -1,6 +1,11 @@
-"""Where the insertion's learned schedule pays in force: for each held-out seed, the peak
-pressing contact force of the best fixed row (J_R + spiral search, FRI robot) and of a learned
-schedule, when it happens, and the peg's speed along the hole's axis at its first contact.
+"""Where the insertion's learned schedule pays in force, and where an episode fails: for each
+held-out seed, the peak pressing contact force of the best fixed row (J_R + spiral search, FRI
+robot) and of a learned schedule, when it happens, and the peg's speed along the hole's axis at
+its first contact; and the peg's path across the mouth: how close its axis came to the hole's axis
+(the end face's centre in the frame of site ``hole_mouth``), and for how long it was within the
+capture range (1 mm: the clearance and half the chamfer), with the peg on the mouth's plane;
+and how far the peg drew back from the block after touching it (a force loop that reads a press
+it does not make pulls the peg off).
 
     python scripts/insertion_diagnostic.py agents/pretrained/insertion/JR_fri_spiral_search.json [--seeds 10]
 """
@@ -17,14 +22,18 @@ import dualarm_gym  # noqa: F401  (registers the ids)
 from dualarm_gym.agents import AnalyticAgent, load_constant
 from dualarm_gym.experiments.insertion import agent_kwargs
 
+CAPTURE = 1e-3  # [m]: the hole's clearance (0.5 mm) and half its chamfer (1.5 mm)
+LEFT = 0.01  # [m]: a peg drawn back this far from the mouth after touching has left the block
+
 
 def _episode(agent, kwargs: dict, seed: int) -> dict:
     env = gym.make("DualArmInsertion-v0", conditions="insertion", split="heldout", **kwargs)
     u = env.unwrapped
     obs, _ = env.reset(seed=seed)
     peg = u.model.body("peg").id
+    mouth, tip = u.model.site("hole_mouth").id, u.model.site("peg_tip").id
     peak, t_peak, v_contact, t_contact = 0.0, 0.0, None, None
-    gains = []
+    gains, lateral, within, retreat = [], [], 0.0, 0.0
     while True:
         action, _ = agent.predict(obs, deterministic=True)
         obs, _, terminated, truncated, info = env.step(action)
@@ -36,12 +45,20 @@ def _episode(agent, kwargs: dict, seed: int) -> dict:
             axis = u.data.site_xmat[u.model.site("hole_mouth").id].reshape(3, 3)[:, 1]
             v_contact = float(-u.data.cvel[peg][3:] @ axis)  # towards the hole [m/s]
             t_contact = info["time"]
+        rel = u.data.site_xmat[mouth].reshape(3, 3).T @ (u.data.site_xpos[tip] - u.data.site_xpos[mouth])
+        if t_contact is not None:  # how far the end face drew back from the mouth after touching
+            retreat = max(retreat, float(rel[1]))
+        if rel[1] < 0.003:  # the end face at or below 3 mm above the mouth's plane
+            d = float(np.hypot(rel[0], rel[2]))
+            lateral.append(d)
+            within += u.dt * (d < CAPTURE)
         if terminated or truncated:
             break
     env.close()
     return {"peak": peak, "t_peak": t_peak, "t_contact": t_contact, "v_contact": v_contact,
             "success": bool(info["is_success"]), "time": info["time"],
-            "action": np.mean(gains, axis=0)}  # fmt: skip
+            "action": np.mean(gains, axis=0), "closest": min(lateral, default=np.inf),
+            "within": within, "retreat": retreat}  # fmt: skip
 
 
 def main() -> None:
@@ -52,7 +69,8 @@ def main() -> None:
     learned, _, _ = load_constant(args.schedule)
     kwargs = agent_kwargs(args.schedule)
     fixed_kwargs = {k: v for k, v in kwargs.items() if k not in ("reward", "reward_force", "reward_weights")}
-    print("seed | row | success, time (s) | first contact (s), peg speed there (mm/s) | peak (N) at (s)")
+    print("seed | row | success, time (s) | first contact (s), peg speed there (mm/s) | peak (N) at (s) | "
+          "closest to the axis (mm), time within 1 mm (s) | drawn back (mm)")  # fmt: skip
     rows = {"fixed": [], "learned": []}
     for seed in range(args.seeds):
         for name, agent, kw in (("fixed", AnalyticAgent(6), fixed_kwargs), ("learned", learned, kwargs)):
@@ -60,7 +78,8 @@ def main() -> None:
             rows[name].append(r)
             v = "-" if r["v_contact"] is None else f"{1000 * r['v_contact']:.0f}"
             print(f"{seed} | {name} | {r['success']}, {r['time']:.2f} | {r['t_contact']}, {v} | "
-                  f"{r['peak']:.1f} at {r['t_peak']:.2f}")  # fmt: skip
+                  f"{r['peak']:.1f} at {r['t_peak']:.2f} | {1000 * r['closest']:.2f}, "
+                  f"{r['within']:.2f} | {1000 * r['retreat']:.0f}")  # fmt: skip
     for name, rs in rows.items():
         touched = [r for r in rs if r["t_contact"] is not None]
         at_contact = np.mean([abs(r["t_peak"] - r["t_contact"]) < 0.1 for r in touched])
@@ -69,6 +88,21 @@ def main() -> None:
             f"first contact in {100 * at_contact:.0f} % of the episodes; mean approach speed "
             f"{1000 * np.mean([r['v_contact'] for r in rs if r['v_contact'] is not None]):.0f} mm/s; "
             f"mean action {np.round(np.mean([r['action'] for r in rs], axis=0), 2).tolist()}"
+        )
+        failed = [r for r in rs if not r["success"]]
+        left = [r for r in failed if r["retreat"] > LEFT]
+        print(
+            f"{name}: {len(left)} of the {len(failed)} failed episodes drew the peg back more than "
+            f"{1000 * LEFT:.0f} mm from the block after touching it (up to "
+            f"{1000 * max((r['retreat'] for r in left), default=0.0):.0f} mm): the force loop pulled it off"
+        )
+        failed = [r for r in failed if r["retreat"] <= LEFT]
+        passed = [r for r in failed if r["closest"] < CAPTURE]
+        print(
+            f"{name}: of the {len(failed)} others, {len(passed)} passed within 1 mm of the "
+            f"hole's axis (for {np.mean([r['within'] for r in passed]) if passed else 0:.2f} s on average) "
+            f"without going in; the others came no closer than "
+            f"{1000 * min((r['closest'] for r in failed if r['closest'] >= CAPTURE), default=np.nan):.1f} mm"
         )
 
 

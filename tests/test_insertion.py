@@ -4,6 +4,7 @@ pose error where the drawn condition puts it (and the controller not told), the 
 study's table."""
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -156,15 +157,40 @@ def test_the_wilson_interval():
 
 def test_the_study_writes_its_table(tmp_path):
     """Two seeds of 1.5 s (the aligned case succeeds within it on the in-distribution split for
-    some rows): every fixed row is in the table, with the paired J_R - J'_R lines."""
-    report = insertion.run(
-        tmp_path / "ins", seeds=(0, 1), duration=1.5, workers=1, progress=False, splits=("indist",)
+    some rows): every fixed row is in the table, with the paired J_R - J'_R lines, and a learned
+    row against the best fixed row of the FRI robot, tared or not."""
+    agent = tmp_path / "constant.json"
+    kwargs = {"robot": "fri_tare", "gains": "tuned", "jacobian": "JR", "trajectory": "spiral"}
+    agent.write_text(
+        json.dumps({"env_id": insertion.ENV_ID, "env_kwargs": kwargs, "constant_action": [0.3] * 6})
     )
-    assert len(report["rows"]) == len(insertion.ROBOTS) * len(insertion.SEARCHES) * 2
+    report = insertion.run(tmp_path / "ins", seeds=(0, 1), duration=1.5, workers=1, progress=False,
+                           splits=("indist",), agents=[("residual c", str(agent), kwargs)])  # fmt: skip
+    assert len(report["rows"]) == len(insertion.ROBOTS) * len(insertion.SEARCHES) * 2 + 1
+    assert {"fri", "fri_tare"} <= {r["robot"] for r in report["rows"]}
     text = (tmp_path / "ins" / "insertion.md").read_text()
-    assert "split `indist`" in text and "J'_R + spiral search" in text
+    assert "split `indist`" in text and "J'_R + spiral search" in text and "| residual c |" in text
     for row in report["rows"]:
         assert row["episodes"] == 2 and 0.0 <= row["success"][0] <= 1.0
+    (learned,) = report["learned"]
+    rows = {r["name"]: r for r in report["rows"]}
+    fixed = [r for r in report["rows"] if r["row"] == "fixed" and r["robot"] in ("fri", "fri_tare")]
+    best = rows[learned["best_fixed"]]
+    assert best["success"][0] == max(r["success"][0] for r in fixed)
+    mine = next(r for r in report["rows"] if r["row"] == "residual c")
+    assert learned["success"][0] == pytest.approx(mine["success"][0] - best["success"][0])
+    assert learned["peak_force"][0] == pytest.approx(mine["peak_force"][0] - best["peak_force"][0])
+
+
+def test_a_learned_row_s_paired_differences_by_hand():
+    def eps(rows):
+        return [{"success": s, "insert_time": t, "peak_force": f} for s, t, f in rows]
+
+    a = eps([(1.0, 2.0, 30.0), (1.0, 4.0, 20.0), (0.0, math.nan, 40.0), (1.0, 1.0, 10.0)])
+    b = eps([(1.0, 4.0, 20.0), (1.0, 8.0, 20.0), (1.0, 3.0, 20.0), (0.0, math.nan, 20.0)])
+    got = insertion.paired_with(a, b)
+    assert got["both_succeeded"] == 2 and got["time_ratio"][0] == pytest.approx(6.0 / 12.0)
+    assert got["success"][0] == pytest.approx(0.0) and got["peak_force"][0] == pytest.approx(5.0)
 
 
 def test_an_episode_records_its_success_and_the_time_it_took():

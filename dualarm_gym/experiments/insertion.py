@@ -7,14 +7,18 @@ tilt, which the controller is not told, friction, contact stiffness, the robot s
 on two splits: ``"indist"`` (fresh draws of the training ranges) and ``"heldout"`` (their outer
 parts, where the block is farthest off). The fixed rows: ``J_R`` and ``J'_R``, each alone (the
 relative controller holding the relative pose, compliant across the axis) and with the spiral
-search of industrial insertion (``trajectory="spiral"``), on the ideal and the FRI robot. Learned
-rows are saved policies given as ``(label, path, env kwargs)``.
+search of industrial insertion (``trajectory="spiral"``), on the ideal robot, the FRI robot, and
+the FRI robot with its F/T sensor tared before the first contact (``"fri_tare"``: the same
+episodes, the tare is the controller's). Learned rows are saved policies given as
+``(label, path, env kwargs)``.
 
 Metrics per row (:data:`dualarm_gym.evaluation.metrics.INSERTION_METRICS`): the success rate
 within the time limit with its 95 % Wilson interval, the time to insert over the episodes that
 succeeded, and the peak pressing contact force, each mean with its 95 % t-interval; and, per
 robot and search, the paired difference ``J_R - J'_R`` of the success rate (95 % bootstrap over
-the seeds).
+the seeds); per learned row, its paired differences from the best fixed row of the FRI robot
+(tared or not; the highest success rate of the split, then the shortest time): success, the
+ratio of the mean times over the seeds where both succeed, and the peak force.
 """
 
 from __future__ import annotations
@@ -37,7 +41,8 @@ from dualarm_gym.tasks import env_id_of
 
 ENV_ID = env_id_of("insertion")
 SPLITS = ("indist", "heldout")
-ROBOTS = ("ideal", "fri")
+ROBOTS = ("ideal", "fri", "fri_tare")
+FRI_ROBOTS = ("fri", "fri_tare")  # the FRI robot's episodes, without and with the F/T tare
 SEARCHES = ("none", "spiral")  # the relative controller alone, or with the spiral search
 GAINS = "tuned"
 
@@ -118,6 +123,31 @@ def paired_success(a: Sequence[dict], b: Sequence[dict]) -> list[float]:
     return list(stats.bootstrap_ci(lambda x, y: float(np.mean(x - y)), [xa, xb]))
 
 
+def best_fixed(rows: Sequence[dict], split: str) -> dict:
+    """The fixed row of ``split`` on the FRI robot with the highest success rate (then the
+    shortest mean time to insert): what a learned row on that robot is compared with."""
+    fixed = [r for r in rows if r["split"] == split and r["row"] == "fixed" and r["robot"] in FRI_ROBOTS]
+    return max(fixed, key=lambda r: (r["success"][0], -np.nan_to_num(r["insert_time"][0], nan=np.inf)))
+
+
+def paired_with(a: Sequence[dict], b: Sequence[dict]) -> dict[str, Any]:
+    """Row ``a`` against row ``b`` on the same seeds (95 % bootstrap intervals): the success
+    difference, the ratio of mean times to insert where both succeed, the peak force difference."""
+    both = [(x["insert_time"], y["insert_time"]) for x, y in zip(a, b, strict=True)
+            if x["success"] == 1.0 and y["success"] == 1.0]  # fmt: skip
+    ratio = [math.nan] * 3
+    if len(both) >= 2:
+        ta, tb = (list(t) for t in zip(*both, strict=True))
+        ratio = list(stats.bootstrap_ci(lambda x, y: float(np.mean(x) / np.mean(y)), [ta, tb]))
+    peaks = [[e["peak_force"] for e in r] for r in (a, b)]
+    return {
+        "success": paired_success(a, b),
+        "time_ratio": ratio,
+        "both_succeeded": len(both),
+        "peak_force": list(stats.bootstrap_ci(lambda x, y: float(np.mean(x - y)), peaks)),
+    }
+
+
 def run(
     out_dir: Path,
     seeds: Sequence[int] = tuple(range(30)),
@@ -151,10 +181,17 @@ def run(
                         "success_JR_minus_JR_prime": paired_success(a, b),
                     }
                 )
+    learned = []
+    for row in rows:
+        if row["row"] != "fixed":
+            best = best_fixed(rows, row["split"])
+            entry = {"split": row["split"], "label": row["label"], "best_fixed": best["name"]}
+            learned.append({**entry, **paired_with(per[row["name"]], per[best["name"]])})
     report = {
         "settings": {"env_id": ENV_ID, "gains": gains, "seeds": list(seeds), "duration": duration},
         "rows": rows,
         "paired": paired,
+        "learned": learned,
     }
     text = format_table(report)
     write_results(out_dir, "insertion", {"insertion.json": json_text(report), "insertion.md": text})
@@ -195,6 +232,16 @@ def format_table(report: dict[str, Any]) -> str:
             if p["split"] == split:
                 lines.append(
                     f"| {p['robot']} | {p['search']} | {_ci(p['success_JR_minus_JR_prime'], 100.0, 0)} |"
+                )
+        mine = [p for p in report.get("learned", ()) if p["split"] == split]
+        if mine:
+            names = {r["name"]: f"{r['robot']}, {r['label']}" for r in report["rows"]}
+            lines += ["", "| learned row | against | success (points) | time (ratio; seeds where both "
+                      "succeed) | peak force (N) |", "|---|---|---|---|---|"]  # fmt: skip
+            for p in mine:
+                lines.append(
+                    f"| {p['label']} | {names[p['best_fixed']]} | {_ci(p['success'], 100.0, 0)} | "
+                    f"{_ci(p['time_ratio'], 1.0, 2)} ({p['both_succeeded']}) | {_ci(p['peak_force'])} |"
                 )
         lines.append("")
     lines.append(
