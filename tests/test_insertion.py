@@ -231,18 +231,46 @@ def test_the_spiral_search_s_target_table():
     env.close()
 
 
-@pytest.mark.parametrize(
-    "name", ["JR_fri_spiral_search", "JR_fri_spiral_search_force", "JR_fri_spiral_search_overforce"]
-)
+SHIPPED = ["JR_fri_spiral_search", "JR_fri_spiral_search_force", "JR_fri_spiral_search_overforce",
+           "JR_fri_spiral_search_cvar", "JR_fri_tare_spiral_search_cvar"]  # fmt: skip
+
+
+def _shipped(name: str) -> Path:
+    return (
+        Path(insertion.__file__).resolve().parents[2] / "agents" / "pretrained" / "insertion" / f"{name}.json"
+    )
+
+
+@pytest.mark.slow
+def test_the_best_learned_row_inserts_held_out_blocks_the_best_fixed_row_misses():
+    """Recorded (docs/insertion.md, on this machine): on held-out seeds 1, 19 and 22 the tared
+    J_R + spiral search never brings the peg within 1.4 mm of the hole's axis, and the shipped CVaR
+    schedule on it inserts at 6.2-7.7 s of the 10. Contact episodes round differently on other
+    CPUs, so the check is on the count: the schedule inserts at least two, the fixed row at most one."""
+    from dualarm_gym.agents import AnalyticAgent, load_constant
+    from dualarm_gym.evaluation.runner import run_episode
+
+    path = _shipped("JR_fri_tare_spiral_search_cvar")
+    agent, _, _ = load_constant(path)
+    kwargs = {**insertion.agent_kwargs(path), "conditions": "insertion", "split": "heldout"}
+    fixed = {k: v for k, v in kwargs.items() if k not in ("reward", "reward_force", "reward_weights")}
+    won = {"learned": 0, "fixed": 0}
+    for seed in (1, 19, 22):
+        for name, who, kw in (("learned", agent, kwargs), ("fixed", AnalyticAgent(6), fixed)):
+            env = gym.make(ENV_ID, **kw)
+            won[name] += run_episode(who, env, seed).success
+            env.close()
+    assert won["learned"] >= 2 and won["fixed"] <= 1, won
+
+
+@pytest.mark.parametrize("name", SHIPPED)
 def test_the_shipped_learned_rows_load_and_act(name):
     """Each shipped schedule is an agent of DualArmInsertion-v0 with the spiral search (what
     ``dualarm-eval --insertion --agent`` scores), acts inside the Box, is not the zero action, and
     has its card."""
     from dualarm_gym.agents import load_constant
 
-    path = (
-        Path(insertion.__file__).resolve().parents[2] / "agents" / "pretrained" / "insertion" / f"{name}.json"
-    )
+    path = _shipped(name)
     agent, env_id, kwargs = load_constant(path)
     assert env_id == ENV_ID and kwargs["trajectory"] == "spiral" and kwargs["split"] == "train"
     assert insertion.agent_kwargs(path)["jacobian"] == "JR"

@@ -33,7 +33,21 @@ ROWS: dict[str, tuple[str, str]] = {
     "search": ("policy search on the score on the best analytic row (CMA-ES, linear schedule)", "learned"),
     "search_fallback": ("policy search on the score on the best analytic row, with its fallback", "learned"),
     "search_constant": (
-        "policy search on the score from the best constant residual (CMA-ES, linear schedule)",
+        "policy search on the score from the best constant residual on the best analytic row (CMA-ES, "
+        "linear schedule)",
+        "learned",
+    ),
+    "search_constant_fallback": (
+        "policy search on the score from the best constant residual on the best analytic row, with its "
+        "fallback",
+        "learned",
+    ),
+    "search_cvar": (
+        "policy search on the CVaR of the score on the best analytic row (CMA-ES, linear schedule)",
+        "learned",
+    ),
+    "search_cvar_fallback": (
+        "policy search on the CVaR of the score on the best analytic row, with its fallback",
         "learned",
     ),
     "distilled_best": ("oracle distilled from a 0.32 s probe on the best analytic row", "learned"),
@@ -71,4 +85,7 @@ OWN_CARDS = {
     "residual_score_fallback",
     "search",
     "search_constant",
+    "search_constant_fallback",
+    "search_cvar",
+    "search_cvar_fallback",
 }  # rows whose cards are both splits' (experiments/score_cards.py)

@@ -24,7 +24,8 @@ from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
 from dualarm_gym.experiments.heldout import ANALYTIC, BASE_KEYS, LABELS
 from dualarm_gym.storage import atomic_write_json, atomic_write_text
 
-SCORE_ROWS = ("residual_score", "residual_score_fallback", "search", "search_fallback", "search_constant")
+SCORE_ROWS = ("residual_score", "residual_score_fallback", "search", "search_fallback", "search_constant",
+              "search_constant_fallback", "search_cvar", "search_cvar_fallback")  # fmt: skip
 SPLIT_NAMES = {"indist": "in distribution (split indist)", "heldout": "extrapolation (split heldout)"}
 _METRICS = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
 
