@@ -167,7 +167,7 @@ def test_the_study_writes_its_table(tmp_path):
     report = insertion.run(tmp_path / "ins", seeds=(0, 1), duration=1.5, workers=1, progress=False,
                            splits=("indist",), agents=[("residual c", str(agent), kwargs)])  # fmt: skip
     assert len(report["rows"]) == len(insertion.ROBOTS) * len(insertion.SEARCHES) * 2 + 1
-    assert {"fri", "fri_tare"} <= {r["robot"] for r in report["rows"]}
+    assert {r["robot"] for r in report["rows"] if r["row"] == "fixed"} == {"ideal", "fri", "fri_tare"}
     text = (tmp_path / "ins" / "insertion.md").read_text()
     assert "split `indist`" in text and "J'_R + spiral search" in text and "| residual c |" in text
     for row in report["rows"]:
