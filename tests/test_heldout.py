@@ -249,3 +249,21 @@ def test_the_diagnostics_own_rows_load_and_were_made_on_its_training_conditions(
         if c.kind != "constant":
             agent = agents.load(c.agent_path)
             assert agent.env_kwargs["split"] == "train" and agent.env_kwargs["robot"] == "fri"
+
+
+def test_a_diverged_episode_is_left_out_of_the_paired_comparisons_as_of_the_means():
+    """A learned row with one diverged episode (no force RMSE): its reduction against the best
+    fixed row is over the seeds where both finished, not NaN, and it does not meet the target."""
+
+    def row(values, diverged=()):
+        return [
+            {"seed": i, "force_rmse": v, "reading_rmse": v, "sensor_offset": 0.0, "out_of_contact": 0.0,
+             "err_x": 0.001, "err_z": 0.002, "diverged": i in diverged}
+            for i, v in enumerate(values)
+        ]  # fmt: skip
+
+    tuned, learned = [1.0, 2.0, 3.0, 4.0], [0.5, float("nan"), 1.0, 1.0]
+    case = heldout.compare({"tuned": row(tuned), "search": row(learned, diverged={1})}, None, 200)
+    got = case["against_best_fixed"]["search"]
+    assert got["force_rmse_reduction"]["estimate"] == pytest.approx(1 - 2.5 / 8.0)
+    assert np.isfinite(got["force_rmse_reduction"]["ci95"]).all() and got["target_met"] is False

@@ -75,16 +75,18 @@ def test_a_report_of_another_split_is_refused(tmp_path):
         score_cards.write_cards({"indist": report})
 
 
+# (task, Jacobian, row): a row's files are <task>_<Jacobian>_<row minus "residual_">
 SHIPPED = [
-    f"{case}_{row}"
-    for case in ("table_JR", "cabinet_JR_prime")
-    for row in ("score_fallback", "search_fallback")
-]
+    *[(task, jac, row) for task, jac in (("table", "JR"), ("cabinet", "JR_prime"))
+      for row in ("residual_score_fallback", "search_fallback")],
+    ("cabinet", "JR", "search_constant_fallback"),
+    ("cabinet", "JR_prime", "search_cvar_fallback"),
+]  # fmt: skip
 
 
 @pytest.mark.recorded
-@pytest.mark.parametrize("name", SHIPPED)
-def test_shipped_score_rows_reproduce_their_cards_on_both_splits(name):
+@pytest.mark.parametrize(("task", "jac", "row"), SHIPPED)
+def test_shipped_score_rows_reproduce_their_cards_on_both_splits(task, jac, row):
     """A shipped row, loaded as the tables load it (``heldout.contenders``: the episodes' env
     kwargs, the reward's left out) and run by the evaluation's runner on the first seed of each
     split, gives the per-seed numbers its card's metrics file records (measured 2026-12-21, AMD
@@ -96,8 +98,7 @@ def test_shipped_score_rows_reproduce_their_cards_on_both_splits(name):
     from dualarm_gym.evaluation.runner import run_contender
     from dualarm_gym.experiments import heldout
 
-    task, jac = name.split("_J")[0], "J" + name.split("_J")[1].rsplit("_", 2)[0]
-    row = "residual_score_fallback" if "score" in name else "search_fallback"
+    name = f"{task}_{jac}_{row.removeprefix('residual_')}"
     folder = PRETRAINED_DIR / "heldout"
     metrics_file = (
         folder / name / "split_metrics.json" if "score" in name else folder / f"{name}.metrics.json"

@@ -242,6 +242,13 @@ def _series(episodes: list[dict], name: str) -> list[float]:
 SUMMARY_METRICS = ("force_rmse", "reading_rmse", "sensor_offset", "out_of_contact", "err_x", "err_z")
 
 
+def _finished(*series: list[float]) -> list[list[float]]:
+    """Paired series on the seeds where every one is finite: a diverged episode (no force RMSE) is
+    left out of a paired comparison as it is left out of its row's means (the table counts it)."""
+    keep = np.all(np.isfinite(np.asarray(series, dtype=float)), axis=0)
+    return [np.asarray(s, dtype=float)[keep].tolist() for s in series]
+
+
 def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resamples: int) -> dict[str, Any]:
     """The comparisons of one task x Jacobian: rows by key -> per-seed metrics (the same seeds)."""
     fixed = [r for r in rows if ROWS[r][1] == "fixed"]
@@ -265,18 +272,20 @@ def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resample
                     _series(rows[oracle], "force_rmse"),
                     _series(eps, "force_rmse"),
                 ]
-                g = stats.bootstrap_ci(gap_closed, series, n_resamples)
+                g = stats.bootstrap_ci(gap_closed, _finished(*series), n_resamples)
                 out["oracle_room"][r] = {"estimate": g[0], "ci95": [g[1], g[2]]}
     for r, eps in rows.items():
         if r == best:
             continue
         red = stats.bootstrap_ci(
-            reduction, [_series(base, "force_rmse"), _series(eps, "force_rmse")], n_resamples
+            reduction, _finished(_series(base, "force_rmse"), _series(eps, "force_rmse")), n_resamples
         )
         entry: dict[str, Any] = {"force_rmse_reduction": {"estimate": red[0], "ci95": [red[1], red[2]]}}
         worse = []
         for metric in ("out_of_contact", "err_x", "err_z"):
-            mean, lo, hi = stats.mean_ci(np.subtract(_series(eps, metric), _series(base, metric)).tolist())
+            mean, lo, hi = stats.mean_ci(
+                np.subtract(*_finished(_series(eps, metric), _series(base, metric))).tolist()
+            )
             entry[f"{metric}_change"] = {"mean": mean, "ci95": [lo, hi]}
             if mean > (1e-4 if metric == "out_of_contact" else 0.0):
                 worse.append(metric)
@@ -292,7 +301,7 @@ def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resample
         for r, eps in rows.items():
             if r in ("paper", "tuned"):
                 continue
-            g = stats.bootstrap_ci(gap_closed, [prime, jr, _series(eps, "force_rmse")], n_resamples)
+            g = stats.bootstrap_ci(gap_closed, _finished(prime, jr, _series(eps, "force_rmse")), n_resamples)
             out["gap_closed"][r] = {"estimate": g[0], "ci95": [g[1], g[2]]}
     return out
 
