@@ -283,9 +283,8 @@ def compare(rows: dict[str, list[dict]], tuned_jr: list[dict] | None, n_resample
         entry: dict[str, Any] = {"force_rmse_reduction": {"estimate": red[0], "ci95": [red[1], red[2]]}}
         worse = []
         for metric in ("out_of_contact", "err_x", "err_z"):
-            mean, lo, hi = stats.mean_ci(
-                np.subtract(*_finished(_series(eps, metric), _series(base, metric))).tolist()
-            )
+            mine, theirs = _finished(_series(eps, metric), _series(base, metric))
+            mean, lo, hi = stats.mean_ci(np.subtract(mine, theirs).tolist())
             entry[f"{metric}_change"] = {"mean": mean, "ci95": [lo, hi]}
             if mean > (1e-4 if metric == "out_of_contact" else 0.0):
                 worse.append(metric)
