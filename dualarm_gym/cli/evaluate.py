@@ -69,8 +69,9 @@ def build_parser(prog: str = "dualarm-eval") -> argparse.ArgumentParser:
         "--insertion",
         action="store_true",
         help="experiment III instead, the bimanual peg-in-hole: J_R and J'_R alone and with the "
-        "spiral search, ideal and FRI robot, in- and out-of-distribution block pose errors; success "
-        "rate, time to insert, peak force (results/insertion; --agent adds learned rows)",
+        "spiral search, on the ideal, the FRI and the tared FRI robot, in- and out-of-distribution "
+        "block pose errors; success rate, time to insert, peak force (results/insertion; --agent "
+        "adds learned rows, each paired with the best fixed row)",
     )
     mode.add_argument(
         "--heldout",
