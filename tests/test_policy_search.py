@@ -111,7 +111,7 @@ def test_the_cvar_share_scores_the_worst_episodes_and_a_start_is_a_candidate(tmp
     import cma
 
     x0 = np.zeros((6, N_FEATURES + 1))
-    x0[:, -1] = action
+    x0[:, -1] = np.float32(action)  # the constant as its own agent acts it
     es = cma.CMAEvolutionStrategy(x0.ravel(), 0.01, {"popsize": 4, "seed": 1, "verbose": -9})
     gen = rec["history"][0]
     worst = [min(_single_return(np.reshape(x, (6, -1)), s) for s in gen["seeds"]) for x in es.ask()]
@@ -127,14 +127,20 @@ def test_a_cvar_share_or_a_start_the_search_cannot_use_is_refused(tmp_path):
         with pytest.raises(DualArmError, match=r"CVaR share is in \(0, 1\]"):
             policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, cvar_alpha=alpha)
     other = tmp_path / "other.json"
-    other.write_text(json.dumps({"env_id": "DualArmCabinet-v0", "constant_action": [0.0] * 6}))
+    other.write_text(
+        json.dumps({"env_id": "DualArmCabinet-v0", "env_kwargs": {}, "constant_action": [0.0] * 6})
+    )
     with pytest.raises(DualArmError, match="made for 'DualArmCabinet-v0', the search runs 'DualArmTable-v0'"):
         policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, start=other)
     neither = tmp_path / "neither.json"
-    neither.write_text(json.dumps({"env_id": "DualArmTable-v0", "actions_by_seed": {}}))
+    neither.write_text(
+        json.dumps({"env_id": "DualArmTable-v0", "env_kwargs": {}, "actions_by_seed": {"0": [0.0] * 6}})
+    )
     with pytest.raises(DualArmError, match="neither a constant residual"):
         policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, start=neither)
     wide = tmp_path / "wide.json"
-    wide.write_text(json.dumps({"env_id": "DualArmTable-v0", "constant_action": [2.0] + [0.0] * 5}))
+    wide.write_text(
+        json.dumps({"env_id": "DualArmTable-v0", "env_kwargs": {}, "constant_action": [2.0] + [0.0] * 5})
+    )
     with pytest.raises(DualArmError, match=r"6 finite entries in \[-1, 1\]"):
         policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, start=wide)

@@ -45,13 +45,7 @@ import gymnasium as gym
 import numpy as np
 
 from dualarm_gym.agents.residual_setup import VALIDATION_SEED
-from dualarm_gym.agents.schedule import (
-    N_FEATURES,
-    LinearScheduleAgent,
-    actions,
-    load_schedule,
-    write_schedule,
-)
+from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, actions, write_schedule
 from dualarm_gym.console import say
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.storage import atomic_write_bytes
@@ -111,34 +105,30 @@ def cvar(returns: np.ndarray, alpha: float) -> np.ndarray:
 
 def start_params(path: Path, env_id: str) -> np.ndarray:
     """The schedule ``(6, N_FEATURES + 1)`` a search starts from: a constant residual's action as the
-    bias (``W = 0``: that constant exactly), or another schedule's weights, from ``path``.
+    bias (``W = 0``: that constant exactly), or another schedule's weights, read from ``path`` as
+    the evaluation reads them (:func:`~dualarm_gym.agents.constant.load_constant`).
 
     Raises:
         DualArmError: the file is unreadable, of another env, or neither a constant nor a schedule.
     """
+    from dualarm_gym.agents.constant import ConstantAgent, load_constant
+
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as e:
+        agent, made_for, _ = load_constant(path)
+    except DualArmError as e:
         raise DualArmError(f"cannot read the search's start {str(path)!r}: {e}") from None
-    if not isinstance(doc, dict) or doc.get("env_id") != env_id:
-        got = doc.get("env_id") if isinstance(doc, dict) else None
-        raise DualArmError(f"the start {str(path)!r} was made for {got!r}, the search runs {env_id!r}")
-    if isinstance(doc.get("schedule"), dict):
-        params = np.asarray(load_schedule(path).params, dtype=float)
-    elif "constant_action" in doc:
-        action = np.asarray(doc["constant_action"], dtype=float)
-        if action.shape != (N_ACTION,) or not np.all(np.isfinite(action)) or np.abs(action).max() > 1:
-            raise DualArmError(
-                f"{str(path)!r}: 'constant_action' is not {N_ACTION} finite entries in [-1, 1]"
-            )
-        params = np.zeros((N_ACTION, N_FEATURES + 1))
-        params[:, -1] = action
-    else:
+    if made_for != env_id:
+        raise DualArmError(f"the start {str(path)!r} was made for {made_for!r}, the search runs {env_id!r}")
+    if isinstance(agent, LinearScheduleAgent):
+        return np.asarray(agent.params, dtype=float)
+    if not isinstance(agent, ConstantAgent):
         raise DualArmError(
             f"the start {str(path)!r} is neither a constant residual ('constant_action') nor a schedule"
         )
-    if params.shape != (N_ACTION, N_FEATURES + 1):
-        raise DualArmError(f"the start {str(path)!r} acts on {params.shape[0]} entries, not {N_ACTION}")
+    if agent.action.shape != (N_ACTION,) or np.abs(agent.action).max() > 1:
+        raise DualArmError(f"{str(path)!r}: 'constant_action' is not {N_ACTION} finite entries in [-1, 1]")
+    params = np.zeros((N_ACTION, N_FEATURES + 1))
+    params[:, -1] = agent.action  # float32, as the constant's own agent acts
     return params
 
 
