@@ -137,6 +137,12 @@ class Conditions:
         "the held part's orientation error: turned about its own x, then z axis (a rotation "
         "vector), tilting its hole's axis; the controller is not told",
     )  # fmt: skip
+    clearance: tuple[float, float] | None = _condition(
+        1, "linear", "m", (0.0, 0.005), (0.0002, 0.0008),
+        "the clearance per side of the task's round tool geom in its hole (Task.clearance is the "
+        "scene's): the geom's radius is made the hole's half width less it; its mass and inertia "
+        "stay",
+    )  # fmt: skip
     heldout_fraction: float = 0.2
 
     def __post_init__(self):
@@ -326,8 +332,8 @@ CONDITIONS: tuple[Condition, ...] = tuple(
     Condition(f.name, **f.metadata) for f in dataclasses.fields(Conditions) if "scale" in f.metadata
 )
 
-# the conditions of a held part (a task with holds: the insertion); the other tasks' "all" has none
-_PART = ("part_offset", "part_tilt")
+# the conditions of a held part and its hole (the insertion); the other tasks' "all" has none
+_PART = ("part_offset", "part_tilt", "clearance")
 _DOCUMENTED: dict[str, Any] = {c.name: c.documented for c in CONDITIONS if c.name not in _PART}
 _INSERTION: dict[str, Any] = {
     **{k: v for k, v in _DOCUMENTED.items() if k not in ("surface_offset", "surface_tilt")},
@@ -342,9 +348,14 @@ CONDITION_PRESETS: dict[str, Conditions] = {
     "none": Conditions(),
     "all": Conditions(**_DOCUMENTED),  # every condition of a surface task over its documented range
     # the insertion's: the held part's pose error in place of the surface's offset and tilt
-    # (which would move the hole's walls inside the block), with every other condition of "all"
+    # (which would move the hole's walls inside the block) and the peg's clearance, with every
+    # other condition of "all"
     "insertion": Conditions(**_INSERTION),
 }
+
+
+_G = mujoco.mjtGeom
+_ROUND = (int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_CAPSULE), int(_G.mjGEOM_CYLINDER))  # radius: size[0]
 
 
 def _rotation(vector: np.ndarray) -> np.ndarray:
@@ -439,9 +450,58 @@ class Randomizer:
                 )
             self.hold = model.equality(task.holds[0]).id
         self.hold_data0 = model.eq_data[self.hold].copy() if self.hold >= 0 else None
+        self.round_geom = -1  # the tool geom that the clearance resizes
+        if c.clearance is not None:
+            self._check_clearance(model, task, c.clearance)
         self.base_body = cols.tool.base_body
         self.base_pos0 = model.body_pos[self.base_body].copy()
         self.base_quat0 = model.body_quat[self.base_body].copy()
+
+    def _check_clearance(self, model: mujoco.MjModel, task: Task, clearance: tuple[float, float]) -> None:
+        if task.clearance is None or task.tool_geom is None:
+            raise ConfigError(
+                f"conditions.clearance resizes the task's tool geom in its hole; task {task.name!r} "
+                "declares no hole (Task.clearance and Task.tool_geom)"
+            )
+        g = task.contact_geom(model)
+        if int(model.geom_type[g]) not in _ROUND:
+            raise ConfigError(
+                f"conditions.clearance resizes a round tool geom (a sphere, capsule or cylinder); geom "
+                f"{task.tool_geom!r} of task {task.name!r} is a {_G(model.geom_type[g]).name}"
+            )
+        body = int(model.geom_bodyid[g])
+        if model.body_geomnum[body] != 1 or model.body_bvhnum[body] != 1:
+            raise ConfigError(
+                f"conditions.clearance resizes geom {task.tool_geom!r}, which must be the only geom of "
+                f"its body (its bounding volume is then the geom's); body "
+                f"{model.body(body).name!r} has {int(model.body_geomnum[body])}"
+            )
+        self.round_geom, self.round_bvh, self.clearance0 = g, int(model.body_bvhadr[body]), task.clearance
+        self.size0 = model.geom_size[g].copy()
+        if self.size0[0] + task.clearance - clearance[1] <= 0:
+            raise ConfigError(
+                f"conditions.clearance {clearance} would leave geom {task.tool_geom!r} (radius "
+                f"{self.size0[0]:g} m at the clearance {task.clearance:g} m) without a radius"
+            )
+
+    def _resize(self, model: mujoco.MjModel, clearance: float) -> None:
+        """The round tool geom's radius, and the bounds MuJoCo's collision filter reads, for a
+        clearance per side of ``clearance`` [m]."""
+        g, (r0, h) = self.round_geom, self.size0[:2]
+        r = r0 + self.clearance0 - clearance
+        model.geom_size[g, 0] = r
+        kind = int(model.geom_type[g])
+        if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            model.geom_rbound[g], half = r, (r, r, r)
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            model.geom_rbound[g], half = r + h, (r, r, r + h)
+        else:
+            model.geom_rbound[g], half = math.hypot(r, h), (r, r, h)
+        model.geom_aabb[g, 3:] = half
+        # the body's bounding volume (its one node), in the body's frame: the midphase reads it
+        r_g = _rotation_of_quat(model.geom_quat[g])
+        model.bvh_aabb[self.round_bvh, :3] = model.geom_pos[g] + r_g @ model.geom_aabb[g, :3]
+        model.bvh_aabb[self.round_bvh, 3:] = np.abs(r_g) @ np.asarray(half)
 
     @property
     def calibrates(self) -> bool:
@@ -475,7 +535,8 @@ class Randomizer:
         return min(mujoco.mj_geomDistance(model, data, self.tip, int(g), 0.05, None) for g in self.surfaces)
 
     def apply_model(self, model: mujoco.MjModel, drawn: dict[str, Any]) -> None:
-        """Before the start state is made: the contact's solref, the tool's mass, joint friction."""
+        """Before the start state is made: the contact's solref, the tool's mass, joint friction,
+        the held part's pose in the hand, the round tool geom's radius."""
         if "surface_stiffness" in drawn or "surface_damping" in drawn:
             model.geom_solref[self.contact_geoms] = self._solref(
                 drawn.get("surface_stiffness", 1.0), drawn.get("surface_damping", self.solref0[0, 1])
@@ -502,6 +563,8 @@ class Randomizer:
             quat = np.empty(4)
             mujoco.mju_mulQuat(quat, data0[6:10], _quat(_rotation(np.array([tx, 0.0, tz]))))
             model.eq_data[self.hold, 6:10] = quat
+        if "clearance" in drawn:
+            self._resize(model, drawn["clearance"])
 
     def apply_surface(self, model: mujoco.MjModel, data: mujoco.MjData, drawn: dict[str, Any]) -> None:
         """At the start state (kinematics current): tilt the surfaces about the stylus tip's

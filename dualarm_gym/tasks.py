@@ -120,6 +120,8 @@ class Task:
             body1's pose times the weld's ``relpose`` (MJCF) and the weld is switched on.
         tool_geom: the geom whose contact with :attr:`surfaces` is the task's contact metric
             (e.g. a held peg); ``None``: the tool arm's stylus tip.
+        clearance: the scene's clearance per side of a round :attr:`tool_geom` in its hole [m],
+            which the ``clearance`` condition varies about; ``None``: no hole.
         force_ramp: time over which the desired force ramps from 0 to ``force`` [s], so that the
             first contact is not an impact.
         motion_scale: relative position error that costs one unit of motion reward [m].
@@ -148,6 +150,7 @@ class Task:
     description: str = ""
     holds: tuple[str, ...] = ()
     tool_geom: str | None = None
+    clearance: float | None = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -482,6 +485,7 @@ TASKS["insertion"] = Task(
     ),
     holds=("hold_block", "hold_peg"),
     tool_geom="peg",
+    clearance=0.0005,
     success=Success(
         site="peg_tip", frame="hole_bottom", low=(-0.0105, -0.001, -0.0105), high=(0.0105, 0.002, 0.0105)
     ),

@@ -421,6 +421,13 @@ LAYERS: dict[str, Mutation] = {
     "insertion: the held part's pose error not applied": _layer(("tests/test_insertion.py",),
         ("dualarm_gym/conditions.py", "model.eq_data[self.hold, 3:6] = data0[3:6] + rel @ np.array([dx, 0.0, dz])",
          "model.eq_data[self.hold, 3:6] = data0[3:6]")),
+    "insertion: the clearance leaves the peg's bounding volume at the scene's radius": _layer(
+        ("tests/test_insertion.py",),
+        ("dualarm_gym/conditions.py", "model.bvh_aabb[self.round_bvh, 3:] = np.abs(r_g) @ np.asarray(half)", "pass")),
+    "insertion: the clearance leaves the peg's box at the scene's radius": _layer(("tests/test_insertion.py",),
+        ("dualarm_gym/conditions.py", "        model.geom_aabb[g, 3:] = half\n", "")),
+    "insertion: the clearance added to the radius": _layer(("tests/test_insertion.py",),
+        ("dualarm_gym/conditions.py", "r = r0 + self.clearance0 - clearance", "r = r0 - self.clearance0 + clearance")),
     "insertion: a held part placed at its hand's pose, its relpose ignored": _layer(("tests/test_insertion.py",),
         ("dualarm_gym/model.py", "data.xpos[b1] + data.xmat[b1].reshape(3, 3) @ model.eq_data[eq, 3:6]",
          "data.xpos[b1] + 0.0 * model.eq_data[eq, 3:6]")),

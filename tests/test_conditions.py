@@ -22,6 +22,7 @@ from dualarm_gym.conditions import CONDITION_PRESETS, CONDITIONS, Conditions
 from dualarm_gym.controller import tool_wrench
 from dualarm_gym.errors import ConfigError
 from dualarm_gym.robot import LWR_FRICTION, ROBOT_PRESETS
+from dualarm_gym.tasks import TASKS
 
 BACKENDS = ("native", "numpy")
 ZERO = np.zeros(6, np.float32)
@@ -73,7 +74,7 @@ def _start_gap(env):
 def test_the_table_is_the_dataclass_and_the_preset_covers_it():
     names = [f.name for f in dataclasses.fields(Conditions)]
     assert [c.name for c in CONDITIONS] == names[:-1] and names[-1] == "heldout_fraction"
-    part = ("part_offset", "part_tilt")  # a held part's (the insertion's preset), not a surface's
+    part = ("part_offset", "part_tilt", "clearance")  # a held part's (the insertion's), not a surface's
     assert ALL.enabled == tuple(n for n in names[:-1] if n not in part)
     insertion = CONDITION_PRESETS["insertion"].enabled
     assert set(part) <= set(insertion) and not {"surface_offset", "surface_tilt"} & set(insertion)
@@ -126,6 +127,7 @@ def test_the_nominal_conditions_are_in_the_training_part():
         **{name: getattr(fri, name) for name in ("friction_scale", "model_error")},
         "part_offset": 0.0,
         "part_tilt": 0.0,
+        "clearance": TASKS["insertion"].clearance,
     }
     assert list(nominal) == [c.name for c in CONDITIONS]
     for cond in CONDITIONS:

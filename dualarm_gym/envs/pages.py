@@ -44,6 +44,8 @@ VERSION_HISTORY: dict[str, tuple[str, ...]] = {
         "`DualArmInsertion-v0` added: experiment III, a bimanual peg-in-hole that ends at its success; "
         '`trajectory="spiral"` (the classical search), `reward="insert"` (-1 a step until the success) '
         'and the `"insertion"` conditions (the held block\'s pose error)',
+        'the `"insertion"` conditions draw the peg\'s clearance in its hole too (`clearance`, 0.2-0.8 mm '
+        "per side; the scene's is 0.5 mm): the insertion's randomised episodes are not those of before",
     )
 }
 
