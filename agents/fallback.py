@@ -108,12 +108,13 @@ def fit(agent, env_id: str, env_kwargs: dict[str, Any], episodes: int = 8) -> di
         for k in range(episodes):
             obs, _ = env.reset(seed=VALIDATION_SEED + k)
             errors = []
-            start = np.ones(1, dtype=bool)
+            start, state = np.ones(1, dtype=bool), None
             for step in range(env.unwrapped.max_steps):
                 watched.append(np.asarray(obs[WATCHED], dtype=float))
                 if step >= ramp:
                     errors.append(float(obs[_F_DES] - obs[_F_Y]))
-                action, _ = agent.predict(obs, episode_start=start, deterministic=True)
+                # its state passed back, as the evaluation does (a held schedule keeps its action there)
+                action, state = agent.predict(obs, state=state, episode_start=start, deterministic=True)
                 start = np.zeros(1, dtype=bool)
                 obs, _, terminated, truncated, _ = env.step(action)
                 if terminated or truncated:

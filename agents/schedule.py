@@ -13,8 +13,13 @@ The features φ (:data:`FEATURES`), each scaled to about unit size on the task:
 * the trajectory phase, ``sin ωt`` and ``cos ωt``;
 * the episode's fraction.
 
-The file (``schedule.json``) records the weights, the env it was made for and its search, and
-is an agent for ``agents.load`` and ``dualarm-eval --agent``.
+A *slower* schedule (``hold = k``) decides every ``k`` control cycles and holds its action in
+between, as VICES and robosuite run their policies at a few Hz over a faster control loop: at
+125 Hz, ``k = 25`` is 5 decisions a second. Its agent keeps the held action in SB3's recurrent
+``state`` (pass it back each step, with ``episode_start`` at a reset, as the evaluation does).
+
+The file (``schedule.json``) records the weights, the hold, the env it was made for and its
+search, and is an agent for ``agents.load`` and ``dualarm-eval --agent``.
 """
 
 from __future__ import annotations
@@ -67,6 +72,13 @@ def actions(params: np.ndarray, obs: np.ndarray, task_force: float) -> np.ndarra
     return np.clip(np.einsum("nij,nj->ni", params[..., :-1], phi) + params[..., -1], -1.0, 1.0)
 
 
+def check_hold(hold: Any) -> int:
+    """``hold`` as the number of control cycles a decision is held, a positive integer."""
+    if isinstance(hold, bool) or not isinstance(hold, (int, np.integer)) or hold < 1:
+        raise DualArmError(f"a schedule's hold is a positive number of control cycles, got {hold!r}")
+    return int(hold)
+
+
 class LinearScheduleAgent:
     """The schedule as an agent with SB3's ``predict`` (deterministic whatever is asked).
 
@@ -74,10 +86,18 @@ class LinearScheduleAgent:
         params: ``(n_action, N_FEATURES + 1)`` weights, the bias in the last column.
         task_force: the task's desired force [N] (the features' scale).
         env_id, env_kwargs: the env it was made for (what ``dualarm-eval --agent`` runs).
+        hold: control cycles each decision is held (1: it decides every cycle). With ``hold > 1``
+            the returned ``state`` is ``(held actions, cycles since their decision)``: pass it
+            back, and ``episode_start`` True at a reset (a ``state`` of None decides anew).
     """
 
     def __init__(
-        self, params, task_force: float, env_id: str = "", env_kwargs: Mapping[str, Any] | None = None
+        self,
+        params,
+        task_force: float,
+        env_id: str = "",
+        env_kwargs: Mapping[str, Any] | None = None,
+        hold: int = 1,
     ):
         params = np.asarray(params, dtype=float)
         if params.ndim != 2 or params.shape[1] != N_FEATURES + 1 or not np.all(np.isfinite(params)):
@@ -85,17 +105,32 @@ class LinearScheduleAgent:
                 f"a linear schedule's params are finite (n_action, {N_FEATURES + 1}) weights, got shape "
                 f"{params.shape}"
             )
-        self.params, self.task_force = params, float(task_force)
+        self.params, self.task_force, self.hold = params, float(task_force), check_hold(hold)
         self.env_id, self.env_kwargs = env_id, dict(env_kwargs or {})
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         obs = check_obs(obs, _OBS_SIZES, owner="LinearScheduleAgent")
         flat = obs.reshape(-1, obs.shape[-1])
-        out = actions(np.broadcast_to(self.params, (len(flat), *self.params.shape)), flat, self.task_force)
-        return out.reshape(*obs.shape[:-1], self.params.shape[0]).astype(np.float32), state
+        n, shape = len(flat), (*obs.shape[:-1], self.params.shape[0])
+        if self.hold == 1:
+            out = actions(np.broadcast_to(self.params, (n, *self.params.shape)), flat, self.task_force)
+            return out.reshape(shape).astype(np.float32), state
+        if state is None:
+            held, age = np.zeros((n, self.params.shape[0]), np.float32), np.full(n, self.hold)
+        else:
+            held, age = np.array(state[0], np.float32).reshape(n, -1), np.array(state[1]).reshape(n)
+        if episode_start is not None:
+            age[np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))] = self.hold
+        due = age >= self.hold
+        if due.any():
+            rows = np.broadcast_to(self.params, (int(due.sum()), *self.params.shape))
+            held[due] = actions(rows, flat[due], self.task_force).astype(np.float32)
+            age[due] = 0
+        return held.reshape(shape).copy(), (held, age + 1)
 
     def __repr__(self) -> str:
-        return f"LinearScheduleAgent({self.env_id}, |W| = {np.abs(self.params).sum():.3g})"
+        held = f", hold {self.hold}" if self.hold > 1 else ""
+        return f"LinearScheduleAgent({self.env_id}, |W| = {np.abs(self.params).sum():.3g}{held})"
 
 
 def write_schedule(path: Path, agent: LinearScheduleAgent, search: dict[str, Any]) -> None:
@@ -113,6 +148,7 @@ def write_schedule(path: Path, agent: LinearScheduleAgent, search: dict[str, Any
                 "task_force": agent.task_force,
                 "features": list(FEATURES),
                 "params": agent.params.tolist(),
+                "hold": agent.hold,
             },
             "search": search,
         },
@@ -130,7 +166,8 @@ def schedule_agent(where: str, doc: Any, env_id: str, env_kwargs: Mapping[str, A
     if list(doc.get("features", [])) != list(FEATURES):
         raise DualArmError(f"{where} was made on the features {doc.get('features')}, these are {FEATURES}")
     try:
-        agent = LinearScheduleAgent(doc["params"], doc["task_force"], env_id, env_kwargs)
+        # a file of before the hold decides every cycle
+        agent = LinearScheduleAgent(doc["params"], doc["task_force"], env_id, env_kwargs, doc.get("hold", 1))
     except (KeyError, TypeError, ValueError) as e:
         raise DualArmError(f"{where}: the schedule is damaged: {e!r}") from None
     if agent.params.shape[0] != action_dim:

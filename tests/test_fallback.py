@@ -122,3 +122,29 @@ def test_a_schedule_carries_its_fallback_in_its_file(tmp_path):
     assert agent.bounds == bounds and not isinstance(load_constant(tmp_path / "s.json")[0], FallbackAgent)
     with pytest.raises(DualArmError, match="has a fallback already"):
         fallback.make(tmp_path / "s_fallback.json", tmp_path / "again.json", episodes=1)
+
+
+def test_the_fit_rolls_a_held_schedule_out_as_the_evaluation_does(tmp_path):
+    """A schedule that holds its decision 25 cycles: the fitted ranges are those of its own
+    validation episode, stepped with its state passed back (as ``run_episode`` does); without the
+    state it would decide every cycle and be fitted on another rollout."""
+    from dualarm_gym.agents.fallback import MARGIN, WATCHED
+    from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, write_schedule
+
+    kwargs = {"episode_seconds": 1.6}
+    params = np.random.default_rng(2).normal(0.0, 0.3, (6, N_FEATURES + 1))
+    held = LinearScheduleAgent(params, -20.0, "DualArmTable-v0", kwargs, hold=25)
+    write_schedule(tmp_path / "s.json", held, {"made": "here"})
+    bounds = fallback.make(tmp_path / "s.json", tmp_path / "s_fallback.json", episodes=1)
+    env = DualArmEnv(task="table", **kwargs)  # no conditions: fit keeps the split unset
+    obs, _ = env.reset(seed=VALIDATION_SEED)
+    seen, state = [obs[WATCHED]], None
+    for t in range(env.max_steps - 1):
+        action, state = held.predict(obs, state=state, episode_start=np.array([t == 0]))
+        obs, *_ = env.step(action)
+        seen.append(obs[WATCHED])
+    seen = np.asarray(seen, dtype=float)
+    lo, hi = seen.min(axis=0), seen.max(axis=0)
+    width = np.maximum(hi - lo, 1e-6)
+    np.testing.assert_allclose(bounds["low"], lo - MARGIN * width, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(bounds["high"], hi + MARGIN * width, rtol=1e-9, atol=1e-12)

@@ -144,3 +144,54 @@ def test_a_cvar_share_or_a_start_the_search_cannot_use_is_refused(tmp_path):
     )
     with pytest.raises(DualArmError, match=r"6 finite entries in \[-1, 1\]"):
         policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, start=wide)
+
+
+# -- the slower schedule: a decision held for k control cycles ---------------------------------
+
+
+def test_a_held_schedule_acts_its_decision_for_k_cycles_on_the_user_s_path(tmp_path):
+    """``hold = 4``: through the evaluation's own loop (the state passed back, as ``run_episode``
+    passes it), the action is the every-cycle schedule's action at the block's first observation,
+    held for 4 cycles; the batched search scores the same episodes."""
+    rng = np.random.default_rng(1)
+    params = rng.normal(0, 0.3, (6, N_FEATURES + 1))
+    held, every = LinearScheduleAgent(params, -20.0, hold=4), LinearScheduleAgent(params, -20.0)
+    env = gym.make("DualArmTable-v0", **SHORT)
+    obs, _ = env.reset(seed=5)
+    state, changes, last = None, 0, None
+    for t in range(40):
+        action, state = held.predict(obs, state=state, episode_start=np.array([t == 0]))
+        if t % 4 == 0:
+            decision, _ = every.predict(obs)
+        np.testing.assert_array_equal(action, decision)
+        changes += last is not None and t % 4 == 0 and not np.array_equal(action, last)
+        last = action
+        obs, *_ = env.step(action)
+    assert changes >= 8  # it does decide anew at each block
+    # a reset decides anew at once, whatever the held state says
+    obs, _ = env.reset(seed=6)
+    action, _ = held.predict(obs, state=state, episode_start=np.array([True]))
+    np.testing.assert_array_equal(action, every.predict(obs)[0])
+    env.close()
+    venv = policy_search.make_batch("DualArmTable-v0", SHORT, 2)
+    got = policy_search.batch_returns(venv, params[None], [3, 11], hold=4)
+    venv.close()
+    for j, seed in enumerate((3, 11)):
+        want = run_episode(held, gym.make("DualArmTable-v0", **SHORT), seed).episode_return
+        assert got[0, j] == pytest.approx(want, rel=1e-12, abs=1e-9)
+
+
+def test_the_search_writes_its_hold_and_an_older_file_decides_every_cycle(tmp_path):
+    small = dict(popsize=4, episodes_per_generation=2, validation_episodes=2, progress=False)
+    rec = policy_search.search("DualArmTable-v0", {"episode_seconds": 1.6}, tmp_path / "h.json", 1600,
+                               hold=25, **small)  # fmt: skip
+    assert rec["hold"] == 25 and load_schedule(tmp_path / "h.json").hold == 25
+    doc = json.loads((tmp_path / "h.json").read_text())
+    del doc["schedule"]["hold"]
+    (tmp_path / "old.json").write_text(json.dumps(doc))
+    assert load_schedule(tmp_path / "old.json").hold == 1
+    for bad in (0, 1.5, True):
+        with pytest.raises(DualArmError, match="hold is a positive number of control cycles"):
+            LinearScheduleAgent(np.zeros((6, N_FEATURES + 1)), -20.0, hold=bad)
+    with pytest.raises(DualArmError, match="hold is a positive number"):
+        policy_search.search("DualArmTable-v0", {}, tmp_path / "x.json", 10**6, hold=0)

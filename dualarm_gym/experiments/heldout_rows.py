@@ -50,6 +50,14 @@ ROWS: dict[str, tuple[str, str]] = {
         "policy search on the CVaR of the score on the best analytic row, with its fallback",
         "learned",
     ),
+    "search_hold": (
+        "policy search on the score on the best analytic row, a decision held 25 cycles (5 Hz)",
+        "learned",
+    ),
+    "search_hold_fallback": (
+        "policy search on the score on the best analytic row, a decision held 25 cycles, with its fallback",
+        "learned",
+    ),
     "distilled_best": ("oracle distilled from a 0.32 s probe on the best analytic row", "learned"),
 }
 LABELS = {row: label for row, (label, _) in ROWS.items()}  # each row's name in the tables
@@ -88,4 +96,6 @@ OWN_CARDS = {
     "search_constant_fallback",
     "search_cvar",
     "search_cvar_fallback",
+    "search_hold",
+    "search_hold_fallback",
 }  # rows whose cards are both splits' (experiments/score_cards.py)

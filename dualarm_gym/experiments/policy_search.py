@@ -45,7 +45,7 @@ import gymnasium as gym
 import numpy as np
 
 from dualarm_gym.agents.residual_setup import VALIDATION_SEED
-from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, actions, write_schedule
+from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, actions, check_hold, write_schedule
 from dualarm_gym.console import say
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.storage import atomic_write_bytes
@@ -70,10 +70,11 @@ def make_batch(env_id: str, env_kwargs: dict[str, Any], n_rows: int):
     return gym.make_vec(env_id, num_envs=n_rows, vectorization_mode="vector_entry_point", **env_kwargs)
 
 
-def batch_returns(venv, params: np.ndarray, seeds: list[int]) -> np.ndarray:
+def batch_returns(venv, params: np.ndarray, seeds: list[int], hold: int = 1) -> np.ndarray:
     """The return of every schedule of ``params`` ``(n, 6, N_FEATURES + 1)`` on every seed:
     ``(n, len(seeds))``, on the first ``n x len(seeds)`` rows of the batched env ``venv`` (row
-    ``i k + j``: schedule ``i`` on seed ``j``), each run to its episode's end."""
+    ``i k + j``: schedule ``i`` on seed ``j``), each run to its episode's end; each decision is
+    held ``hold`` control cycles, as the schedule's agent holds it."""
     n, k = len(params), len(seeds)
     rows_used = n * k
     if rows_used > venv.num_envs:
@@ -86,11 +87,16 @@ def batch_returns(venv, params: np.ndarray, seeds: list[int]) -> np.ndarray:
     returns = np.zeros(venv.num_envs)
     running = np.zeros(venv.num_envs, dtype=bool)
     running[:rows_used] = True
+    # every row starts at the reset and steps with the others: cycle t is each running row's t-th
+    t = 0
     while running.any():
-        # float32, as the schedule's agent acts (LinearScheduleAgent.predict): the same episodes
-        venv.step_batch(actions(rows, venv.observations, task_force).astype(np.float32), running)
+        if t % hold == 0:
+            # float32, as the schedule's agent acts (LinearScheduleAgent.predict): the same episodes
+            held = actions(rows, venv.observations, task_force).astype(np.float32)
+        venv.step_batch(held, running)
         returns[running] += venv.rewards[running]
         running &= ~(venv.terminations | venv.truncations)
+        t += 1
     return returns[:rows_used].reshape(n, k)
 
 
@@ -145,13 +151,15 @@ def search(
     progress: bool = True,
     cvar_alpha: float = 1.0,
     start: Path | None = None,
+    hold: int = 1,
 ) -> dict[str, Any]:
     """Run (or resume) the search; write ``out`` (a schedule agent) and return its record.
     ``cvar_alpha`` < 1 scores the candidates by :func:`cvar`; ``start`` is a file of
-    :func:`start_params`."""
+    :func:`start_params`; ``hold`` is the control cycles each decision of the schedule is held."""
     import cma
 
     cvar(np.zeros(1), cvar_alpha)  # the share's check, before anything runs
+    hold = check_hold(hold)
     kwargs = {**TRAINING_ENV, **env_kwargs}
     if kwargs.get("split") != "train":
         raise DualArmError(f"the policy search trains on split 'train', got {kwargs.get('split')!r}")
@@ -170,7 +178,7 @@ def search(
             raise DualArmError(f"--out {out} exists and is not a schedule's result file; give a new file")
     state_path = out.with_name(out.name + ".state")
     # the start by its content (a file changed under the same name is another search)
-    settings = (env_id, kwargs, popsize, episodes_per_generation, sigma0, seed, cvar_alpha, x0.tolist())
+    settings = (env_id, kwargs, popsize, episodes_per_generation, sigma0, seed, cvar_alpha, x0.tolist(), hold)
     if state_path.is_file():
         with state_path.open("rb") as f:
             state = pickle.load(f)
@@ -193,7 +201,7 @@ def search(
 
 def _search(state, es, rng, venv, env_id, kwargs, out, budget_steps, per_generation, validation_episodes,
             steps_per_episode, progress) -> dict[str, Any]:  # fmt: skip
-    popsize, episodes_per_generation, sigma0, seed, alpha, x0 = state["settings"][2:]
+    popsize, episodes_per_generation, sigma0, seed, alpha, x0, hold = state["settings"][2:]
     dim = N_ACTION * (N_FEATURES + 1)
     state_path = out.with_name(out.name + ".state")
     while state["steps"] + per_generation <= budget_steps:
@@ -201,7 +209,7 @@ def _search(state, es, rng, venv, env_id, kwargs, out, budget_steps, per_generat
         seeds = [int(s) for s in rng.integers(0, 2**31 - 1, episodes_per_generation)]
         xs = es.ask()
         params = np.array(xs).reshape(popsize, N_ACTION, N_FEATURES + 1)
-        returns = cvar(batch_returns(venv, params, seeds), alpha)
+        returns = cvar(batch_returns(venv, params, seeds, hold), alpha)
         es.tell(xs, list(-returns))  # CMA-ES minimises
         state["steps"] += per_generation
         state["seconds"] += time.perf_counter() - t0
@@ -220,7 +228,7 @@ def _search(state, es, rng, venv, env_id, kwargs, out, budget_steps, per_generat
     chunk = venv.num_envs // validation_episodes  # candidates per batch
     validation = np.concatenate(
         [
-            cvar(batch_returns(venv, candidates[i : i + chunk], val_seeds), alpha)
+            cvar(batch_returns(venv, candidates[i : i + chunk], val_seeds, hold), alpha)
             for i in range(0, len(candidates), chunk)
         ]
     )
@@ -238,6 +246,7 @@ def _search(state, es, rng, venv, env_id, kwargs, out, budget_steps, per_generat
         "sigma0": sigma0,
         "seed": seed,
         "cvar": alpha,  # 1: the mean return
+        "hold": hold,  # control cycles per decision
         "start": None if len(starts) == 1 else np.asarray(x0).reshape(N_ACTION, -1).tolist(),
         "validation": {
             "seed": VALIDATION_SEED,
@@ -253,7 +262,7 @@ def _search(state, es, rng, venv, env_id, kwargs, out, budget_steps, per_generat
         "start_won": names[pick] == "start",
         "history": state["history"],
     }
-    agent = LinearScheduleAgent(candidates[pick], get_task(_task_of(env_id)).force, env_id, kwargs)
+    agent = LinearScheduleAgent(candidates[pick], get_task(_task_of(env_id)).force, env_id, kwargs, hold)
     write_schedule(out, agent, record)
     return record
 
@@ -282,6 +291,9 @@ def main(argv: list[str] | None = None) -> int:
         help="score by the mean of the worst share of the episodes (1: the mean)",
     )
     parser.add_argument("--start", type=Path, help="start at this constant residual's or schedule's action")
+    parser.add_argument(
+        "--hold", type=int, default=1, help="control cycles each decision is held (25 at 125 Hz: 5 Hz)"
+    )
     parser.add_argument("--validation-episodes", type=int, default=8)
     parser.add_argument("--out", type=Path, required=True, help="the schedule's JSON")
     args = parser.parse_args(argv)
@@ -294,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         record = search(args.env_id, kwargs, args.out, args.budget, args.popsize, args.episodes, args.sigma,
                         args.validation_episodes, seed=args.seed, cvar_alpha=args.cvar,
-                        start=args.start)  # fmt: skip
+                        start=args.start, hold=args.hold)  # fmt: skip
     except DualArmError as e:
         parser.error(str(e))
     say(f"wrote {args.out}: {record['selected']} chosen, "

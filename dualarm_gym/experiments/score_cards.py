@@ -25,7 +25,8 @@ from dualarm_gym.experiments.heldout import ANALYTIC, BASE_KEYS, LABELS
 from dualarm_gym.storage import atomic_write_json, atomic_write_text
 
 SCORE_ROWS = ("residual_score", "residual_score_fallback", "search", "search_fallback", "search_constant",
-              "search_constant_fallback", "search_cvar", "search_cvar_fallback")  # fmt: skip
+              "search_constant_fallback", "search_cvar", "search_cvar_fallback", "search_hold",
+              "search_hold_fallback")  # fmt: skip
 SPLIT_NAMES = {"indist": "in distribution (split indist)", "heldout": "extrapolation (split heldout)"}
 _METRICS = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
 
@@ -77,6 +78,7 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         env_id, kwargs, rec = doc["env_id"], doc["env_kwargs"], doc["search"]
         start = f" --start baselines/constant_{task}_{jac}_best.json" if rec.get("start") else ""
         robust = f" --cvar {rec['cvar']}" if rec.get("cvar", 1.0) != 1.0 else ""
+        robust += f" --hold {rec['hold']}" if rec.get("hold", 1) != 1 else ""
         chosen = rec.get("selected") or (
             "the zero action" if rec["zero_action_won"] else f"generation {rec['selected_generation']}"
         )
