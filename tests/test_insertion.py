@@ -237,7 +237,8 @@ def test_the_spiral_search_s_target_table():
 
 
 SHIPPED = ["JR_fri_spiral_search", "JR_fri_spiral_search_force", "JR_fri_spiral_search_overforce",
-           "JR_fri_spiral_search_cvar", "JR_fri_tare_spiral_search_cvar"]  # fmt: skip
+           "JR_fri_spiral_search_cvar", "JR_fri_tare_spiral_search_cvar",
+           "JR_fri_tare_spiral_search_cvar_of40"]  # fmt: skip
 
 
 def _shipped(name: str) -> Path:
@@ -248,10 +249,11 @@ def _shipped(name: str) -> Path:
 
 @pytest.mark.slow
 def test_the_best_learned_row_inserts_held_out_blocks_the_best_fixed_row_misses():
-    """Recorded (docs/insertion.md, on this machine): on held-out seeds 1, 19 and 22 the tared
-    J_R + spiral search never brings the peg within 1.4 mm of the hole's axis, and the shipped CVaR
-    schedule on it inserts at 6.2-7.7 s of the 10. Contact episodes round differently on other
-    CPUs, so the check is on the count: the schedule inserts at least two, the fixed row at most one."""
+    """Recorded (docs/insertion.md, scripts/insertion_diagnostic.py, on this machine): on held-out
+    seeds 0, 13 and 28 (clearances of 0.78-0.80 mm) the tared J_R + spiral search never gets the
+    peg more than 1.2 mm into the hole in the 10 s, and the shipped CVaR schedule on it inserts at
+    3.3-3.5 s. Contact episodes round differently on other CPUs, so the check is on the count: the
+    schedule inserts at least two, the fixed row at most one."""
     from dualarm_gym.agents import AnalyticAgent, load_constant
     from dualarm_gym.evaluation.runner import run_episode
 
@@ -260,7 +262,7 @@ def test_the_best_learned_row_inserts_held_out_blocks_the_best_fixed_row_misses(
     kwargs = {**insertion.agent_kwargs(path), "conditions": "insertion", "split": "heldout"}
     fixed = {k: v for k, v in kwargs.items() if k not in ("reward", "reward_force", "reward_weights")}
     won = {"learned": 0, "fixed": 0}
-    for seed in (1, 19, 22):
+    for seed in (0, 13, 28):
         for name, who, kw in (("learned", agent, kwargs), ("fixed", AnalyticAgent(6), fixed)):
             env = gym.make(ENV_ID, **kw)
             won[name] += run_episode(who, env, seed).success
