@@ -464,17 +464,13 @@ class Randomizer:
                 "declares no hole (Task.clearance and Task.tool_geom)"
             )
         g = task.contact_geom(model)
-        if int(model.geom_type[g]) not in _ROUND:
+        body = int(model.geom_bodyid[g])  # its one geom: the body's bounding volume is the geom's
+        alone = model.body_geomnum[body] == 1 and model.body_bvhnum[body] == 1
+        if int(model.geom_type[g]) not in _ROUND or not alone:
             raise ConfigError(
-                f"conditions.clearance resizes a round tool geom (a sphere, capsule or cylinder); geom "
-                f"{task.tool_geom!r} of task {task.name!r} is a {_G(model.geom_type[g]).name}"
-            )
-        body = int(model.geom_bodyid[g])
-        if model.body_geomnum[body] != 1 or model.body_bvhnum[body] != 1:
-            raise ConfigError(
-                f"conditions.clearance resizes geom {task.tool_geom!r}, which must be the only geom of "
-                f"its body (its bounding volume is then the geom's); body "
-                f"{model.body(body).name!r} has {int(model.body_geomnum[body])}"
+                f"conditions.clearance resizes a round tool geom (a sphere, capsule or cylinder), its "
+                f"body's only geom; geom {task.tool_geom!r} of task {task.name!r} is a "
+                f"{_G(model.geom_type[g]).name} of a body with {int(model.body_geomnum[body])} geoms"
             )
         self.round_geom, self.round_bvh, self.clearance0 = g, int(model.body_bvhadr[body]), task.clearance
         self.size0 = model.geom_size[g].copy()
@@ -490,13 +486,9 @@ class Randomizer:
         g, (r0, h) = self.round_geom, self.size0[:2]
         r = r0 + self.clearance0 - clearance
         model.geom_size[g, 0] = r
-        kind = int(model.geom_type[g])
-        if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
-            model.geom_rbound[g], half = r, (r, r, r)
-        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
-            model.geom_rbound[g], half = r + h, (r, r, r + h)
-        else:
-            model.geom_rbound[g], half = math.hypot(r, h), (r, r, h)
+        kind = int(model.geom_type[g])  # a sphere's extent along z is r, a capsule's r + h, a cylinder's h
+        top = r if kind == _G.mjGEOM_SPHERE else r + h if kind == _G.mjGEOM_CAPSULE else h
+        model.geom_rbound[g], half = (top if kind != _G.mjGEOM_CYLINDER else math.hypot(r, h)), (r, r, top)
         model.geom_aabb[g, 3:] = half
         # the body's bounding volume (its one node), in the body's frame: the midphase reads it
         r_g = _rotation_of_quat(model.geom_quat[g])

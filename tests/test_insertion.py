@@ -407,3 +407,29 @@ def test_the_clearance_needs_a_task_with_a_round_peg_in_a_hole(monkeypatch):
     monkeypatch.setitem(tasks.TASKS, "insertion", dataclasses.replace(insertion, clearance=-0.006))
     with pytest.raises(dualarm_gym.DualArmError, match="without a radius"):
         DualArmEnv(task="insertion", conditions=wide)
+
+
+@pytest.mark.parametrize("kind", ["sphere", "capsule"])
+def test_the_clearance_resizes_a_sphere_or_a_capsule_as_the_compiler_would(kind):
+    """The other round geoms the condition takes: the scene's peg made a sphere or a capsule of
+    the same size, resized by the env's own setter (``Randomizer.apply_model``) and compared with
+    that scene compiled at the resized radius."""
+    from dualarm_gym.conditions import Conditions, Randomizer
+    from dualarm_gym.model import ArmIndices
+
+    spec = mujoco.MjSpec.from_file(str(dam_model.scene_path("insertion")))
+    spec.geom("peg").type = getattr(mujoco.mjtGeom, f"mjGEOM_{kind.upper()}")
+    model = spec.compile()
+    task = tasks.TASKS["insertion"]
+    randomizer = Randomizer(
+        model, ArmIndices(model, task.reference), task, Conditions(clearance=(2e-4, 8e-4)), None
+    )
+    randomizer.apply_model(model, {"clearance": 3e-4})
+    spec.geom("peg").size[0] = 0.0105 - 3e-4
+    truth = spec.compile()
+    g, node = model.geom("peg").id, model.body_bvhadr[model.body("peg").id]
+    for field in ("geom_size", "geom_rbound", "geom_aabb"):
+        np.testing.assert_allclose(
+            getattr(model, field)[g], getattr(truth, field)[g], atol=1e-12, err_msg=field
+        )
+    np.testing.assert_allclose(model.bvh_aabb[node], truth.bvh_aabb[node], atol=1e-12)
