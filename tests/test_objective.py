@@ -198,9 +198,9 @@ def test_the_in_distribution_split_reaches_the_env_and_differs_from_training():
         env = gym.make("DualArmTable-v0", conditions="all", split=split, robot="fri")
         got[split] = env.reset(seed=7)[1]["conditions"]
         env.close()
-    for cond in CONDITIONS:
-        if cond.scale == "integer" or cond.size > 1:
-            continue
+    scalars = [c for c in CONDITIONS if c.name in ALL.enabled and c.scale != "integer" and c.size == 1]
+    assert len(scalars) >= 5  # the preset's continuous scalar conditions, the clearance not among them
+    for cond in scalars:
         ((a, b),) = cond.parts(cond.documented, "train", ALL.heldout_fraction)
         assert a <= got["indist"][cond.name] < b
         assert not a <= got["heldout"][cond.name] < b
