@@ -21,6 +21,12 @@ SHORT = {
     "residual_score_fallback": "PPO on the score, fallback",
     "search": "policy search",
     "search_fallback": "policy search, fallback",
+    "search_constant": "search from the best constant, 32 episodes a candidate",
+    "search_constant_fallback": "search from the best constant, fallback",
+    "search_cvar": "search on the CVaR, 32 episodes a candidate",
+    "search_cvar_fallback": "search on the CVaR, fallback",
+    "search_hold": "search held 25 cycles",
+    "search_hold_fallback": "search held 25 cycles, fallback",
 }
 
 
@@ -65,9 +71,11 @@ def main(argv: list[str]) -> int:
                     f"| {share} |"
                 )
         print()
-    assert set(SHORT) == set(SCORE_ROWS) and all(r in ROWS for r in SHORT)
     return 0
 
+
+# a new score row needs its short name here
+assert set(SHORT) == set(SCORE_ROWS) and all(r in ROWS for r in SHORT)
 
 if __name__ == "__main__":
     raise SystemExit(main(sys.argv[1:]))

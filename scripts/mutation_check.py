@@ -704,6 +704,10 @@ LEARNING: dict[str, Mutation] = {
         ("agents/schedule.py", 'return np.clip(np.einsum("nij,nj->ni", params[..., :-1], phi) + params[..., -1], -1.0, 1.0)',
          'return np.clip(0.9 * (np.einsum("nij,nj->ni", params[..., :-1], phi) + params[..., -1]), -1.0, 1.0)'),
         marker=None),
+    "search cards: the command leaves out the episodes, step size and validation": _layer(
+        ("tests/test_score_cards.py",),
+        ("dualarm_gym/experiments/score_cards.py", "        robust += search_flags(rec)\n", ""),
+        marker=None),
     "selection: the worst seed shipped": _layer(T_RESIDUAL,
         ("dualarm_gym/experiments/select.py", '    chosen = max(records, key=lambda r: r["best"])',
          '    chosen = min(records, key=lambda r: r["best"])')),

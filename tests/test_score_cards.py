@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from dualarm_gym.agents import PRETRAINED_DIR
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.evaluation import stats
 from dualarm_gym.evaluation.metrics import reduction
@@ -111,3 +112,58 @@ def test_shipped_score_rows_reproduce_their_cards_on_both_splits(task, jac, row)
         m = episode_metrics(ep.log, ep.diverged, ep.episode_return)
         got = {k: float(m[k]) for k in ("force_rmse", "err_x", "err_z", "out_of_contact")}
         assert_card_metrics(got, saved[split][str(seed)], (name, split, seed))
+
+
+def _made_by(card: str) -> list[str]:
+    """The ``policy_search`` command line of a search row's card, as argv after the module."""
+    import re
+    import shlex
+
+    (command,) = re.findall(r"- made by: `python -m dualarm_gym\.experiments\.policy_search ([^`]*)`", card)
+    return shlex.split(command)
+
+
+@pytest.mark.parametrize(
+    "name",
+    sorted(
+        p.stem
+        for p in (PRETRAINED_DIR / "heldout").glob("*_search*.json")
+        if not p.stem.endswith("_fallback") and not p.name.endswith(".metrics.json")
+    ),
+)
+def test_a_search_cards_command_repeats_its_search(name, monkeypatch):
+    """The command a shipped search row's card gives, run through ``policy_search``'s own command
+    line, asks for the search its file records: budget, population, episodes per generation, step
+    size, validation episodes, seed, CVaR, hold and whether it starts from a constant."""
+    from dualarm_gym.experiments import policy_search
+
+    folder = PRETRAINED_DIR / "heldout"
+    rec = json.loads((folder / f"{name}.json").read_text())["search"]
+    asked = {}
+
+    def fake_search(env_id, env_kwargs, out, budget, popsize, episodes, sigma, validation, **kw):
+        asked.update(budget=budget, popsize=popsize, episodes=episodes, sigma=sigma, validation=validation)
+        asked.update(seed=kw["seed"], cvar=kw["cvar_alpha"], hold=kw["hold"], start=kw["start"] is not None)
+        return {"selected": "-", "env_steps": 0, "seconds": 0}
+
+    want = {
+        "budget": rec["budget_steps"],
+        "popsize": rec["popsize"],
+        "episodes": rec["episodes_per_generation"],
+        "sigma": rec["sigma0"],
+        "validation": rec["validation"]["episodes"],
+        "seed": rec["seed"],
+        "cvar": rec.get("cvar", 1.0),
+        "hold": rec.get("hold", 1),
+        "start": rec.get("start") is not None,
+    }
+    # the shipped card, and the card the generator writes from the shipped record now
+    task, jac = name.split("_search")[0].split("_", 1)
+    splits = json.loads((folder / f"{name}.metrics.json").read_text())["splits"]
+    seeds = {"indist": list(range(2000, 2030)), "heldout": list(range(1000, 1030))}
+    written = score_cards.card_text("search", f"{task} {jac}", folder / f"{name}.json", splits, seeds)
+    monkeypatch.setattr(policy_search, "search", fake_search)
+    for card in ((folder / f"{name}.md").read_text(), written):
+        asked.clear()
+        assert policy_search.main(_made_by(card)) == 0
+        assert asked == want

@@ -13,6 +13,7 @@ writes ``README.md`` and ``split_metrics.json`` beside each ``<case>_score`` fol
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,29 @@ from dualarm_gym.evaluation.metrics import reduction
 from dualarm_gym.evaluation.report import change_text, ci_text, jacobian_name
 from dualarm_gym.experiments.heldout import ANALYTIC, BASE_KEYS, LABELS
 from dualarm_gym.storage import atomic_write_json, atomic_write_text
+
+# the search's settings that its command names where they are not policy_search's defaults:
+# (flag, the record's value, the keyword of policy_search.search that holds the default)
+_SEARCH_FLAGS = (
+    ("--popsize", lambda rec: rec["popsize"], "popsize"),
+    ("--episodes", lambda rec: rec["episodes_per_generation"], "episodes_per_generation"),
+    ("--sigma", lambda rec: rec["sigma0"], "sigma0"),
+    ("--validation-episodes", lambda rec: rec["validation"]["episodes"], "validation_episodes"),
+    ("--seed", lambda rec: rec["seed"], "seed"),
+)
+
+
+def search_flags(rec: dict[str, Any]) -> str:
+    """The flags that make ``policy_search`` repeat the search of record ``rec`` beyond its budget,
+    start, CVaR and hold: those of its settings that differ from the command's defaults."""
+    from dualarm_gym.experiments import policy_search
+
+    defaults = inspect.signature(policy_search.search).parameters
+    out = ""
+    for flag, value, keyword in _SEARCH_FLAGS:
+        if value(rec) != defaults[keyword].default:
+            out += f" {flag} {value(rec)}"
+    return out
 
 SCORE_ROWS = ("residual_score", "residual_score_fallback", "search", "search_fallback", "search_constant",
               "search_constant_fallback", "search_cvar", "search_cvar_fallback", "search_hold",
@@ -79,6 +103,7 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         start = f" --start baselines/constant_{task}_{jac}_best.json" if rec.get("start") else ""
         robust = f" --cvar {rec['cvar']}" if rec.get("cvar", 1.0) != 1.0 else ""
         robust += f" --hold {rec['hold']}" if rec.get("hold", 1) != 1 else ""
+        robust += search_flags(rec)
         chosen = rec.get("selected") or (
             "the zero action" if rec["zero_action_won"] else f"generation {rec['selected_generation']}"
         )
