@@ -80,6 +80,51 @@ def test_sweep_trials_are_run_folders_and_a_rerun_keeps_them(tmp_path, tiny_hype
         sweep.trials("DualArmTable-v0", tmp_path, grid={"lr": [1e-3]}, hyperparams=tiny_hyperparams)
 
 
+def _process_tree(pid: int) -> set[int]:
+    """``pid`` and its descendants now (Linux's /proc; elsewhere ``pid`` alone)."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):  # gone meanwhile
+            continue
+        children.setdefault(ppid, []).append(int(stat.parent.name))
+    tree, todo = {pid}, [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            if child not in tree:
+                tree.add(child)
+                todo.append(child)
+    return tree
+
+
+def _kill_tree(pid: int) -> None:
+    """SIGKILL ``pid``'s process group and every descendant of ``pid``, as a power cut would: Ray
+    starts some of its processes in sessions of their own, and a trial worker that outlives the
+    group can finish its trial before it notices (measured: under a loaded CI run, one did, in
+    2.7 s). Stopped first, so that none spawns another between the look and the kill."""
+    tree = _process_tree(pid)
+    for sig in (signal.SIGSTOP, signal.SIGKILL):
+        tree |= _process_tree(pid) if sig == signal.SIGKILL else set()
+        for p in sorted(tree):
+            try:
+                os.kill(p, sig)
+            except ProcessLookupError:
+                pass
+    os.killpg(pid, signal.SIGKILL)  # the group this test started
+    deadline = time.monotonic() + 30
+    while any(Path(f"/proc/{p}").exists() and _alive(p) for p in tree) and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie that its parent has not reaped does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
 @pytest.mark.slow
 def test_a_killed_sweep_resumes_from_the_trials_checkpoints(tmp_path, tiny_hyperparams):
     """dualarm-sweep is SIGKILLed (its whole process group: driver, Ray and trial workers) once a
@@ -99,7 +144,7 @@ def test_a_killed_sweep_resumes_from_the_trials_checkpoints(tmp_path, tiny_hyper
             assert time.monotonic() < deadline, "no checkpoint within 240 s"
             time.sleep(0.2)
     finally:
-        os.killpg(proc.pid, signal.SIGKILL)  # the group this test started
+        _kill_tree(proc.pid)
         proc.wait(timeout=60)
     cut = [d for d in root.glob("DualArmTable-v0_s*") if training.checkpoint_dirs(d)]
     assert cut and not any((d / "model.zip").is_file() for d in cut)
