@@ -103,17 +103,21 @@ def _kill_tree(pid: int) -> None:
     starts some of its processes in sessions of their own, and a trial worker that outlives the
     group can finish its trial before it notices (measured: under a loaded CI run, one did, in
     2.7 s). Stopped first, so that none spawns another between the look and the kill."""
-    tree = _process_tree(pid)
-    for sig in (signal.SIGSTOP, signal.SIGKILL):
-        tree |= _process_tree(pid) if sig == signal.SIGKILL else set()
+
+    def signal_all(tree: set[int], sig: int) -> None:
         for p in sorted(tree):
             try:
                 os.kill(p, sig)
             except ProcessLookupError:
                 pass
+
+    tree = _process_tree(pid)
+    signal_all(tree, signal.SIGSTOP)
+    tree |= _process_tree(pid)  # any spawned between the look and the stop
+    signal_all(tree, signal.SIGKILL)
     os.killpg(pid, signal.SIGKILL)  # the group this test started
     deadline = time.monotonic() + 30
-    while any(Path(f"/proc/{p}").exists() and _alive(p) for p in tree) and time.monotonic() < deadline:
+    while any(_alive(p) for p in tree) and time.monotonic() < deadline:
         time.sleep(0.05)
 
 
