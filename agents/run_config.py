@@ -38,7 +38,7 @@ PRIVILEGED = ("none", "critic", "teacher")  # PPOSettings.privileged
 LR_SCHEDULES = ("constant", "linear")  # PPOSettings.lr_schedule
 # what run folders and hyperparameter files from before these settings ran with
 LEGACY_PPO = {"target_kl": None, "lr_schedule": "constant", "zero_init": False, "critic_burn_in": 0,
-              "fixed_eval_seeds": False}  # fmt: skip
+              "fixed_eval_seeds": False, "eval_envs": 1}  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +89,12 @@ class PPOSettings:
             stiff axes).
         fixed_eval_seeds: each evaluation runs the same episodes (the evaluation env reseeded
             before each), so that ``best/`` is chosen on paired episodes, not on fresh draws.
+        eval_envs: envs an evaluation runs its episodes on at once (at most ``n_eval_episodes``).
+            1: one env, its episodes one after another; more: env ``i`` starts from the
+            evaluation env's seed plus ``i`` (SB3's convention), so that with ``eval_envs`` equal
+            to ``n_eval_episodes`` and ``fixed_eval_seeds`` the validation episodes are seeds
+            ``VALIDATION_SEED + i``, the policy search's own; in the batched env they are stepped
+            together (an evaluation of 8 episodes in about the time of one).
     """
 
     n_timesteps: int
@@ -123,14 +129,21 @@ class PPOSettings:
     zero_init: bool
     critic_burn_in: int
     fixed_eval_seeds: bool
+    eval_envs: int
 
     def __post_init__(self):
         # Each field checked and stored as a plain Python value (numpy scalars are accepted; a
         # string where a number or a bool belongs, as YAML gives for "false" or 3e-4, is an error).
         checked: dict[str, Any] = {}
         for name in ("n_timesteps", "n_steps", "n_epochs", "checkpoint_every", "keep_checkpoints",
-                     "eval_every", "n_eval_episodes", "n_envs", "torch_threads", "frame_stack"):  # fmt: skip
+                     "eval_every", "n_eval_episodes", "n_envs", "torch_threads", "frame_stack",
+                     "eval_envs"):  # fmt: skip
             checked[name] = _int_value(name, getattr(self, name), 1)
+        if checked["eval_envs"] > checked["n_eval_episodes"]:
+            raise DualArmError(
+                f"eval_envs ({checked['eval_envs']}) must be at most n_eval_episodes "
+                f"({checked['n_eval_episodes']}): an env beyond the episodes would have none to run"
+            )
         checked["batch_size"] = _int_value("batch_size", self.batch_size, 2)  # SB3 needs more than 1
         checked["lstm_hidden_size"] = _int_value("lstm_hidden_size", self.lstm_hidden_size, 0)
         if checked["lstm_hidden_size"] and checked["frame_stack"] > 1:

@@ -107,21 +107,21 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
     return Monitor(gym.make(env_id, **env_kwargs))
 
 
-def make_vec_env(config: RunConfig, n_envs: int | None = None):
+def make_vec_env(config: RunConfig, n_envs: int | None = None, stagger: bool | None = None):
     """The run's monitored vector env of ``config.vec_env`` (not yet normalised): the batched
     native env (:class:`~dualarm_gym.agents.vec_env.BatchedVecEnv` under ``VecMonitor``), SB3's
     ``SubprocVecEnv`` or ``DummyVecEnv`` (over ``Monitor``-ed envs). All give the same numbers for
-    the same seed; they differ in speed."""
+    the same seed; they differ in speed. ``stagger`` (``None``: ``stagger_starts``) spreads the
+    batched envs over the episode (an evaluation's start at its beginning)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecFrameStack, VecMonitor
 
     from dualarm_gym.agents.vec_env import BatchedVecEnv
 
     n = config.n_envs if n_envs is None else n_envs
     if config.vec_env == "batch":
-        batched = BatchedVecEnv(
-            config.env_id, n, dict(config.env_kwargs), config.n_threads, stagger=config.ppo.stagger_starts
-        )
-        venv = VecMonitor(batched)
+        spread = config.ppo.stagger_starts if stagger is None else stagger
+        kwargs = dict(config.env_kwargs)
+        venv = VecMonitor(BatchedVecEnv(config.env_id, n, kwargs, config.n_threads, stagger=spread))
     else:
         fns: list[Callable[[], gym.Env]] = [
             functools.partial(make_env, config.env_id, dict(config.env_kwargs)) for _ in range(n)
@@ -537,14 +537,14 @@ def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, comman
     # PPO's updates run between rollouts, while the env threads wait; how many torch threads pay
     # off there is a measured setting of the hyperparameter file
     torch.set_num_threads(config.ppo.torch_threads)
-    # One env, wrapped as the training env is: EvalCallback copies the normaliser's statistics
-    # wrapper by wrapper, so the batched env's VecMonitor needs its counterpart here.
+    # ``eval_envs`` envs, wrapped as the training env (EvalCallback syncs the normaliser wrapper by wrapper)
+    n_eval = config.ppo.eval_envs
     if config.vec_env == "batch":
-        eval_raw = make_vec_env(dataclasses.replace(config, n_threads=1), n_envs=1)
+        threads = 1 if n_eval == 1 else config.n_threads  # one env: one thread
+        eval_raw = make_vec_env(dataclasses.replace(config, n_threads=threads), n_envs=n_eval, stagger=False)
     else:
-        eval_raw = _with_privileged(
-            DummyVecEnv([functools.partial(make_env, config.env_id, dict(config.env_kwargs))]), config
-        )
+        make = functools.partial(make_env, config.env_id, dict(config.env_kwargs))
+        eval_raw = _with_privileged(DummyVecEnv([make] * n_eval), config)
     eval_env = VecNormalize(
         eval_raw,
         norm_obs=config.ppo.norm_obs,

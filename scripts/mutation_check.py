@@ -711,6 +711,16 @@ LEARNING: dict[str, Mutation] = {
     "selection: the worst seed shipped": _layer(T_RESIDUAL,
         ("dualarm_gym/experiments/select.py", '    chosen = max(records, key=lambda r: r["best"])',
          '    chosen = min(records, key=lambda r: r["best"])')),
+    "selection: the worst search seed shipped": _layer(("tests/test_select.py",),
+        ("dualarm_gym/experiments/select.py", '    winner = max(records, key=lambda r: r["best"])',
+         '    winner = min(records, key=lambda r: r["best"])')),
+    "selection: the search seeds on other settings": _layer(("tests/test_select.py",),
+        ("dualarm_gym/experiments/select.py", '        if r["settings"] != first["settings"]:',
+         '        if False:')),
+    "evaluation envs: one env whatever eval_envs says": _layer(("tests/test_residual_setup.py",),
+        ("agents/training.py", "n_envs=n_eval, stagger=False)", "n_envs=1, stagger=False)")),
+    "evaluation envs: staggered like the training envs": _layer(("tests/test_residual_setup.py",),
+        ("agents/training.py", "n_envs=n_eval, stagger=False)", "n_envs=n_eval, stagger=None)")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = (

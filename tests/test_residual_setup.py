@@ -6,11 +6,14 @@ path (``training.train`` of a YAML) and checked on what it saves and loads:
   action until a policy beats it on the validation episodes;
 * ``critic_burn_in``: the policy's parameters do not move while the critic learns;
 * a per-entry ``log_std_init``, ``target_kl`` and the linear learning-rate schedule reach PPO;
-* ``fixed_eval_seeds``: every evaluation runs the same episodes.
+* ``fixed_eval_seeds``: every evaluation runs the same episodes;
+* ``eval_envs``: an evaluation on that many envs runs the validation seeds ``VALIDATION_SEED + i``
+  (the policy search's), one env runs its episodes one after another from the one seed.
 """
 
 import json
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from conftest import _hyperparams_file
@@ -20,6 +23,7 @@ pytest.importorskip("stable_baselines3")
 from dualarm_gym import agents  # noqa: E402
 from dualarm_gym.agents import training  # noqa: E402
 from dualarm_gym.agents.policies import AnalyticAgent  # noqa: E402
+from dualarm_gym.agents.residual_setup import VALIDATION_SEED  # noqa: E402
 from dualarm_gym.agents.run_config import PPOSettings  # noqa: E402
 from dualarm_gym.envs import DualArmEnv  # noqa: E402
 from dualarm_gym.errors import DualArmError  # noqa: E402
@@ -102,6 +106,33 @@ def test_fixed_evaluation_seeds_run_the_same_episodes_each_time(tmp_path):
     assert np.ptp(scores[False]) > 0.0
 
 
+def test_the_evaluation_envs_run_the_validation_seeds(tmp_path):
+    """The step-0 evaluation (the zero action) of a run on randomised training conditions, episode
+    by episode, against the analytic controller on ``gym.make`` envs: with ``eval_envs`` equal to
+    the episodes, episode ``i`` is a fresh env reset with ``VALIDATION_SEED + i``; with one env,
+    the first episode is that seed's and the next ones follow from it."""
+    randomised = {"jacobian": "JR", "gains": "tuned", "robot": "fri_tare", "conditions": "all",
+                  "split": "train", "control_hz": 125}  # fmt: skip
+    returns = {}
+    for n in (3, 1):
+        settings = dict(n_eval_episodes=3, eval_envs=n, stagger_starts=True, env_kwargs=dict(randomised))
+        run, config = _train(tmp_path, f"eval_envs_{n}", 128, critic_burn_in=10**6, **settings, **STRONG)
+        returns[n] = np.load(run / "eval" / "evaluations.npz")["results"][0]
+    env = gym.make(config.env_id, **config.env_kwargs)
+    fresh = [run_episode(AnalyticAgent(), env, seed=VALIDATION_SEED + i).episode_return for i in range(3)]
+    np.testing.assert_allclose(returns[3], fresh, rtol=1e-6)
+    stream = []
+    for _ in range(3):
+        obs, _ = env.reset() if stream else env.reset(seed=VALIDATION_SEED)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(np.zeros(6))
+            total, done = total + float(reward), terminated or truncated
+        stream.append(total)
+    np.testing.assert_allclose(returns[1], stream, rtol=1e-6)
+    assert abs(stream[1] - fresh[1]) > 1e-3 * abs(fresh[1])  # the two ways are other episodes
+
+
 def test_a_per_entry_exploration_must_fit_the_action(tmp_path):
     with pytest.raises(DualArmError, match="log_std_init has 2 entries; this policy's action has 6"):
         _train(tmp_path, "short", log_std_init=[-2.0, -2.0])
@@ -115,6 +146,8 @@ def test_the_new_settings_are_checked():
         ({"critic_burn_in": -5}, "critic_burn_in"),
         ({"zero_init": "yes"}, "zero_init"),
         ({"log_std_init": []}, "log_std_init"),
+        ({"eval_envs": 0}, "eval_envs must be a positive int"),
+        ({"eval_envs": ppo["n_eval_episodes"] + 1}, "eval_envs .* must be at most n_eval_episodes"),
     )
     for bad, match in bad_values:
         with pytest.raises(DualArmError, match=match):

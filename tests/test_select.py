@@ -75,3 +75,71 @@ def test_selection_refuses_what_it_cannot_compare(runs, tmp_path):
     with pytest.raises(DualArmError, match="not an earlier selection"):
         select.select(runs, mine)
     assert (mine / "notes.md").read_text() == "my own"
+
+
+@pytest.fixture(scope="module")
+def searches(tmp_path_factory):
+    """Three tiny policy searches of one setting, seeds 0-2 (1.6 s episodes, 2 generations)."""
+    pytest.importorskip("cma")
+    from dualarm_gym.experiments import policy_search
+
+    folder = tmp_path_factory.mktemp("searches")
+    small = dict(popsize=4, episodes_per_generation=2, validation_episodes=2, progress=False)
+    files = []
+    for seed in (0, 1, 2):
+        path = folder / f"s{seed}.json"
+        policy_search.search(
+            "DualArmTable-v0", {"episode_seconds": 1.6}, path, 2 * 4 * 2 * 200, seed=seed, **small
+        )
+        files.append(path)
+    return files
+
+
+def test_the_search_seed_with_the_best_validated_choice_is_shipped(searches, tmp_path):
+    """Each record's own choice, read off its validation returns, against the selection's; the
+    shipped file is the chosen record plus the selection, and acts as that record's schedule."""
+    from dualarm_gym.agents.schedule import load_schedule
+
+    docs = [json.loads(p.read_text()) for p in searches]
+    chosen = [d["search"]["validation"]["returns"][d["search"]["selected_index"]] for d in docs]
+    zeros = [d["search"]["validation"]["returns"][0] for d in docs]
+    assert zeros == [zeros[0]] * 3  # the same validation episodes for every seed
+    out = tmp_path / "shipped.json"
+    assert select.main([*map(str, searches), "--out", str(out)]) == 0
+    shipped = json.loads(out.read_text())
+    record = shipped.pop("selection")
+    best = int(np.argmax(chosen))
+    assert record["selected_seed"] == best and shipped == docs[best]
+    assert [r["best"] for r in record["runs"]] == chosen
+    import hashlib
+
+    assert [r["sha256"] for r in record["runs"]] == [
+        hashlib.sha256(p.read_bytes()).hexdigest() for p in searches
+    ]
+    np.testing.assert_array_equal(load_schedule(out).params, load_schedule(searches[best]).params)
+    select.select_search(searches, out)  # an earlier selection is replaced
+
+
+def test_the_search_selection_refuses_what_it_cannot_compare(searches, tmp_path):
+    from dualarm_gym.experiments import policy_search
+
+    with pytest.raises(DualArmError, match="at least 3 training seeds"):
+        select.select_search(searches[:2], tmp_path / "x.json")
+    with pytest.raises(DualArmError, match="repeat a training seed"):
+        select.select_search([searches[0], searches[0], searches[1]], tmp_path / "x.json")
+    other = tmp_path / "other.json"
+    small = dict(popsize=3, episodes_per_generation=2, validation_episodes=2, seed=5, progress=False)
+    policy_search.search("DualArmTable-v0", {"episode_seconds": 1.6}, other, 3 * 2 * 2 * 200, **small)
+    with pytest.raises(DualArmError, match=r"searched otherwise .*'budget_steps', 'popsize'"):
+        select.select_search([*searches[:2], other], tmp_path / "x.json")
+    fallback = tmp_path / "fb.json"
+    fallback.write_text(json.dumps({**json.loads(searches[2].read_text()), "fallback": {}}))
+    with pytest.raises(DualArmError, match="has a fallback already"):
+        select.select_search([*searches[:2], fallback], tmp_path / "x.json")
+    mine = tmp_path / "mine.json"
+    mine.write_text("{}")
+    with pytest.raises(DualArmError, match="not an earlier selection"):
+        select.select_search(searches, mine)
+    assert mine.read_text() == "{}" and not (tmp_path / "x.json").exists()
+    with pytest.raises(SystemExit):
+        select.main([str(searches[0]), str(tmp_path), str(searches[1]), "--out", str(tmp_path / "y")])

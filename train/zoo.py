@@ -18,8 +18,9 @@ shipped file is what ``ppo.yml`` generates.) What maps where:
   Zoo evaluates (its format; ``nn`` is ``torch.nn`` there);
 * ``env_kwargs`` as they are;
 * the schedule of our trainer (``checkpoint_every``, ``keep_checkpoints``, ``eval_every``,
-  ``n_eval_episodes``) and ``torch_threads`` have no place in a Zoo file: they are the Zoo's
-  ``--save-freq``, ``--eval-freq``, ``--eval-episodes`` and ``--num-threads`` options;
+  ``n_eval_episodes``, ``eval_envs``) and ``torch_threads`` have no place in a Zoo file: they are
+  the Zoo's ``--save-freq``, ``--eval-freq``, ``--eval-episodes``, ``--n-eval-envs`` and
+  ``--num-threads`` options;
 * ``stagger_starts`` is ours alone (the batched env's staggered starts); the Zoo's own vector env
   starts every env at the episode's beginning;
 * ``privileged`` is ours alone too (the conditions appended for the critic): a file with it
@@ -54,7 +55,14 @@ PPO_ARGS = (
     "max_grad_norm",
 )
 NORMALIZE_ARGS = ("norm_obs", "norm_reward", "clip_obs")
-ZOO_CLI_ONLY = ("checkpoint_every", "keep_checkpoints", "eval_every", "n_eval_episodes", "torch_threads")
+ZOO_CLI_ONLY = (
+    "checkpoint_every",
+    "keep_checkpoints",
+    "eval_every",
+    "n_eval_episodes",
+    "eval_envs",
+    "torch_threads",
+)
 # Ours only: the Zoo steps its own vector env (DummyVecEnv or SubprocVecEnv), which cannot start
 # its envs spread over the episode as the batched env does.
 NOT_IN_ZOO = ("stagger_starts", "privileged")

@@ -13,6 +13,15 @@ with its run's ``config.json`` and a ``selection.json`` that reports every seed:
     python -m dualarm_gym.experiments.select runs/heldout_score/table_JR_s{0,1,2} \\
         --out agents/pretrained/heldout/table_JR_score
 
+The policy search's records (:mod:`dualarm_gym.experiments.policy_search`, one file per
+``--seed``) are chosen between the same way: each record's own choice (the zero action, its start
+or a generation's mean) was made on the same validation episodes, seeds ``VALIDATION_SEED + i``,
+and the record whose choice scored highest there is written to ``--out`` with a ``"selection"``
+entry that reports every seed and each file's SHA-256::
+
+    python -m dualarm_gym.experiments.select runs/search/cabinet_JR_s{0,1,2}.json \\
+        --out agents/pretrained/heldout/cabinet_JR_search.json
+
 No seed is picked on the test splits: the held-out and in-distribution tables score the shipped
 policy on episodes that no run or selection saw.
 """
@@ -20,6 +29,7 @@ policy on episodes that no run or selection saw.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import shutil
 import tempfile
@@ -34,7 +44,7 @@ from dualarm_gym.agents.residual_setup import VALIDATION_SEED
 from dualarm_gym.agents.run_folder import CONFIG_FILE
 from dualarm_gym.console import say
 from dualarm_gym.errors import DualArmError
-from dualarm_gym.storage import json_text
+from dualarm_gym.storage import atomic_write_json, json_text
 
 SELECTION_FILE = "selection.json"
 EVALUATIONS = Path("eval") / "evaluations.npz"
@@ -73,6 +83,7 @@ def run_record(run: Path) -> dict[str, Any]:
         "env_id": config["env_id"],
         "env_kwargs": config["env_kwargs"],
         "n_eval_episodes": int(results.shape[1]),
+        "eval_envs": int(ppo.get("eval_envs", 1)),
         "evaluations": {int(s): float(m) for s, m in zip(steps, means, strict=True)},
         "zero_action": float(means[0]),
         "best": float(best["eval_mean_reward"]),
@@ -94,8 +105,8 @@ def select(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
     records = [run_record(Path(r)) for r in runs]
     first = records[0]
     for r in records[1:]:
-        same = (r["env_id"], r["env_kwargs"], r["n_eval_episodes"]) == (
-            first["env_id"], first["env_kwargs"], first["n_eval_episodes"]
+        same = (r["env_id"], r["env_kwargs"], r["n_eval_episodes"], r["eval_envs"]) == (
+            first["env_id"], first["env_kwargs"], first["n_eval_episodes"], first["eval_envs"]
         )  # fmt: skip
         if not same:
             raise DualArmError(
@@ -107,7 +118,12 @@ def select(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
         raise DualArmError(f"the runs repeat a training seed: {[r['seed'] for r in records]}")
     chosen = max(records, key=lambda r: r["best"])
     record = {
-        "validation": {"seed": VALIDATION_SEED, "episodes": first["n_eval_episodes"], "split": "train"},
+        "validation": {
+            "seed": VALIDATION_SEED,
+            "episodes": first["n_eval_episodes"],
+            "split": "train",
+            "envs": first["eval_envs"],
+        },
         "selected_seed": chosen["seed"],
         "selected_run": chosen["run"],
         "selected_step": chosen["best_step"],
@@ -142,6 +158,94 @@ def select(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
     return record
 
 
+# a search record's settings that its seeds must share (everything but the seed and what it made)
+_SEARCH_SETTINGS = ("budget_steps", "popsize", "episodes_per_generation", "sigma0", "cvar", "hold", "start")
+
+
+def search_record(path: str | Path) -> dict[str, Any]:
+    """What a policy search's record says of its choice: its seed, the zero action's validation
+    return, its chosen candidate's, and the settings its seeds must share.
+
+    Raises:
+        DualArmError: the file is not a search's record, or has a fallback or a selection already.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes()
+        doc = json.loads(text)
+        rec, validation = doc["search"], doc["search"]["validation"]
+        returns, index = validation["returns"], int(rec["selected_index"])
+        settings = {k: rec.get(k) for k in _SEARCH_SETTINGS}
+        settings.update(
+            env_id=doc["env_id"], env_kwargs=doc["env_kwargs"], validation_seed=validation["seed"]
+        )
+        settings["validation_episodes"] = validation["episodes"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise DualArmError(f"{path}: not a policy search's record ({e!r})") from e
+    for key in ("fallback", "selection"):
+        if key in doc:
+            raise DualArmError(f"{path} has a {key} already: select among the searches' own records")
+    return {
+        "file": str(path),
+        "sha256": hashlib.sha256(text).hexdigest(),
+        "seed": int(rec["seed"]),
+        "zero_action": float(returns[0]),
+        "best": float(returns[index]),
+        "selected": rec["selected"],
+        "env_steps": int(rec["env_steps"]),
+        "seconds": float(rec["seconds"]),
+        "settings": settings,
+    }
+
+
+def select_search(files: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
+    """Write the search record of ``files`` (one search's settings, other seeds) whose choice
+    scored best on the validation episodes to ``out``, with a ``"selection"`` entry (also
+    returned) reporting every seed.
+
+    Raises:
+        DualArmError: fewer than 3 records, records of other settings or of one seed, or ``out``
+            a file that is not an earlier selection.
+    """
+    if len(files) < 3:
+        raise DualArmError(f"select among at least 3 training seeds, got {len(files)} record(s)")
+    records = [search_record(f) for f in files]
+    first = records[0]
+    for r in records[1:]:
+        if r["settings"] != first["settings"]:
+            differ = sorted(k for k in first["settings"] if r["settings"][k] != first["settings"][k])
+            raise DualArmError(
+                f"{r['file']} was searched otherwise than {first['file']} (their {differ} differ); "
+                "select among seeds of one search's settings"
+            )
+    if len({r["seed"] for r in records}) != len(records):
+        raise DualArmError(f"the records repeat a training seed: {[r['seed'] for r in records]}")
+    winner = max(records, key=lambda r: r["best"])
+    out = Path(out)
+    if out.exists():
+        try:
+            earlier = "selection" in json.loads(out.read_text())
+        except (OSError, ValueError, TypeError):
+            earlier = False
+        if not earlier:
+            raise DualArmError(f"--out {out} exists and is not an earlier selection; give a new file")
+    settings = first["settings"]
+    record = {
+        "validation": {
+            "seed": settings["validation_seed"],
+            "episodes": settings["validation_episodes"],
+            "split": "train",
+        },
+        "selected_seed": winner["seed"],
+        "selected_file": winner["file"],
+        "zero_action_won": winner["selected"] == "zero action",
+        "runs": [{k: v for k, v in r.items() if k != "settings"} for r in records],
+    }
+    doc = json.loads(Path(winner["file"]).read_text())
+    atomic_write_json(out, {**doc, "selection": record})
+    return record
+
+
 def selection_lines(record: dict[str, Any]) -> list[str]:
     """Every seed's validation returns, the chosen one marked (for the console and the cards)."""
     v = record["validation"]
@@ -153,9 +257,8 @@ def selection_lines(record: dict[str, Any]) -> list[str]:
     ]
     for r in record["runs"]:
         mark = "selected" if r["seed"] == record["selected_seed"] else ""
-        lines.append(
-            f"| {r['seed']} | {r['zero_action']:.2f} | {r['best']:.2f} | {r['best_step']} | {mark} |"
-        )
+        at = r["best_step"] if "best_step" in r else r["selected"]  # a PPO run's step, a search's candidate
+        lines.append(f"| {r['seed']} | {r['zero_action']:.2f} | {r['best']:.2f} | {at} | {mark} |")
     return lines
 
 
@@ -163,11 +266,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m dualarm_gym.experiments.select", description=__doc__.splitlines()[0]
     )
-    parser.add_argument("runs", nargs="+", help="finished run folders, one per training seed")
-    parser.add_argument("--out", required=True, help="where the selected best/ is copied")
+    parser.add_argument(
+        "runs", nargs="+", help="finished run folders or policy search records (.json), one per training seed"
+    )
+    parser.add_argument("--out", required=True, help="where the selected best/ (or record) is written")
     args = parser.parse_args(argv)
     try:
-        record = select(args.runs, args.out)
+        searches = [str(r).endswith(".json") for r in args.runs]
+        if any(searches) and not all(searches):
+            raise DualArmError("give run folders or search records (.json), not both")
+        record = select_search(args.runs, args.out) if all(searches) else select(args.runs, args.out)
     except DualArmError as e:
         parser.error(str(e))
     for line in selection_lines(record):

@@ -46,6 +46,7 @@ DualArmTable-v0:
   zero_init: false
   critic_burn_in: 0
   fixed_eval_seeds: false
+  eval_envs: 1
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -81,4 +82,5 @@ DualArmCabinet-v0:
   zero_init: false
   critic_burn_in: 0
   fixed_eval_seeds: false
+  eval_envs: 1
   torch_threads: 1

@@ -48,6 +48,7 @@ DualArmTable-v0:
   zero_init: false
   critic_burn_in: 0
   fixed_eval_seeds: false
+  eval_envs: 1
 
 DualArmCabinet-v0:
   env_kwargs:
@@ -87,6 +88,7 @@ DualArmCabinet-v0:
   zero_init: false
   critic_burn_in: 0
   fixed_eval_seeds: false
+  eval_envs: 1
 
 DualArmMobileTable-v0:
   env_kwargs:
@@ -126,3 +128,4 @@ DualArmMobileTable-v0:
   zero_init: false
   critic_burn_in: 0
   fixed_eval_seeds: false
+  eval_envs: 1

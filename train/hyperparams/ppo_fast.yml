@@ -47,4 +47,5 @@ DualArmTable-v0:
   zero_init: false
   critic_burn_in: 0
   fixed_eval_seeds: false
+  eval_envs: 1
   torch_threads: 1        # 2 torch threads fight the env's threads for the 2 cores (measured: 10x slower)

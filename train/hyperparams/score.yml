@@ -51,6 +51,7 @@ DualArmTable-v0:
   zero_init: true
   critic_burn_in: 100000
   fixed_eval_seeds: true
+  eval_envs: 8
 
 DualArmCabinet-v0:
   env_kwargs: *score_env
@@ -88,3 +89,4 @@ DualArmCabinet-v0:
   zero_init: true
   critic_burn_in: 100000
   fixed_eval_seeds: true
+  eval_envs: 8
