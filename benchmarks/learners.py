@@ -8,8 +8,10 @@ preset, every randomised condition of the training split and ``reward="score"``
 ``score.yml``, popsize x episodes for the search), median of repeats; each learner's rate is
 env steps over the wall time of its own training loop (PPO: ``TrainResult.steps_per_second``,
 its evaluations and updates included; the search: its generations, its validation excluded).
+PPO runs as long as a shipped run (``score.yml``'s ``n_timesteps``, 600k): a shorter one would be
+its critic burn-in alone (100k), whose updates are cheaper, with an evaluation more per step.
 
-    python -m benchmarks.learners [--env-steps 20000] [--ppo-steps 100000] [--generations 3]
+    python -m benchmarks.learners [--env-steps 20000] [--ppo-steps N] [--generations 3]
 """
 
 from __future__ import annotations
@@ -50,8 +52,9 @@ def env_rate(num_envs: int, steps: int, repeats: int = 3) -> float:
         venv.close()
 
 
-def ppo_rate(timesteps: int) -> dict:
-    """PPO of ``train/hyperparams/score.yml`` for ``timesteps`` env steps, its own rate."""
+def ppo_rate(timesteps: int | None) -> dict:
+    """PPO of ``train/hyperparams/score.yml`` for ``timesteps`` env steps (``None``: its
+    ``n_timesteps``), its own rate."""
     from dualarm_gym.agents import training
     from dualarm_gym.agents.run_config import DEFAULT_HYPERPARAMS
 
@@ -81,7 +84,7 @@ def search_rate(generations: int, popsize: int = 12, episodes: int = 4) -> dict:
     }
 
 
-def measure(env_steps: int, ppo_steps: int, generations: int) -> dict:
+def measure(env_steps: int, ppo_steps: int | None, generations: int) -> dict:
     """Every rate and the two ratios. The batched env's rate is measured right before and right
     after each learner and averaged: this machine's speed drifts within minutes."""
     out = {}
@@ -101,7 +104,7 @@ def measure(env_steps: int, ppo_steps: int, generations: int) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env-steps", type=int, default=20_000, help="env steps per rate measurement")
-    parser.add_argument("--ppo-steps", type=int, default=100_000, help="PPO's env steps")
+    parser.add_argument("--ppo-steps", type=int, default=None, help="PPO's env steps (default: score.yml's)")
     parser.add_argument("--generations", type=int, default=3, help="the search's generations")
     parser.add_argument("--out", help="write the results as JSON")
     args = parser.parse_args(argv)

@@ -14,7 +14,9 @@ for f in "$src"/baselines/constant_*.json "$src"/baselines/oracle_*.json; do
   case $f in *no_ft_offset*) continue ;; esac
   ln -s "$PWD/$f" "$dir/baselines/"
 done
-for p in "$src"/*_score "$src"/*_score_fallback "$src"/*_search.json "$src"/*_search_fallback.json; do
+# every row trained on the score: PPO's folders and each search's file (not its metrics)
+for p in "$src"/*_score "$src"/*_score_fallback "$src"/*_search*.json; do
+  case $p in *.metrics.json) continue ;; esac
   [ -e "$p" ] && ln -s "$PWD/$p" "$dir/"
 done
 py=.venv/bin/python

@@ -93,6 +93,28 @@ def split_lines(row: str, case: dict[str, Any], env: dict[str, Any], kwargs: dic
     return out
 
 
+def search_selection_lines(sel: dict[str, Any], searched: str) -> list[str]:
+    """A search card's lines on the choice between its training seeds (``experiments.select``)."""
+    runs = sel["runs"]
+    names = " ".join(Path(r["file"]).name for r in runs)
+    return [
+        f"- seeds: the same command with `--seed S` for S in {[r['seed'] for r in runs]}, "
+        f"{sum(r['env_steps'] for r in runs)} env steps and {sum(r['seconds'] for r in runs):.0f} s in all; "
+        f"then `python -m dualarm_gym.experiments.select {names} --out {searched}` shipped seed "
+        f"{sel['selected_seed']}, whose choice scored best on the {sel['validation']['episodes']} validation "
+        "episodes (return: minus the summed squared contact-force errors [N²], per episode):",
+        "",
+        "| seed | zero action | its choice | chosen | |",
+        "|---|---|---|---|---|",
+        *[
+            f"| {r['seed']} | {r['zero_action']:.1f} | {r['best']:.1f} | {r['selected']} | "
+            f"{'shipped' if r['seed'] == sel['selected_seed'] else ''} |"
+            for r in runs
+        ],
+        "",
+    ]
+
+
 def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: dict[str, list[int]]) -> str:
     """The card of ``row`` of case ``key`` (``"<task> <jacobian>"``), its file or folder ``path``."""
     task, jac = key.split()
@@ -108,16 +130,20 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
             "the zero action" if rec["zero_action_won"] else f"generation {rec['selected_generation']}"
         )
         also = "the zero action and the start also candidates" if start else "the zero action also one"
+        sel = doc.get("selection")
+        made_out = Path(sel["selected_file"]).name if sel else searched
         made = [
             f"- made by: `python -m dualarm_gym.experiments.policy_search {env_id} --env-kwargs "
             f"'{json.dumps({k: kwargs[k] for k in ('jacobian', 'robot', 'gains')})}' --budget "
-            f"{rec['budget_steps']}{start}{robust} --out {searched}` (CMA-ES, popsize {rec['popsize']}, "
+            f"{rec['budget_steps']}{start}{robust} --out {made_out}` (CMA-ES, popsize {rec['popsize']}, "
             f"{rec['episodes_per_generation']} paired training episodes each, sigma0 {rec['sigma0']})",
             f"- budget: {rec['env_steps']} env steps in {rec['seconds']:.0f} s "
             f"({rec['steps_per_second']:.0f} env steps/s), then {rec['validation_steps']} for the choice",
             f"- choice: {chosen} of {len(rec['history'])} generations ({also}) on "
             f"{rec['validation']['episodes']} validation episodes of the training conditions",
         ]
+        if sel:
+            made += search_selection_lines(sel, searched)
         what = "A linear gain schedule (`agents/schedule.py`) found by CMA-ES on the score itself"
         if "fallback" in doc:
             what += ", with its fallback to the analytic controller (`agents/fallback.py`)"
