@@ -17,6 +17,7 @@ its critic burn-in alone (100k), whose updates are cheaper, with an evaluation m
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import statistics
 import tempfile
@@ -66,6 +67,69 @@ def ppo_rate(timesteps: int | None) -> dict:
             "steps_per_s": result.steps_per_second}  # fmt: skip
 
 
+class _Timers:
+    """Seconds spent inside some functions, each call's time added to its key under the keys whose
+    calls were running around it (``(key, frozenset of outer keys)``); wrapped in place, then
+    restored."""
+
+    def __init__(self, targets: dict[str, tuple[object, str]]):
+        self.targets, self.seconds = targets, collections.Counter()
+        self._saved: list[tuple[object, str, object]] = []
+        self._active: list[str] = []
+
+    def __enter__(self):
+        for key, (owner, name) in self.targets.items():
+            original = getattr(owner, name)
+            self._saved.append((owner, name, original))
+
+            def timed(*args, _f=original, _key=key, **kwargs):
+                outer = frozenset(self._active)
+                self._active.append(_key)
+                t0 = time.perf_counter()
+                try:
+                    return _f(*args, **kwargs)
+                finally:
+                    self.seconds[(_key, outer)] += time.perf_counter() - t0
+                    self._active.pop()
+
+            setattr(owner, name, timed)
+        return self
+
+    def __exit__(self, *exc):
+        for owner, name, original in reversed(self._saved):
+            setattr(owner, name, original)
+
+    def total(self, key: str, outer: set[str] | None = None) -> float:
+        """Time in ``key``'s calls (only those whose outer calls were exactly ``outer``)."""
+        return sum(v for (k, o), v in self.seconds.items() if k == key and (outer is None or o == outer))
+
+
+def ppo_breakdown(timesteps: int | None) -> dict:
+    """Where PPO's wall time goes, in one run of ``score.yml``: its collection (the rollouts, the
+    evaluations that SB3's callbacks run inside them apart), the batched env's native steps in it,
+    its updates and its evaluations."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common import callbacks
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    from dualarm_gym import native
+
+    targets = {"rollouts": (OnPolicyAlgorithm, "collect_rollouts"), "updates": (PPO, "train"),
+               "evaluations": (callbacks, "evaluate_policy"),
+               "native": (native.BatchStep, "step")}  # fmt: skip
+    with _Timers(targets) as t:
+        rate = ppo_rate(timesteps)
+    evaluations = t.total("evaluations")
+    seconds = {
+        "collection": t.total("rollouts") - t.total("evaluations", {"rollouts"}),
+        "collection_native_steps": t.total("native", {"rollouts"}),
+        "updates": t.total("updates"),
+        "evaluations": evaluations,
+    }
+    seconds["other"] = rate["wall_s"] - sum(v for k, v in seconds.items() if k != "collection_native_steps")
+    return {**rate, "seconds": {k: round(v, 1) for k, v in seconds.items()}}
+
+
 def search_rate(generations: int, popsize: int = 12, episodes: int = 4) -> dict:
     """The policy search for ``generations`` generations, its own rate."""
     from dualarm_gym.experiments import policy_search
@@ -107,7 +171,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ppo-steps", type=int, default=None, help="PPO's env steps (default: score.yml's)")
     parser.add_argument("--generations", type=int, default=3, help="the search's generations")
     parser.add_argument("--out", help="write the results as JSON")
+    parser.add_argument(
+        "--breakdown", action="store_true", help="only PPO: its wall time split into collection, updates, evaluations"
+    )
     args = parser.parse_args(argv)
+    if args.breakdown:
+        b = ppo_breakdown(args.ppo_steps)
+        t = b["seconds"]
+        print(f"PPO: {b['timesteps']} env steps in {b['wall_s']} s ({b['steps_per_s']:.0f}/s)")
+        print(
+            f"  collection {t['collection']} s, of which the batched env's native steps "
+            f"{t['collection_native_steps']} s; updates {t['updates']} s; evaluations "
+            f"{t['evaluations']} s; the rest (the staggered start, checkpoints) {t['other']} s"
+        )
+        if args.out:
+            Path(args.out).write_text(json.dumps(b, indent=2) + "\n")
+        return 0
     out = measure(args.env_steps, args.ppo_steps, args.generations)
     for name, target in (("ppo", 0.6), ("search", 0.9)):
         r = out[name]
