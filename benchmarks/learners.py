@@ -172,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--generations", type=int, default=3, help="the search's generations")
     parser.add_argument("--out", help="write the results as JSON")
     parser.add_argument(
-        "--breakdown", action="store_true", help="only PPO: its wall time split into collection, updates, evaluations"
+        "--breakdown", action="store_true", help="PPO alone: its time in collection, updates, evaluations"
     )
     args = parser.parse_args(argv)
     if args.breakdown:
