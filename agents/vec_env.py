@@ -98,7 +98,7 @@ class BatchedVecEnv(VecEnv):
         rewards = venv.rewards.astype(np.float32)
         truncated = venv.truncations
         dones = truncated | venv.terminations
-        infos = [venv.env_info(i) for i in range(self.num_envs)]
+        infos = venv.env_infos()
         for i, info in enumerate(infos):
             # SB3 bootstraps the value of a time limit's last state, not of a terminated one
             info["TimeLimit.truncated"] = bool(truncated[i])

@@ -721,6 +721,10 @@ LEARNING: dict[str, Mutation] = {
         ("agents/training.py", "n_envs=n_eval, stagger=False)", "n_envs=1, stagger=False)")),
     "evaluation envs: staggered like the training envs": _layer(("tests/test_residual_setup.py",),
         ("agents/training.py", "n_envs=n_eval, stagger=False)", "n_envs=n_eval, stagger=None)")),
+    "batch infos: a diverged env keeps its reward terms": _layer(("tests/test_vector.py",),
+        ("dualarm_gym/envs/step_info.py", "            del infos[i][key]", "            pass")),
+    "batch infos: numpy scalars for Python numbers": _layer(("tests/test_vector.py",),
+        ("dualarm_gym/envs/step_info.py", "else values[key].tolist() for key", "else list(values[key]) for key")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = (

@@ -94,6 +94,34 @@ def test_noise_refill_divergence_and_long_episodes_per_env():
             _assert_env_i(v, i, s, f"env {i} step {k}")
 
 
+@pytest.mark.parametrize("env_id", ["DualArmTable-v0", "DualArmInsertion-v0"])
+def test_the_batch_built_infos_are_each_envs_own(env_id):
+    """``env_infos()`` (what the SB3 adapter hands on at every step) is ``env_info(i)`` env by env:
+    the same keys in the same order, the same values and Python types, a diverged env's without its
+    reward terms, ``is_success`` where the task has a success."""
+    vec = DualArmVectorEnv(3, n_threads=2, task=ENV_IDS[env_id], control_hz=1000, gains=ABSURD)
+    vec.envs[1].model.actuator_ctrllimited[:] = 0
+    vec.reset(seed=3)
+    actions = np.zeros((3, 6))
+    actions[:, 0] = 1.0
+    seen_divergence = False
+    for _ in range(400):
+        vec.step_batch(actions)
+        batch, single = vec.env_infos(), [vec.env_info(i) for i in range(3)]
+        for i, (a, b) in enumerate(zip(batch, single, strict=True)):
+            assert list(a) == list(b), (i, list(a), list(b))
+            for key, value in b.items():
+                assert type(a[key]) is type(value), (i, key, type(a[key]), type(value))
+                np.testing.assert_array_equal(a[key], value, err_msg=f"env {i} {key}")
+        if vec.diverged[1]:
+            seen_divergence = True
+            assert "reward_force" not in batch[1] and "reward_force" in batch[0]
+            break
+    vec.close()
+    assert seen_divergence
+    assert ("is_success" in batch[0]) == (env_id == "DualArmInsertion-v0")
+
+
 def _assert_same_infos(a, b, where):
     assert set(a) == set(b), (where, set(a) ^ set(b))
     for key, x in a.items():

@@ -101,6 +101,30 @@ def step_infos(
     return info
 
 
+def step_info_list(
+    out: np.ndarray, diverged: np.ndarray, times: np.ndarray, success: bool = False
+) -> list[dict[str, Any]]:
+    """Each env's ``info`` of a batch's step: ``[step_info(out[i], diverged[i], times[i], success)
+    for i]`` (the same keys in the same order, the same Python numbers), built from the batch's
+    arrays at once instead of env by env (SB3's ``VecEnv`` wants one dict per env at every step).
+
+    Args:
+        out: (k, N_OUT) the steps' outputs.
+        diverged: (k,) bool, which steps diverged.
+        times: (k,) the time after each step [s].
+        success: the task defines a success (as :func:`step_info`).
+    """
+    values = step_infos(out, diverged, times, success)
+    keys = INFO_KEYS + REWARD_TERM_KEYS + (("is_success",) if success else ())
+    # rows of a (k, 3) array stay arrays; (k,) columns become Python floats and bools
+    columns = [list(values[key]) if values[key].ndim > 1 else values[key].tolist() for key in keys]
+    infos = [dict(zip(keys, row, strict=True)) for row in zip(*columns, strict=True)]
+    for i in np.flatnonzero(diverged).tolist():
+        for key in REWARD_TERM_KEYS:
+            del infos[i][key]
+    return infos
+
+
 def check_tare(tare_seconds: float, time: Any, in_contact: Any, envs: Any = None) -> None:
     """Refuse an F/T tare window that a contact overlaps: a reading taken while the stylus touches
     the surface would make its force part of the sensor's bias (the robot side averages the

@@ -34,7 +34,7 @@ from gymnasium.vector.utils import batch_space
 
 from dualarm_gym import layout, native
 from dualarm_gym.envs.dual_arm_env import DualArmEnv
-from dualarm_gym.envs.step_info import INFO_KEYS, REWARD_TERM_KEYS, check_tare, step_info
+from dualarm_gym.envs.step_info import INFO_KEYS, REWARD_TERM_KEYS, check_tare, step_info, step_info_list
 from dualarm_gym.envs.step_info import step_infos as batch_infos
 from dualarm_gym.errors import ConfigError, InvalidAction, StateError, choice_error
 
@@ -336,6 +336,11 @@ class DualArmVectorEnv(VectorEnv):
     def env_info(self, i: int) -> dict[str, Any]:
         """Env ``i``'s ``info`` of its last step, as :meth:`DualArmEnv.step` returns it."""
         return step_info(self._out[i], bool(self._diverged[i]), self.envs[i].time, self._has_success)
+
+    def env_infos(self) -> list[dict[str, Any]]:
+        """Every env's :meth:`env_info`, built at once from the batch's arrays (a list, env by env)."""
+        times = np.array([env.time for env in self.envs])
+        return step_info_list(self._out, self._diverged, times, self._has_success)
 
     def step_infos(self, mask: np.ndarray) -> dict[str, Any]:
         """The last step's ``info`` of the envs of ``mask`` in Gymnasium's vector convention:
