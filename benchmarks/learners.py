@@ -10,6 +10,8 @@ env steps over the wall time of its own training loop (PPO: ``TrainResult.steps_
 its evaluations and updates included; the search: its generations, its validation excluded).
 PPO runs as long as a shipped run (``score.yml``'s ``n_timesteps``, 600k): a shorter one would be
 its critic burn-in alone (100k), whose updates are cheaper, with an evaluation more per step.
+PPO's line also gives its rate without its evaluations (the search's leaves its validation out)
+and where its time goes (:func:`ppo_breakdown`).
 
     python -m benchmarks.learners [--env-steps 20000] [--ppo-steps N] [--generations 3]
 """
@@ -153,7 +155,7 @@ def measure(env_steps: int, ppo_steps: int | None, generations: int) -> dict:
     after each learner and averaged: this machine's speed drifts within minutes."""
     out = {}
     for name, num_envs, run in (
-        ("ppo", 32, lambda: ppo_rate(ppo_steps)),
+        ("ppo", 32, lambda: ppo_breakdown(ppo_steps)),
         ("search", 48, lambda: search_rate(generations)),
     ):
         before = env_rate(num_envs, env_steps)
@@ -162,6 +164,10 @@ def measure(env_steps: int, ppo_steps: int | None, generations: int) -> dict:
         env = 0.5 * (before + after)
         out[name] = {**learner, "env_steps_per_s": round(env, 1), "ratio": learner["steps_per_s"] / env,
                      "env_before_after": [round(before), round(after)]}  # fmt: skip
+    ppo = out["ppo"]
+    # like the search's rate, which leaves its validation out: PPO without its evaluations
+    training_s = ppo["wall_s"] - ppo["seconds"]["evaluations"]
+    ppo["ratio_without_evaluations"] = ppo["timesteps"] / training_s / ppo["env_steps_per_s"]
     return out
 
 
@@ -195,6 +201,14 @@ def main(argv: list[str] | None = None) -> int:
             f"{name}: {r['steps_per_s']:.0f} env steps/s training, the batched env alone ({r['num_envs']} "
             f"envs) {r['env_steps_per_s']:.0f}/s = {r['ratio']:.2f}x (target >= {target}: {verdict})"
         )
+        if name == "ppo":
+            t = r["seconds"]
+            print(
+                f"  without its evaluations (as the search's rate leaves its validation out) "
+                f"{r['ratio_without_evaluations']:.2f}x; its {r['wall_s']} s: collection {t['collection']} s "
+                f"(the batched env's native steps {t['collection_native_steps']} s), "
+                f"updates {t['updates']} s, evaluations {t['evaluations']} s"
+            )
     if args.out:
         Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
     return 0

@@ -725,6 +725,15 @@ LEARNING: dict[str, Mutation] = {
         ("dualarm_gym/envs/step_info.py", "            del infos[i][key]", "            pass")),
     "batch infos: numpy scalars for Python numbers": _layer(("tests/test_vector.py",),
         ("dualarm_gym/envs/step_info.py", "else values[key].tolist() for key", "else list(values[key]) for key")),
+    "paired choice: the records' own validation decides": _layer(("tests/test_select.py",),
+        ("dualarm_gym/experiments/select.py", 'key = (lambda r: r["paired"]["cvar"]) if paired',
+         'key = (lambda r: r["best"]) if paired')),
+    "paired choice: on the episodes the searches chose on": _layer(("tests/test_select.py",),
+        ("dualarm_gym/experiments/select.py", 'start = VALIDATION_SEED + first["settings"]["validation_episodes"]',
+         "start = VALIDATION_SEED")),
+    "paired choice: the best episodes, not the worst": _layer(("tests/test_select.py",),
+        ("dualarm_gym/experiments/select.py", '"cvar": float(policy_search.cvar(g, alpha))',
+         '"cvar": -float(policy_search.cvar(-g, alpha))')),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = (

@@ -84,3 +84,29 @@ def test_backends_benchmark_prints_both_rates():
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     lines = [ln for ln in proc.stdout.splitlines() if "numpy reference" in ln and "compiled step" in ln]
     assert [ln.split()[0] for ln in lines] == ["125", "1000"] and all(ln.endswith("x") for ln in lines)
+
+
+def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
+    """One PPO rollout and one search generation: both learners' ratios, PPO's without its
+    evaluations and its time split, written as JSON (whose parts add up to its wall time)."""
+    import pytest
+
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("cma")
+    out = tmp_path / "learners.json"
+    args = ["--env-steps", "64", "--ppo-steps", "2048", "--generations", "1", "--out", str(out)]
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.learners", *args],
+        cwd=REPO_ROOT, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert [ln.split(":")[0] for ln in proc.stdout.splitlines() if "target >=" in ln] == ["ppo", "search"]
+    assert "without its evaluations" in proc.stdout
+    doc = json.loads(out.read_text())
+    ppo = doc["ppo"]
+    assert ppo["timesteps"] == 2048
+    assert ppo["ratio"] == pytest.approx(ppo["steps_per_s"] / ppo["env_steps_per_s"], rel=1e-3)
+    assert ppo["ratio_without_evaluations"] > ppo["ratio"] > 0
+    t = ppo["seconds"]
+    parts = t["collection"] + t["updates"] + t["evaluations"] + t["other"]
+    assert abs(parts - ppo["wall_s"]) < 0.2 and t["evaluations"] > 0

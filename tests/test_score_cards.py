@@ -3,6 +3,7 @@ against the row's own zero action (its base analytic row, paired over seeds), fr
 the held-out table writes."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -167,3 +168,37 @@ def test_a_search_cards_command_repeats_its_search(name, monkeypatch):
         asked.clear()
         assert policy_search.main(_made_by(card)) == 0
         assert asked == want
+
+
+@pytest.mark.parametrize("paired", [False, True])
+def test_a_search_cards_selection_command_repeats_its_selection(paired, monkeypatch):
+    """The ``select`` command a search card gives asks for the selection its record made: the
+    seeds' files, and the paired validation (episodes, share) where the record has one; its table
+    has a row per seed, the shipped one marked."""
+    import shlex
+
+    from dualarm_gym.experiments import select
+
+    runs = [
+        {"seed": s, "file": f"runs/x_s{s}.json", "env_steps": 10, "seconds": 1.0, "zero_action": -9.0,
+         "best": -5.0 - s, "selected": "generation 3", "paired": {"mean": 1.0, "worst": -s, "cvar": 0.5 - s}}
+        for s in (0, 1, 2)
+    ]  # fmt: skip
+    sel = {"runs": runs, "selected_seed": 0, "validation": {"episodes": 32, "seed": 20000}}
+    if paired:
+        sel["paired_validation"] = {"seed": 20032, "episodes": 256, "alpha": 0.1, "zero_action_mean": -9.0}
+    lines = score_cards.search_selection_lines(sel, "x.json")
+    command = lines[0].split("then `", 1)[1].split("`", 1)[0]
+    asked = {}
+
+    def fake_select(files, out, paired_episodes=0, alpha=0.1):
+        asked.update(files=[Path(f).name for f in files], out=out, episodes=paired_episodes, alpha=alpha)
+        return {**sel, "runs": runs}
+
+    monkeypatch.setattr(select, "select_search", fake_select)
+    assert select.main(shlex.split(command)[3:]) == 0
+    assert asked == {"files": ["x_s0.json", "x_s1.json", "x_s2.json"], "out": "x.json",
+                     "episodes": 256 if paired else 0, "alpha": 0.1}  # fmt: skip
+    table = [line for line in lines if line.startswith("| ") and line[2].isdigit()]
+    assert len(table) == 3 and table[0].endswith("shipped |") and not table[1].endswith("shipped |")
+    assert ("worst 10%" in lines[2]) == paired

@@ -143,3 +143,63 @@ def test_the_search_selection_refuses_what_it_cannot_compare(searches, tmp_path)
     assert mine.read_text() == "{}" and not (tmp_path / "x.json").exists()
     with pytest.raises(SystemExit):
         select.main([str(searches[0]), str(tmp_path), str(searches[1]), "--out", str(tmp_path / "y")])
+
+
+def _episode_return(agent, env_id, env_kwargs, seed):
+    """One episode of ``agent`` in ``gym.make``, its summed reward (the user's path)."""
+    import gymnasium as gym
+
+    env = gym.make(env_id, **env_kwargs)
+    obs, _ = env.reset(seed=seed)
+    total, done = 0.0, False
+    while not done:
+        action, _ = agent.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total, done = total + float(reward), terminated or truncated
+    env.close()
+    return total
+
+
+def test_the_paired_choice_ships_the_seed_that_loses_least_to_the_zero_action(searches, tmp_path):
+    """A seed whose own validation return is the best but whose schedule loses to the zero action
+    is shipped by the default rule and not by ``--paired-episodes``; the paired numbers recorded
+    are those of the schedules run in ``gym.make`` on the fresh validation seeds."""
+    from dualarm_gym.agents.residual_setup import VALIDATION_SEED
+    from dualarm_gym.agents.schedule import load_schedule
+    from dualarm_gym.experiments.policy_search import cvar
+
+    docs = [json.loads(p.read_text()) for p in searches]
+    shape = np.shape(docs[0]["schedule"]["params"])
+    harmful = np.zeros(shape)
+    harmful[:, -1] = [1.0, 1.0, -1.0, 1.0, 1.0, 1.0]  # gains x4 but z's /4: the force tracks poorly
+    rec = docs[0]["search"]
+    rec["validation"]["returns"][rec["selected_index"]] = 0.0  # its own validation: the best there is
+    docs[0]["schedule"]["params"] = harmful.tolist()
+    docs[1]["schedule"]["params"] = np.zeros(shape).tolist()  # the zero action: no gain, no loss
+    files = []
+    for i, doc in enumerate(docs):
+        files.append(tmp_path / f"m{i}.json")
+        files[-1].write_text(json.dumps(doc))
+    assert select.select_search(files, tmp_path / "own.json")["selected_seed"] == 0
+    out = tmp_path / "paired.json"
+    assert select.main([*map(str, files), "--paired-episodes", "4", "--alpha", "0.5", "--out", str(out)]) == 0
+    record = json.loads(out.read_text())["selection"]
+    paired = record["paired_validation"]
+    episodes = 2  # each search chose on 2 validation episodes; the paired ones come after them
+    assert paired["seed"] == VALIDATION_SEED + episodes and paired["episodes"] == 4
+    seeds = range(paired["seed"], paired["seed"] + 4)
+    env_id, kwargs = docs[0]["env_id"], docs[0]["env_kwargs"]
+    zero = np.array([_episode_return(load_schedule(files[1]), env_id, kwargs, s) for s in seeds])
+    assert paired["zero_action_mean"] == pytest.approx(zero.mean(), rel=1e-9)
+    for f, r in zip(files, record["runs"], strict=True):
+        gain = np.array([_episode_return(load_schedule(f), env_id, kwargs, s) for s in seeds]) - zero
+        assert r["paired"]["mean"] == pytest.approx(gain.mean(), rel=1e-9, abs=1e-9)
+        assert r["paired"]["worst"] == pytest.approx(gain.min(), rel=1e-9, abs=1e-9)
+        assert r["paired"]["cvar"] == pytest.approx(float(cvar(gain, 0.5)), rel=1e-9, abs=1e-9)
+    cvars = [r["paired"]["cvar"] for r in record["runs"]]
+    assert cvars[0] < 0 and cvars[1] == 0.0  # the harmful schedule loses; the zero action is level
+    assert record["selected_seed"] == int(np.argmax(cvars)) != 0
+    with pytest.raises(DualArmError, match="alpha"):
+        select.select_search(files, tmp_path / "x.json", paired_episodes=4, alpha=0.0)
+    with pytest.raises(DualArmError, match="paired-episodes"):
+        select.select_search(files, tmp_path / "x.json", paired_episodes=-1)

@@ -48,6 +48,7 @@ def search_flags(rec: dict[str, Any]) -> str:
             out += f" {flag} {value(rec)}"
     return out
 
+
 SCORE_ROWS = ("residual_score", "residual_score_fallback", "search", "search_fallback", "search_constant",
               "search_constant_fallback", "search_cvar", "search_cvar_fallback", "search_hold",
               "search_hold_fallback")  # fmt: skip
@@ -95,23 +96,40 @@ def split_lines(row: str, case: dict[str, Any], env: dict[str, Any], kwargs: dic
 
 def search_selection_lines(sel: dict[str, Any], searched: str) -> list[str]:
     """A search card's lines on the choice between its training seeds (``experiments.select``)."""
-    runs = sel["runs"]
+    runs, p = sel["runs"], sel.get("paired_validation")
     names = " ".join(Path(r["file"]).name for r in runs)
+    flags = f" --paired-episodes {p['episodes']} --alpha {p['alpha']}" if p else ""
+    why = (
+        f"whose choice lost least to the zero action on {p['episodes']} fresh validation episodes "
+        f"(seeds {p['seed']}-{p['seed'] + p['episodes'] - 1}): the highest mean of its worst "
+        f"{p['alpha']:.0%} paired improvements over the zero action"
+        if p
+        else f"whose choice scored best on the {sel['validation']['episodes']} validation episodes"
+    )
+    own = f"; the first columns on the searches' own {sel['validation']['episodes']} validation episodes"
+    own = own if p else ""
+    head, rule = "| seed | zero action | its choice | chosen |", "|---|---|---|---|"
+    if p:
+        head += f" mean improvement | worst | worst {p['alpha']:.0%} |"
+        rule += "---|---|---|"
+
+    def row(r: dict[str, Any]) -> str:
+        cells = f"| {r['seed']} | {r['zero_action']:.1f} | {r['best']:.1f} | {r['selected']} |"
+        if p:
+            q = r["paired"]
+            cells += f" {q['mean']:+.1f} | {q['worst']:+.1f} | {q['cvar']:+.1f} |"
+        return f"{cells} {'shipped' if r['seed'] == sel['selected_seed'] else ''} |"
+
     return [
         f"- seeds: the same command with `--seed S` for S in {[r['seed'] for r in runs]}, "
         f"{sum(r['env_steps'] for r in runs)} env steps and {sum(r['seconds'] for r in runs):.0f} s in all; "
-        f"then `python -m dualarm_gym.experiments.select {names} --out {searched}` shipped seed "
-        f"{sel['selected_seed']}, whose choice scored best on the {sel['validation']['episodes']} validation "
-        "episodes (return: minus the summed squared contact-force errors [N²], per episode):",
+        f"then `python -m dualarm_gym.experiments.select {names}{flags} --out {searched}` shipped seed "
+        f"{sel['selected_seed']}, {why} (return: minus the summed squared contact-force errors [N²], "
+        f"per episode{own}):",
         "",
-        "| seed | zero action | its choice | chosen | |",
-        "|---|---|---|---|---|",
-        *[
-            f"| {r['seed']} | {r['zero_action']:.1f} | {r['best']:.1f} | {r['selected']} | "
-            f"{'shipped' if r['seed'] == sel['selected_seed'] else ''} |"
-            for r in runs
-        ],
-        "",
+        f"{head} |",
+        f"{rule}---|",
+        *[row(r) for r in runs],
     ]
 
 
@@ -147,6 +165,7 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         what = "A linear gain schedule (`agents/schedule.py`) found by CMA-ES on the score itself"
         if "fallback" in doc:
             what += ", with its fallback to the analytic controller (`agents/fallback.py`)"
+            made += [""] if sel else []  # after the seeds' table
             made.append(
                 f"- then: `python -m dualarm_gym.experiments.fallback {searched} --out {path.name}` (the "
                 f"bounds of {doc['fallback']['episodes']} validation rollouts of the schedule)"

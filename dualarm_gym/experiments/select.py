@@ -22,6 +22,16 @@ entry that reports every seed and each file's SHA-256::
     python -m dualarm_gym.experiments.select runs/search/cabinet_JR_s{0,1,2}.json \\
         --out agents/pretrained/heldout/cabinet_JR_search.json
 
+A search whose gains have cliffs (the cabinet: ``docs/indist_room.md``) can score best on its 32
+validation episodes and lose badly to the zero action on a few others. ``--paired-episodes N``
+chooses the search seed on ``N`` fresh validation episodes of the training conditions instead
+(seeds ``VALIDATION_SEED + V`` on, past the ``V`` that each search chose on), by the mean of the
+worst ``--alpha`` share (default 0.1, EPOpt's) of each choice's paired improvement over the zero
+action on them: the seed that loses least where it loses (Rajeswaran et al. 2017)::
+
+    python -m dualarm_gym.experiments.select runs/search/cabinet_JR_prime_s{0,1,2}.json \
+        --paired-episodes 256 --out agents/pretrained/heldout/cabinet_JR_prime_search.json
+
 No seed is picked on the test splits: the held-out and in-distribution tables score the shipped
 policy on episodes that no run or selection saw.
 """
@@ -198,15 +208,62 @@ def search_record(path: str | Path) -> dict[str, Any]:
     }
 
 
-def select_search(files: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
+def paired_validation(docs: Sequence[dict[str, Any]], seeds: Sequence[int], alpha: float) -> dict[str, Any]:
+    """Each search record's chosen schedule and the zero action on ``seeds`` (validation episodes
+    of the records' env, one batched env): the zero action's returns and, per record, the mean,
+    the worst and the CVaR at ``alpha`` of its paired improvement over them."""
+    from dualarm_gym.experiments import policy_search
+
+    if not 0.0 < alpha <= 1.0:
+        raise DualArmError(f"--alpha is the share of worst episodes, in (0, 1], got {alpha!r}")
+    first = docs[0]
+    params = np.array([np.zeros_like(np.asarray(first["schedule"]["params"], dtype=float))]
+                      + [np.asarray(d["schedule"]["params"], dtype=float) for d in docs])  # fmt: skip
+    hold = int(first["schedule"].get("hold", 1))
+    chunk = 16
+    venv = policy_search.make_batch(first["env_id"], first["env_kwargs"], len(params) * chunk)
+    try:
+        returns = np.concatenate(
+            [
+                policy_search.batch_returns(venv, params, list(seeds[i : i + chunk]), hold)
+                for i in range(0, len(seeds), chunk)
+            ],
+            axis=1,
+        )
+    finally:
+        venv.close()
+    gain = returns[1:] - returns[0]
+    return {
+        "zero_action_mean": float(returns[0].mean()),
+        "runs": [
+            {"mean": float(g.mean()), "worst": float(g.min()), "cvar": float(policy_search.cvar(g, alpha))}
+            for g in gain
+        ],
+    }
+
+
+def select_search(
+    files: Sequence[str | Path], out: str | Path, paired_episodes: int = 0, alpha: float = 0.1
+) -> dict[str, Any]:
     """Write the search record of ``files`` (one search's settings, other seeds) whose choice
     scored best on the validation episodes to ``out``, with a ``"selection"`` entry (also
     returned) reporting every seed.
 
+    Args:
+        files: the searches' own records, one per training seed (at least 3).
+        out: the file to write (new, or an earlier selection).
+        paired_episodes: 0: choose on each record's own validation return. ``N > 0``: run every
+            record's choice and the zero action on ``N`` fresh validation episodes (seeds from
+            ``VALIDATION_SEED`` + the records' validation episodes on) and choose the highest mean
+            of the worst ``alpha`` share of its paired improvement over the zero action.
+        alpha: that share, in (0, 1].
+
     Raises:
-        DualArmError: fewer than 3 records, records of other settings or of one seed, or ``out``
-            a file that is not an earlier selection.
+        DualArmError: fewer than 3 records, records of other settings or of one seed, ``out``
+            a file that is not an earlier selection, ``paired_episodes`` < 0 or ``alpha`` outside (0, 1].
     """
+    if paired_episodes < 0:
+        raise DualArmError(f"--paired-episodes is a number of episodes >= 0 (0: off), got {paired_episodes}")
     if len(files) < 3:
         raise DualArmError(f"select among at least 3 training seeds, got {len(files)} record(s)")
     records = [search_record(f) for f in files]
@@ -220,7 +277,18 @@ def select_search(files: Sequence[str | Path], out: str | Path) -> dict[str, Any
             )
     if len({r["seed"] for r in records}) != len(records):
         raise DualArmError(f"the records repeat a training seed: {[r['seed'] for r in records]}")
-    winner = max(records, key=lambda r: r["best"])
+    docs = [json.loads(Path(r["file"]).read_text()) for r in records]
+    paired = None
+    if paired_episodes:
+        start = VALIDATION_SEED + first["settings"]["validation_episodes"]
+        seeds = list(range(start, start + paired_episodes))
+        paired = {"seed": start, "episodes": paired_episodes, "alpha": alpha, "split": "train",
+                  **paired_validation(docs, seeds, alpha)}  # fmt: skip
+        for r, p in zip(records, paired.pop("runs"), strict=True):
+            r["paired"] = p
+    key = (lambda r: r["paired"]["cvar"]) if paired else (lambda r: r["best"])
+    win = max(range(len(records)), key=lambda i: key(records[i]))
+    winner = records[win]
     out = Path(out)
     if out.exists():
         try:
@@ -241,8 +309,9 @@ def select_search(files: Sequence[str | Path], out: str | Path) -> dict[str, Any
         "zero_action_won": winner["selected"] == "zero action",
         "runs": [{k: v for k, v in r.items() if k != "settings"} for r in records],
     }
-    doc = json.loads(Path(winner["file"]).read_text())
-    atomic_write_json(out, {**doc, "selection": record})
+    if paired:
+        record["paired_validation"] = paired
+    atomic_write_json(out, {**docs[win], "selection": record})
     return record
 
 
@@ -259,6 +328,18 @@ def selection_lines(record: dict[str, Any]) -> list[str]:
         mark = "selected" if r["seed"] == record["selected_seed"] else ""
         at = r["best_step"] if "best_step" in r else r["selected"]  # a PPO run's step, a search's candidate
         lines.append(f"| {r['seed']} | {r['zero_action']:.2f} | {r['best']:.2f} | {at} | {mark} |")
+    p = record.get("paired_validation")
+    if p:
+        lines += [
+            f"chosen on {p['episodes']} fresh validation episodes (seed {p['seed']}): each choice's "
+            f"improvement over the zero action (mean return {p['zero_action_mean']:.2f}), paired",
+            f"| seed | mean | worst | worst {p['alpha']:.0%} (CVaR) | |",
+            "|---|---|---|---|---|",
+        ]
+        for r in record["runs"]:
+            q, mark = r["paired"], "selected" if r["seed"] == record["selected_seed"] else ""
+            row = f"{q['mean']:+.2f} | {q['worst']:+.2f} | {q['cvar']:+.2f}"
+            lines.append(f"| {r['seed']} | {row} | {mark} |")
     return lines
 
 
@@ -270,12 +351,24 @@ def main(argv: list[str] | None = None) -> int:
         "runs", nargs="+", help="finished run folders or policy search records (.json), one per training seed"
     )
     parser.add_argument("--out", required=True, help="where the selected best/ (or record) is written")
+    parser.add_argument(
+        "--paired-episodes", type=int, default=0,
+        help="searches: choose on this many fresh validation episodes, by the worst share of the "
+        "paired improvement over the zero action (0: on each record's own validation)",
+    )  # fmt: skip
+    parser.add_argument("--alpha", type=float, default=0.1, help="that worst share, in (0, 1] (default 0.1)")
     args = parser.parse_args(argv)
     try:
         searches = [str(r).endswith(".json") for r in args.runs]
         if any(searches) and not all(searches):
             raise DualArmError("give run folders or search records (.json), not both")
-        record = select_search(args.runs, args.out) if all(searches) else select(args.runs, args.out)
+        if not all(searches) and args.paired_episodes:
+            raise DualArmError("--paired-episodes chooses between search records (.json), not run folders")
+        record = (
+            select_search(args.runs, args.out, args.paired_episodes, args.alpha)
+            if all(searches)
+            else select(args.runs, args.out)
+        )
     except DualArmError as e:
         parser.error(str(e))
     for line in selection_lines(record):
