@@ -11,9 +11,12 @@ its evaluations and updates included; the search: its generations, its validatio
 PPO runs as long as a shipped run (``score.yml``'s ``n_timesteps``, 600k): a shorter one would be
 its critic burn-in alone (100k), whose updates are cheaper, with an evaluation more per step.
 PPO's line also gives its rate without its evaluations (the search's leaves its validation out)
-and where its time goes (:func:`ppo_breakdown`).
+and where its time goes (:func:`ppo_breakdown`). ``--ppo-set KEY=VALUE`` times PPO with one of
+``score.yml``'s settings changed in every env's section (``n_envs``, ``n_steps``, ...): a rate
+only, of a configuration that no shipped run was trained with.
 
     python -m benchmarks.learners [--env-steps 20000] [--ppo-steps N] [--generations 3]
+        [--ppo-set n_envs=128 --ppo-set n_steps=16]
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from dualarm_gym.errors import DualArmError
 
 
 def env_rate(num_envs: int, steps: int, repeats: int = 3) -> float:
@@ -55,15 +60,33 @@ def env_rate(num_envs: int, steps: int, repeats: int = 3) -> float:
         venv.close()
 
 
-def ppo_rate(timesteps: int | None) -> dict:
-    """PPO of ``train/hyperparams/score.yml`` for ``timesteps`` env steps (``None``: its
-    ``n_timesteps``), its own rate."""
+def ppo_config(timesteps: int | None, overrides: dict | None = None, folder: Path | None = None):
+    """The run config of ``train/hyperparams/score.yml`` for ``DualArmTable-v0``, with
+    ``overrides`` set in every env's section of a copy written into ``folder``."""
+    import yaml
+
     from dualarm_gym.agents import training
     from dualarm_gym.agents.run_config import DEFAULT_HYPERPARAMS
 
     hyper = DEFAULT_HYPERPARAMS.with_name("score.yml")
-    config = training.make_config("DualArmTable-v0", timesteps=timesteps, hyperparams=hyper)
+    if overrides:
+        if folder is None:
+            raise ValueError("ppo_config: overrides need a folder for the changed copy of score.yml")
+        doc = yaml.safe_load(hyper.read_text())
+        for section in doc.values():
+            section.update(overrides)
+        hyper = folder / "score.yml"
+        hyper.write_text(yaml.safe_dump(doc))
+    return training.make_config("DualArmTable-v0", timesteps=timesteps, hyperparams=hyper)
+
+
+def ppo_rate(timesteps: int | None, overrides: dict | None = None) -> dict:
+    """PPO of ``train/hyperparams/score.yml`` (with ``overrides``) for ``timesteps`` env steps
+    (``None``: its ``n_timesteps``), its own rate."""
+    from dualarm_gym.agents import training
+
     with tempfile.TemporaryDirectory() as tmp:
+        config = ppo_config(timesteps, overrides, Path(tmp))
         result = training.train(config, Path(tmp) / "run", progress=False)
     return {"num_envs": config.n_envs, "timesteps": result.num_timesteps, "wall_s": round(result.seconds, 1),
             "steps_per_s": result.steps_per_second}  # fmt: skip
@@ -106,7 +129,7 @@ class _Timers:
         return sum(v for (k, o), v in self.seconds.items() if k == key and (outer is None or o == outer))
 
 
-def ppo_breakdown(timesteps: int | None) -> dict:
+def ppo_breakdown(timesteps: int | None, overrides: dict | None = None) -> dict:
     """Where PPO's wall time goes, in one run of ``score.yml``: its collection (the rollouts, the
     evaluations that SB3's callbacks run inside them apart), the batched env's native steps in it,
     its updates and its evaluations."""
@@ -120,7 +143,7 @@ def ppo_breakdown(timesteps: int | None) -> dict:
                "evaluations": (callbacks, "evaluate_policy"),
                "native": (native.BatchStep, "step")}  # fmt: skip
     with _Timers(targets) as t:
-        rate = ppo_rate(timesteps)
+        rate = ppo_rate(timesteps, overrides)
     evaluations = t.total("evaluations")
     seconds = {
         "collection": t.total("rollouts") - t.total("evaluations", {"rollouts"}),
@@ -150,12 +173,16 @@ def search_rate(generations: int, popsize: int = 12, episodes: int = 4) -> dict:
     }
 
 
-def measure(env_steps: int, ppo_steps: int | None, generations: int) -> dict:
+def measure(
+    env_steps: int, ppo_steps: int | None, generations: int, ppo_overrides: dict | None = None
+) -> dict:
     """Every rate and the two ratios. The batched env's rate is measured right before and right
-    after each learner and averaged: this machine's speed drifts within minutes."""
+    after each learner, at its batch size, and averaged: this machine's speed drifts within minutes."""
     out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        ppo_envs = ppo_config(ppo_steps, ppo_overrides, Path(tmp)).n_envs
     for name, num_envs, run in (
-        ("ppo", 32, lambda: ppo_breakdown(ppo_steps)),
+        ("ppo", ppo_envs, lambda: ppo_breakdown(ppo_steps, ppo_overrides)),
         ("search", 48, lambda: search_rate(generations)),
     ):
         before = env_rate(num_envs, env_steps)
@@ -168,6 +195,21 @@ def measure(env_steps: int, ppo_steps: int | None, generations: int) -> dict:
     # like the search's rate, which leaves its validation out: PPO without its evaluations
     training_s = ppo["wall_s"] - ppo["seconds"]["evaluations"]
     ppo["ratio_without_evaluations"] = ppo["timesteps"] / training_s / ppo["env_steps_per_s"]
+    if ppo_overrides:
+        ppo["score_yml_changed"] = dict(ppo_overrides)
+    return out
+
+
+def parse_settings(items: list[str]) -> dict:
+    """``["n_envs=128", ...]`` as ``{"n_envs": 128, ...}`` (values read as YAML)."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--ppo-set takes KEY=VALUE (e.g. n_envs=128), got {item!r}")
+        out[key] = yaml.safe_load(value)
     return out
 
 
@@ -178,11 +220,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--generations", type=int, default=3, help="the search's generations")
     parser.add_argument("--out", help="write the results as JSON")
     parser.add_argument(
+        "--ppo-set", action="append", default=[], metavar="KEY=VALUE",
+        help="time PPO with this setting of score.yml changed (repeatable; a rate only, not a trained run)",
+    )  # fmt: skip
+    parser.add_argument(
         "--breakdown", action="store_true", help="PPO alone: its time in collection, updates, evaluations"
     )
     args = parser.parse_args(argv)
+    overrides = parse_settings(args.ppo_set)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            ppo_config(args.ppo_steps, overrides, Path(tmp))  # a bad --ppo-set fails here, named
+    except DualArmError as e:
+        raise SystemExit(f"--ppo-set: {e}") from None
     if args.breakdown:
-        b = ppo_breakdown(args.ppo_steps)
+        b = ppo_breakdown(args.ppo_steps, overrides)
         t = b["seconds"]
         print(f"PPO: {b['timesteps']} env steps in {b['wall_s']} s ({b['steps_per_s']:.0f}/s)")
         print(
@@ -193,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.out:
             Path(args.out).write_text(json.dumps(b, indent=2) + "\n")
         return 0
-    out = measure(args.env_steps, args.ppo_steps, args.generations)
+    out = measure(args.env_steps, args.ppo_steps, args.generations, overrides)
     for name, target in (("ppo", 0.6), ("search", 0.9)):
         r = out[name]
         verdict = "met" if r["ratio"] >= target else "NOT MET"

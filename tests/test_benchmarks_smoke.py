@@ -94,7 +94,8 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("cma")
     out = tmp_path / "learners.json"
-    args = ["--env-steps", "64", "--ppo-steps", "2048", "--generations", "1", "--out", str(out)]
+    args = ["--env-steps", "64", "--ppo-steps", "2048", "--generations", "1", "--out", str(out),
+            "--ppo-set", "n_envs=16"]  # fmt: skip
     proc = subprocess.run(
         [sys.executable, "-m", "benchmarks.learners", *args],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=600,
@@ -105,8 +106,20 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     doc = json.loads(out.read_text())
     ppo = doc["ppo"]
     assert ppo["timesteps"] == 2048
+    assert ppo["num_envs"] == 16 and ppo["score_yml_changed"] == {"n_envs": 16}  # --ppo-set reached the run
     assert ppo["ratio"] == pytest.approx(ppo["steps_per_s"] / ppo["env_steps_per_s"], rel=1e-3)
     assert ppo["ratio_without_evaluations"] > ppo["ratio"] > 0
     t = ppo["seconds"]
     parts = t["collection"] + t["updates"] + t["evaluations"] + t["other"]
     assert abs(parts - ppo["wall_s"]) < 0.2 and t["evaluations"] > 0
+
+
+def test_learners_benchmark_names_a_bad_ppo_setting():
+    """``--ppo-set`` without ``=``, or with a setting score.yml does not have: an error naming it."""
+    for bad, named in (("n_envs", "KEY=VALUE"), ("n_env=128", "unknown hyperparameter(s) ['n_env']")):
+        proc = subprocess.run(
+            [sys.executable, "-m", "benchmarks.learners", "--ppo-set", bad],
+            cwd=REPO_ROOT, capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert proc.returncode != 0 and named in proc.stderr, proc.stderr[-2000:]
+        assert "Traceback" not in proc.stderr
