@@ -174,13 +174,16 @@ def search_rate(generations: int, popsize: int = 12, episodes: int = 4) -> dict:
 
 
 def measure(
-    env_steps: int, ppo_steps: int | None, generations: int, ppo_overrides: dict | None = None
+    env_steps: int,
+    ppo_steps: int | None,
+    generations: int,
+    ppo_overrides: dict | None = None,
+    ppo_envs: int = 32,
 ) -> dict:
-    """Every rate and the two ratios. The batched env's rate is measured right before and right
-    after each learner, at its batch size, and averaged: this machine's speed drifts within minutes."""
+    """Every rate and the two ratios (PPO's run with ``ppo_envs`` envs: its config's). The batched
+    env's rate is measured right before and right after each learner, at its batch size, and
+    averaged: this machine's speed drifts within minutes."""
     out = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        ppo_envs = ppo_config(ppo_steps, ppo_overrides, Path(tmp)).n_envs
     for name, num_envs, run in (
         ("ppo", ppo_envs, lambda: ppo_breakdown(ppo_steps, ppo_overrides)),
         ("search", 48, lambda: search_rate(generations)),
@@ -229,8 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     overrides = parse_settings(args.ppo_set)
     try:
-        with tempfile.TemporaryDirectory() as tmp:
-            ppo_config(args.ppo_steps, overrides, Path(tmp))  # a bad --ppo-set fails here, named
+        with tempfile.TemporaryDirectory() as tmp:  # a bad --ppo-set fails here, named
+            ppo_envs = ppo_config(args.ppo_steps, overrides, Path(tmp)).n_envs
     except DualArmError as e:
         raise SystemExit(f"--ppo-set: {e}") from None
     if args.breakdown:
@@ -245,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.out:
             Path(args.out).write_text(json.dumps(b, indent=2) + "\n")
         return 0
-    out = measure(args.env_steps, args.ppo_steps, args.generations, overrides)
+    out = measure(args.env_steps, args.ppo_steps, args.generations, overrides, ppo_envs)
     for name, target in (("ppo", 0.6), ("search", 0.9)):
         r = out[name]
         verdict = "met" if r["ratio"] >= target else "NOT MET"

@@ -160,7 +160,7 @@ def _episode_return(agent, env_id, env_kwargs, seed):
     return total
 
 
-def test_the_paired_choice_ships_the_seed_that_loses_least_to_the_zero_action(searches, tmp_path):
+def test_the_paired_choice_ships_the_seed_that_loses_least_to_the_zero_action(searches, tmp_path, capsys):
     """A seed whose own validation return is the best but whose schedule loses to the zero action
     is shipped by the default rule and not by ``--paired-episodes``; the paired numbers recorded
     are those of the schedules run in ``gym.make`` on the fresh validation seeds."""
@@ -203,3 +203,6 @@ def test_the_paired_choice_ships_the_seed_that_loses_least_to_the_zero_action(se
         select.select_search(files, tmp_path / "x.json", paired_episodes=4, alpha=0.0)
     with pytest.raises(DualArmError, match="paired-episodes"):
         select.select_search(files, tmp_path / "x.json", paired_episodes=-1)
+    with pytest.raises(SystemExit):  # --alpha alone would be ignored: refused, naming --paired-episodes
+        select.main([*map(str, files), "--alpha", "0.5", "--out", str(tmp_path / "y.json")])
+    assert "give --paired-episodes N" in capsys.readouterr().err

@@ -29,7 +29,7 @@ chooses the search seed on ``N`` fresh validation episodes of the training condi
 worst ``--alpha`` share (default 0.1, EPOpt's) of each choice's paired improvement over the zero
 action on them: the seed that loses least where it loses (Rajeswaran et al. 2017)::
 
-    python -m dualarm_gym.experiments.select runs/search/cabinet_JR_prime_s{0,1,2}.json \
+    python -m dualarm_gym.experiments.select runs/search/cabinet_JR_prime_s{0,1,2}.json \\
         --paired-episodes 256 --out agents/pretrained/heldout/cabinet_JR_prime_search.json
 
 No seed is picked on the test splits: the held-out and in-distribution tables score the shipped
@@ -172,9 +172,10 @@ def select(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
 _SEARCH_SETTINGS = ("budget_steps", "popsize", "episodes_per_generation", "sigma0", "cvar", "hold", "start")
 
 
-def search_record(path: str | Path) -> dict[str, Any]:
-    """What a policy search's record says of its choice: its seed, the zero action's validation
-    return, its chosen candidate's, and the settings its seeds must share.
+def search_record(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """What a policy search's record says of its choice (its seed, the zero action's validation
+    return, its chosen candidate's, and the settings its seeds must share), and the record itself,
+    parsed from the same bytes as its SHA-256.
 
     Raises:
         DualArmError: the file is not a search's record, or has a fallback or a selection already.
@@ -195,7 +196,7 @@ def search_record(path: str | Path) -> dict[str, Any]:
     for key in ("fallback", "selection"):
         if key in doc:
             raise DualArmError(f"{path} has a {key} already: select among the searches' own records")
-    return {
+    summary = {
         "file": str(path),
         "sha256": hashlib.sha256(text).hexdigest(),
         "seed": int(rec["seed"]),
@@ -206,6 +207,7 @@ def search_record(path: str | Path) -> dict[str, Any]:
         "seconds": float(rec["seconds"]),
         "settings": settings,
     }
+    return summary, doc
 
 
 def paired_validation(docs: Sequence[dict[str, Any]], seeds: Sequence[int], alpha: float) -> dict[str, Any]:
@@ -266,7 +268,7 @@ def select_search(
         raise DualArmError(f"--paired-episodes is a number of episodes >= 0 (0: off), got {paired_episodes}")
     if len(files) < 3:
         raise DualArmError(f"select among at least 3 training seeds, got {len(files)} record(s)")
-    records = [search_record(f) for f in files]
+    records, docs = map(list, zip(*(search_record(f) for f in files), strict=True))
     first = records[0]
     for r in records[1:]:
         if r["settings"] != first["settings"]:
@@ -277,7 +279,6 @@ def select_search(
             )
     if len({r["seed"] for r in records}) != len(records):
         raise DualArmError(f"the records repeat a training seed: {[r['seed'] for r in records]}")
-    docs = [json.loads(Path(r["file"]).read_text()) for r in records]
     paired = None
     if paired_episodes:
         start = VALIDATION_SEED + first["settings"]["validation_episodes"]
@@ -356,7 +357,10 @@ def main(argv: list[str] | None = None) -> int:
         help="searches: choose on this many fresh validation episodes, by the worst share of the "
         "paired improvement over the zero action (0: on each record's own validation)",
     )  # fmt: skip
-    parser.add_argument("--alpha", type=float, default=0.1, help="that worst share, in (0, 1] (default 0.1)")
+    parser.add_argument(
+        "--alpha", type=float, default=None,
+        help="with --paired-episodes: that worst share, in (0, 1] (default 0.1)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     try:
         searches = [str(r).endswith(".json") for r in args.runs]
@@ -364,8 +368,11 @@ def main(argv: list[str] | None = None) -> int:
             raise DualArmError("give run folders or search records (.json), not both")
         if not all(searches) and args.paired_episodes:
             raise DualArmError("--paired-episodes chooses between search records (.json), not run folders")
+        if args.alpha is not None and not args.paired_episodes:
+            raise DualArmError("--alpha is the worst share of the paired episodes: give --paired-episodes N")
+        alpha = 0.1 if args.alpha is None else args.alpha
         record = (
-            select_search(args.runs, args.out, args.paired_episodes, args.alpha)
+            select_search(args.runs, args.out, args.paired_episodes, alpha)
             if all(searches)
             else select(args.runs, args.out)
         )
