@@ -36,3 +36,14 @@ def test_no_module_is_longer_than_600_lines():
     assert len(lengths) > 30  # the folders were found
     too_long = {name: n for name, n in sorted(lengths.items()) if n > MAX_LINES}
     assert not too_long, f"modules over {MAX_LINES} lines (split them by job): {too_long}"
+
+
+def test_every_mutation_entry_still_applies():
+    """Each entry of ``scripts/mutation_check.py`` finds its snippet exactly once in today's code: an
+    entry whose code has moved on would break nothing, and docs/testing.md would count it caught."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "mutation_check.py"), "--snippets-only"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    out = proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert proc.returncode == 0 and "found exactly once" in proc.stdout, out
