@@ -115,7 +115,10 @@ def evaluation_callback(ppo: PPOSettings, eval_env, **kwargs):
     the env to :data:`VALIDATION_SEED` first (the same episodes in every evaluation and every
     run: a paired choice of ``best/``), else each goes on with the env's next episodes; with
     ``zero_init`` a run's first evaluation is made at step 0, on the zero action, so that
-    ``best/`` is replaced only by a policy that beats the analytic controller there."""
+    ``best/`` is replaced only by a policy that beats the analytic controller there. With both,
+    an evaluation is skipped while the policy is still the zero action (its last layer at zero:
+    the critic burn-in): on the same episodes it would give the zero action's score again, which
+    cannot replace ``best/``."""
     from stable_baselines3.common.callbacks import EvalCallback
 
     class Evaluation(EvalCallback):
@@ -131,7 +134,16 @@ def evaluation_callback(ppo: PPOSettings, eval_env, **kwargs):
 
         def _on_step(self) -> bool:
             if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                if self._scored_as_zero_action():
+                    return True
                 return self._evaluate()
             return True
+
+        def _scored_as_zero_action(self) -> bool:
+            """The policy is still the zero action and has been scored as it on these episodes."""
+            if not (ppo.zero_init and ppo.fixed_eval_seeds) or self.best_mean_reward == -np.inf:
+                return False
+            net = self.model.policy.action_net
+            return not (bool(net.weight.any()) or bool(net.bias.any()))
 
     return Evaluation(eval_env, **kwargs)

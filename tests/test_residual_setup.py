@@ -95,15 +95,28 @@ def test_the_settings_reach_ppo(burned_in):
 
 def test_fixed_evaluation_seeds_run_the_same_episodes_each_time(tmp_path):
     """With the policy frozen (burn-in) every evaluation scores one policy: on fixed seeds the
-    same number each time, on fresh draws (the legacy setting) not."""
+    same number each time, on fresh draws (the legacy setting) not. Not zero-initialised (the
+    zero action's evaluations after step 0 are skipped, the next test) and on raw observations
+    (a frozen policy acts on normalised ones differently as their statistics move)."""
     scores = {}
     for fixed in (True, False):
-        run, _ = _train(tmp_path, f"fixed_{fixed}", 384, critic_burn_in=10**6,
-                        **{**STRONG, "fixed_eval_seeds": fixed})  # fmt: skip
+        settings = {**STRONG, "fixed_eval_seeds": fixed, "zero_init": False, "norm_obs": False}
+        run, _ = _train(tmp_path, f"fixed_{fixed}", 384, critic_burn_in=10**6, **settings)
         scores[fixed] = np.load(run / "eval" / "evaluations.npz")["results"].mean(axis=1)
         assert len(scores[fixed]) >= 3  # step 0 and the later ones
     assert np.ptp(scores[True]) == 0.0
     assert np.ptp(scores[False]) > 0.0
+
+
+def test_evaluations_of_the_unmoved_zero_action_are_skipped(tmp_path):
+    """Zero-initialised on fixed seeds, an evaluation is made at step 0 and then only once the
+    policy has left the zero action: the burn-in's (the updates at 128 and 256 steps fit the
+    critic alone) would score the step-0 policy on the same episodes again. Evaluations every
+    128 steps, 2 envs x 64 steps a rollout: at 128 and 256 the policy has not moved, at 384 it has."""
+    run, _ = _train(tmp_path, "skip", 512, critic_burn_in=192, **STRONG)
+    log = np.load(run / "eval" / "evaluations.npz")
+    assert log["timesteps"].tolist() == [0, 384, 512]
+    assert agents.load(run).model.policy.action_net.weight.any()  # it did move
 
 
 def test_the_evaluation_envs_run_the_validation_seeds(tmp_path):

@@ -6,7 +6,8 @@
 # (sigma 0.08, 0.05: gain factors x/÷ 1.12, 1.07 at one sigma, against 1.67 at heldout.yml's
 # log_std -1), updates stop at a KL of 0.015 (1.5 x target_kl), the learning rate falls linearly; best/ is chosen
 # on 8 fixed validation episodes of the training conditions, the zero action (step 0) among them,
-# run at once on 8 batched envs (eval_envs), seeds 20000-20007: the policy search's validation episodes.
+# run at once on 8 batched envs (eval_envs), seeds 20000-20007: the policy search's validation episodes;
+# while the policy is still the zero action (the burn-in) its evaluation is skipped (step 0's score).
 # The base: each case's best analytic row (--env-kwargs: scripts/heldout_score.sh).
 
 DualArmTable-v0:
