@@ -61,8 +61,9 @@ class PPOSettings:
         n_envs: default number of parallel envs (``--n-envs`` overrides it).
         stagger_starts: spread the batched envs over the episode at the start of a session
             (:class:`~dualarm_gym.agents.vec_env.BatchedVecEnv`'s ``stagger``; batched env only).
-        torch_threads: torch threads for PPO's updates (the policy is built on one thread
-            whatever this says, so that a seed gives one initial policy on any machine).
+        torch_threads: torch threads for PPO's updates; the rollouts and the evaluations run on
+            one, beside the env's native threads (the policy is built on one thread whatever
+            this says, so that a seed gives one initial policy on any machine).
         frame_stack: observations the policy sees at once, the newest last (SB3's
             ``VecFrameStack``; 1: the current one only, a memoryless policy); the saved agent
             stacks them the same way when it acts.

@@ -230,3 +230,32 @@ def test_shipped_residuals_beat_their_baseline_by_30_percent(jacobian, backend):
     assert reduction >= 0.30, f"force RMSE reduction {reduction:.1%} on {jacobian}"
     for name in ("err_x", "err_z"):
         assert mean(learned, name) <= mean(base, name), name
+
+
+def test_torch_threads_count_in_the_updates_only(tmp_path, monkeypatch):
+    """``torch_threads: 2``: PPO's updates run on two torch threads, its rollouts' forward passes
+    and the evaluations on one (there the env's native threads hold the cores), and the process
+    is left on one after the run."""
+    import torch
+    from conftest import _hyperparams_file
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    from dualarm_gym.agents import training
+
+    seen: dict[str, set] = {"train": set(), "forward": set(), "predict": set()}
+    for name, owner, attr in (("train", PPO, "train"), ("forward", ActorCriticPolicy, "forward"),
+                              ("predict", ActorCriticPolicy, "_predict")):  # fmt: skip
+        original = getattr(owner, attr)
+
+        def recording(*args, _f=original, _name=name, **kwargs):
+            seen[_name].add(torch.get_num_threads())
+            return _f(*args, **kwargs)
+
+        monkeypatch.setattr(owner, attr, recording)
+    hyper = _hyperparams_file(tmp_path, "threads.yml", 0.2, n_steps=32, batch_size=32, n_epochs=1,
+                              n_envs=2, eval_every=64, n_eval_episodes=1, torch_threads=2)  # fmt: skip
+    config = training.make_config("DualArmTable-v0", timesteps=128, hyperparams=hyper)
+    training.train(config, tmp_path / "run", progress=False)
+    assert seen == {"train": {2}, "forward": {1}, "predict": {1}}
+    assert torch.get_num_threads() == 1

@@ -48,4 +48,4 @@ DualArmTable-v0:
   critic_burn_in: 0
   fixed_eval_seeds: false
   eval_envs: 1
-  torch_threads: 1        # 2 torch threads fight the env's threads for the 2 cores (measured: 10x slower)
+  torch_threads: 1        # the updates' (rollouts run on one: there 2 fought the env's threads)
