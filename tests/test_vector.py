@@ -94,6 +94,19 @@ def test_noise_refill_divergence_and_long_episodes_per_env():
             _assert_env_i(v, i, s, f"env {i} step {k}")
 
 
+def test_the_batch_built_infos_follow_an_env_reset_alone():
+    """After ``reset_env(i)`` without a step, env ``i``'s batch-built ``info`` has its time: 0."""
+    vec = DualArmVectorEnv(2, n_threads=1, task="table")
+    vec.reset(seed=0)
+    for _ in range(3):
+        vec.step_batch(np.zeros((2, 6)))
+    vec.reset_env(1)
+    batch = vec.env_infos()
+    assert [info["time"] for info in batch] == [vec.env_info(0)["time"], 0.0] == [vec.envs[0].time, 0.0]
+    assert batch[0]["time"] > 0
+    vec.close()
+
+
 @pytest.mark.parametrize("env_id", ["DualArmTable-v0", "DualArmInsertion-v0"])
 def test_the_batch_built_infos_are_each_envs_own(env_id):
     """``env_infos()`` (what the SB3 adapter hands on at every step) is ``env_info(i)`` env by env:

@@ -329,6 +329,7 @@ class DualArmVectorEnv(VectorEnv):
         obs, info = self.envs[i].reset(seed=seed, options=options)
         self._obs[i] = obs
         self._step_counts[i] = 0
+        self._times[i] = 0.0
         self._was_reset[i] = True
         self._truncations[i] = self._terminations[i] = self._diverged[i] = False
         return info
@@ -339,8 +340,7 @@ class DualArmVectorEnv(VectorEnv):
 
     def env_infos(self) -> list[dict[str, Any]]:
         """Every env's :meth:`env_info`, built at once from the batch's arrays (a list, env by env)."""
-        times = np.array([env.time for env in self.envs])
-        return step_info_list(self._out, self._diverged, times, self._has_success)
+        return step_info_list(self._out, self._diverged, self._times, self._has_success)
 
     def step_infos(self, mask: np.ndarray) -> dict[str, Any]:
         """The last step's ``info`` of the envs of ``mask`` in Gymnasium's vector convention:
