@@ -16,7 +16,7 @@ and where its time goes (:func:`ppo_breakdown`). ``--ppo-set KEY=VALUE`` times P
 only, of a configuration that no shipped run was trained with.
 
     python -m benchmarks.learners [--env-steps 20000] [--ppo-steps N] [--generations 3]
-        [--ppo-set n_envs=128 --ppo-set n_steps=16]
+        [--search-repeats 3] [--ppo-set n_envs=128 --ppo-set n_steps=16]
 """
 
 from __future__ import annotations
@@ -179,21 +179,28 @@ def measure(
     generations: int,
     ppo_overrides: dict | None = None,
     ppo_envs: int = 32,
+    search_repeats: int = 3,
 ) -> dict:
     """Every rate and the two ratios (PPO's run with ``ppo_envs`` envs: its config's). The batched
     env's rate is measured right before and right after each learner, at its batch size, and
-    averaged: this machine's speed drifts within minutes."""
+    averaged: this machine's speed drifts within minutes. The search, a short run, is measured
+    ``search_repeats`` times so and its median ratio kept (every ratio in ``"ratios"``)."""
     out = {}
-    for name, num_envs, run in (
-        ("ppo", ppo_envs, lambda: ppo_breakdown(ppo_steps, ppo_overrides)),
-        ("search", 48, lambda: search_rate(generations)),
+    for name, num_envs, run, repeats in (
+        ("ppo", ppo_envs, lambda: ppo_breakdown(ppo_steps, ppo_overrides), 1),
+        ("search", 48, lambda: search_rate(generations), search_repeats),
     ):
-        before = env_rate(num_envs, env_steps)
-        learner = run()
-        after = env_rate(num_envs, env_steps)
-        env = 0.5 * (before + after)
-        out[name] = {**learner, "env_steps_per_s": round(env, 1), "ratio": learner["steps_per_s"] / env,
-                     "env_before_after": [round(before), round(after)]}  # fmt: skip
+        tries = []
+        for _ in range(repeats):
+            before = env_rate(num_envs, env_steps)
+            learner = run()
+            after = env_rate(num_envs, env_steps)
+            env = 0.5 * (before + after)
+            tries.append({**learner, "env_steps_per_s": round(env, 1), "ratio": learner["steps_per_s"] / env,
+                          "env_before_after": [round(before), round(after)]})  # fmt: skip
+        ratios = [t["ratio"] for t in tries]
+        kept = tries[ratios.index(statistics.median_low(ratios))]
+        out[name] = {**kept, "ratios": [round(r, 3) for r in ratios]}
     ppo = out["ppo"]
     # like the search's rate, which leaves its validation out: PPO without its evaluations
     training_s = ppo["wall_s"] - ppo["seconds"]["evaluations"]
@@ -221,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--env-steps", type=int, default=20_000, help="env steps per rate measurement")
     parser.add_argument("--ppo-steps", type=int, default=None, help="PPO's env steps (default: score.yml's)")
     parser.add_argument("--generations", type=int, default=3, help="the search's generations")
+    parser.add_argument("--search-repeats", type=int, default=3, help="the search's measurements (median)")
     parser.add_argument("--out", help="write the results as JSON")
     parser.add_argument(
         "--ppo-set", action="append", default=[], metavar="KEY=VALUE",
@@ -248,7 +256,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.out:
             Path(args.out).write_text(json.dumps(b, indent=2) + "\n")
         return 0
-    out = measure(args.env_steps, args.ppo_steps, args.generations, overrides, ppo_envs)
+    if args.search_repeats < 1:
+        raise SystemExit(f"--search-repeats must be >= 1, got {args.search_repeats}")
+    out = measure(args.env_steps, args.ppo_steps, args.generations, overrides, ppo_envs, args.search_repeats)
     for name, target in (("ppo", 0.6), ("search", 0.9)):
         r = out[name]
         verdict = "met" if r["ratio"] >= target else "NOT MET"
@@ -256,6 +266,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{name}: {r['steps_per_s']:.0f} env steps/s training, the batched env alone ({r['num_envs']} "
             f"envs) {r['env_steps_per_s']:.0f}/s = {r['ratio']:.2f}x (target >= {target}: {verdict})"
         )
+        if len(r["ratios"]) > 1:
+            each = ", ".join(f"{x:.2f}x" for x in r["ratios"])
+            print(f"  the median of {len(r['ratios'])} measurements: {each}")
         if name == "ppo":
             t = r["seconds"]
             print(

@@ -95,7 +95,7 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     pytest.importorskip("cma")
     out = tmp_path / "learners.json"
     args = ["--env-steps", "64", "--ppo-steps", "2048", "--generations", "1", "--out", str(out),
-            "--ppo-set", "n_envs=16"]  # fmt: skip
+            "--ppo-set", "n_envs=16", "--search-repeats", "2"]  # fmt: skip
     proc = subprocess.run(
         [sys.executable, "-m", "benchmarks.learners", *args],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=600,
@@ -112,6 +112,8 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     t = ppo["seconds"]
     parts = t["collection"] + t["updates"] + t["evaluations"] + t["other"]
     assert abs(parts - ppo["wall_s"]) < 0.2 and t["evaluations"] > 0
+    search = doc["search"]  # two measurements, the lower median's kept
+    assert len(search["ratios"]) == 2 and round(search["ratio"], 3) == min(search["ratios"])
 
 
 def test_learners_benchmark_names_a_bad_ppo_setting():
