@@ -8,6 +8,10 @@ preset, every randomised condition of the training split and ``reward="score"``
 ``score.yml``, popsize x episodes for the search), median of repeats; each learner's rate is
 env steps over the wall time of its own training loop (PPO: ``TrainResult.steps_per_second``,
 its evaluations and updates included; the search: its generations, its validation excluded).
+The verdict compares it with the env's rate in that same loop, its env steps over the time of
+the batched env's native steps there (PPO: in its rollouts; the search: in its generations): the
+share of the loop's time the env steps, free of the machine's drift, which moved the env's rate
+alone by 20-30 % between the measurements before and after one learner.
 PPO runs as long as a shipped run (``score.yml``'s ``n_timesteps``, 600k): a shorter one would be
 its critic burn-in alone (100k), whose updates are cheaper, with an evaluation more per step.
 PPO's line also gives its rate without its evaluations (the search's leaves its validation out)
@@ -152,24 +156,43 @@ def ppo_breakdown(timesteps: int | None, overrides: dict | None = None) -> dict:
         "evaluations": evaluations,
     }
     seconds["other"] = rate["wall_s"] - sum(v for k, v in seconds.items() if k != "collection_native_steps")
-    return {**rate, "seconds": {k: round(v, 1) for k, v in seconds.items()}}
+    rounded = {k: round(v, 1) for k, v in seconds.items()}
+    return {**rate, "seconds": rounded, "native_s": round(seconds["collection_native_steps"], 2)}
 
 
 def search_rate(generations: int, popsize: int = 12, episodes: int = 4) -> dict:
-    """The policy search for ``generations`` generations, its own rate."""
+    """The policy search for ``generations`` generations, its own rate, and the time of the
+    batched env's native steps in its generations (``native_s``; its validation's left out)."""
+    from dualarm_gym import native
     from dualarm_gym.experiments import policy_search
 
     per_generation = popsize * episodes * 1250
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "s.json"
-        budget = generations * per_generation
-        record = policy_search.search("DualArmTable-v0", {}, out, budget, popsize=popsize,
-                                      episodes_per_generation=episodes, progress=False)  # fmt: skip
+    calls: list[float] = []  # native seconds of each batch_returns call, in order
+    targets = {"native": (native.BatchStep, "step"), "episodes": (policy_search, "batch_returns")}
+    with tempfile.TemporaryDirectory() as tmp, _Timers(targets) as t:
+        original = policy_search.batch_returns
+
+        def counted(*args, **kwargs):
+            before = t.total("native")
+            try:
+                return original(*args, **kwargs)
+            finally:
+                calls.append(t.total("native") - before)
+
+        policy_search.batch_returns = counted
+        try:
+            out = Path(tmp) / "s.json"
+            budget = generations * per_generation
+            record = policy_search.search("DualArmTable-v0", {}, out, budget, popsize=popsize,
+                                          episodes_per_generation=episodes, progress=False)  # fmt: skip
+        finally:
+            policy_search.batch_returns = original
     return {
         "num_envs": popsize * episodes,
         "env_steps": record["env_steps"],
         "wall_s": record["seconds"],
         "steps_per_s": record["steps_per_second"],
+        "native_s": round(sum(calls[:generations]), 2),  # the generations come first, then the validation
     }
 
 
@@ -183,8 +206,9 @@ def measure(
 ) -> dict:
     """Every rate and the two ratios (PPO's run with ``ppo_envs`` envs: its config's). The batched
     env's rate is measured right before and right after each learner, at its batch size, and
-    averaged: this machine's speed drifts within minutes. The search, a short run, is measured
-    ``search_repeats`` times so and its median ratio kept (every ratio in ``"ratios"``)."""
+    averaged: this machine's speed drifts within minutes; ``ratio_in_run`` is against the env's
+    native steps inside the learner's loop. The search, a short run, is measured
+    ``search_repeats`` times and the run of the median ``ratio_in_run`` kept (each in ``"ratios"``)."""
     out = {}
     for name, num_envs, run, repeats in (
         ("ppo", ppo_envs, lambda: ppo_breakdown(ppo_steps, ppo_overrides), 1),
@@ -196,9 +220,13 @@ def measure(
             learner = run()
             after = env_rate(num_envs, env_steps)
             env = 0.5 * (before + after)
+            steps = learner.get("env_steps", learner.get("timesteps"))
+            in_run = steps / learner["native_s"]  # the env's native steps inside the learner's loop
             tries.append({**learner, "env_steps_per_s": round(env, 1), "ratio": learner["steps_per_s"] / env,
-                          "env_before_after": [round(before), round(after)]})  # fmt: skip
-        ratios = [t["ratio"] for t in tries]
+                          "env_before_after": [round(before), round(after)],
+                          "env_in_run_per_s": round(in_run, 1),
+                          "ratio_in_run": learner["steps_per_s"] / in_run})  # fmt: skip
+        ratios = [t["ratio_in_run"] for t in tries]
         kept = tries[ratios.index(statistics.median_low(ratios))]
         out[name] = {**kept, "ratios": [round(r, 3) for r in ratios]}
     ppo = out["ppo"]
@@ -261,10 +289,12 @@ def main(argv: list[str] | None = None) -> int:
     out = measure(args.env_steps, args.ppo_steps, args.generations, overrides, ppo_envs, args.search_repeats)
     for name, target in (("ppo", 0.6), ("search", 0.9)):
         r = out[name]
-        verdict = "met" if r["ratio"] >= target else "NOT MET"
+        verdict = "met" if r["ratio_in_run"] >= target else "NOT MET"
         print(
-            f"{name}: {r['steps_per_s']:.0f} env steps/s training, the batched env alone ({r['num_envs']} "
-            f"envs) {r['env_steps_per_s']:.0f}/s = {r['ratio']:.2f}x (target >= {target}: {verdict})"
+            f"{name}: {r['steps_per_s']:.0f} env steps/s training, its env's native steps in the same loop "
+            f"{r['env_in_run_per_s']:.0f}/s = {r['ratio_in_run']:.2f}x (target >= {target}: {verdict}); "
+            f"the batched env alone ({r['num_envs']} envs) before and after it {r['env_steps_per_s']:.0f}/s "
+            f"= {r['ratio']:.2f}x"
         )
         if len(r["ratios"]) > 1:
             each = ", ".join(f"{x:.2f}x" for x in r["ratios"])

@@ -113,7 +113,10 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     parts = t["collection"] + t["updates"] + t["evaluations"] + t["other"]
     assert abs(parts - ppo["wall_s"]) < 0.2 and t["evaluations"] > 0
     search = doc["search"]  # two measurements, the lower median's kept
-    assert len(search["ratios"]) == 2 and round(search["ratio"], 3) == min(search["ratios"])
+    assert len(search["ratios"]) == 2 and round(search["ratio_in_run"], 3) == min(search["ratios"])
+    for r in (ppo, search):  # the env's native steps take a share of the loop's own time
+        assert 0 < r["ratio_in_run"] <= 1  # (wall_s is rounded to 0.1 s)
+        assert r["ratio_in_run"] == pytest.approx(r["native_s"] / r["wall_s"], rel=0.15)
 
 
 def test_learners_benchmark_names_a_bad_ppo_setting():
