@@ -734,6 +734,14 @@ LEARNING: dict[str, Mutation] = {
     "paired choice: the best episodes, not the worst": _layer(("tests/test_select.py",),
         ("dualarm_gym/experiments/select.py", '"cvar": float(policy_search.cvar(g, alpha))',
          '"cvar": -float(policy_search.cvar(-g, alpha))')),
+    "evaluations: the unmoved zero action scored again": _layer(("tests/test_residual_setup.py",),
+        ("agents/residual_setup.py", "            return not (bool(net.weight.any()) or bool(net.bias.any()))",
+         "            return False")),
+    "torch threads: the updates on one": _layer(("tests/test_training_behaviour.py",),
+        ("agents/training.py", "    threads = [UpdateThreads()] if config.ppo.torch_threads != 1 else []",
+         "    threads = []")),
+    "batch infos: an env reset alone keeps its last time": _layer(("tests/test_vector.py",),
+        ("dualarm_gym/envs/vector.py", "        self._times[i] = 0.0\n", "")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = (
