@@ -79,7 +79,38 @@ def actor_parameters(model) -> list:
 
 
 def callbacks(ppo: PPOSettings) -> list:
-    """The callbacks the settings add to training (the critic burn-in)."""
+    """The callbacks the settings add to training (the critic burn-in, the updates' threads)."""
+    return _burn_in(ppo) + _update_threads(ppo)
+
+
+def _update_threads(ppo: PPOSettings) -> list:
+    """``torch_threads`` torch threads in PPO's updates only, one in the rollouts (the policy's
+    forward passes, the evaluations): there the env's native threads hold every core, and a
+    second torch thread fights them for one (``train/hyperparams/ppo_fast.yml``). The updates
+    run between rollouts, while the env threads wait."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    if ppo.torch_threads == 1:
+        return []
+
+    class UpdateThreads(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            torch.set_num_threads(1)
+
+        def _on_rollout_end(self) -> None:
+            torch.set_num_threads(ppo.torch_threads)
+
+        def _on_training_end(self) -> None:
+            torch.set_num_threads(1)
+
+        def _on_step(self) -> bool:
+            return True
+
+    return [UpdateThreads()]
+
+
+def _burn_in(ppo: PPOSettings) -> list:
     from stable_baselines3.common.callbacks import BaseCallback
 
     if ppo.critic_burn_in <= 0:

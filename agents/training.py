@@ -181,7 +181,6 @@ def save_checkpoint(run_dir: Path, config: RunConfig, model, keep: int) -> Path:
 
 
 def _callbacks(config: RunConfig, run_dir: Path, stop: _StopRequest, progress: bool, eval_env):
-    import torch
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     class Progress(BaseCallback):
@@ -236,24 +235,6 @@ def _callbacks(config: RunConfig, run_dir: Path, stop: _StopRequest, progress: b
         def _on_step(self):
             return stop.signum is None
 
-    class UpdateThreads(BaseCallback):
-        """``torch_threads`` torch threads in PPO's updates only, one in the rollouts (the
-        policy's forward passes, the evaluations): there the env's native threads hold every
-        core, and a second torch thread fights them for one (``train/hyperparams/ppo_fast.yml``).
-        The updates run between rollouts, while the env threads wait."""
-
-        def _on_rollout_start(self):
-            torch.set_num_threads(1)
-
-        def _on_rollout_end(self):
-            torch.set_num_threads(config.ppo.torch_threads)
-
-        def _on_training_end(self):
-            torch.set_num_threads(1)
-
-        def _on_step(self):
-            return True
-
     evaluation = residual_setup.evaluation_callback(
         config.ppo,
         eval_env,
@@ -268,8 +249,7 @@ def _callbacks(config: RunConfig, run_dir: Path, stop: _StopRequest, progress: b
     if best_meta.is_file():  # a resumed run keeps its best so far
         evaluation.best_mean_reward = _best_so_far(best_meta)
     extra = residual_setup.callbacks(config.ppo)
-    threads = [UpdateThreads()] if config.ppo.torch_threads != 1 else []
-    return CallbackList([Progress(), Checkpoints(), *extra, evaluation, StopOnSignal(), *threads])
+    return CallbackList([Progress(), Checkpoints(), *extra, evaluation, StopOnSignal()])
 
 
 def _best_so_far(meta_path: Path) -> float:
@@ -554,7 +534,7 @@ def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, comman
     import torch
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    # one torch thread in the rollouts; the updates take torch_threads (_callbacks' UpdateThreads)
+    # one torch thread in the rollouts; the updates take torch_threads (residual_setup.callbacks)
     torch.set_num_threads(1)
     # ``eval_envs`` envs, wrapped as the training env (EvalCallback syncs the normaliser wrapper by wrapper)
     n_eval = config.ppo.eval_envs

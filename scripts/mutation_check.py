@@ -738,8 +738,8 @@ LEARNING: dict[str, Mutation] = {
         ("agents/residual_setup.py", "            return not (bool(net.weight.any()) or bool(net.bias.any()))",
          "            return False")),
     "torch threads: the updates on one": _layer(("tests/test_training_behaviour.py",),
-        ("agents/training.py", "    threads = [UpdateThreads()] if config.ppo.torch_threads != 1 else []",
-         "    threads = []")),
+        ("agents/residual_setup.py", "    return _burn_in(ppo) + _update_threads(ppo)",
+         "    return _burn_in(ppo)")),
     "batch infos: an env reset alone keeps its last time": _layer(("tests/test_vector.py",),
         ("dualarm_gym/envs/vector.py", "        self._times[i] = 0.0\n", "")),
 }  # fmt: skip
