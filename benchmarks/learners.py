@@ -168,8 +168,7 @@ def search_rate(generations: int, popsize: int = 12, episodes: int = 4) -> dict:
 
     per_generation = popsize * episodes * 1250
     calls: list[float] = []  # native seconds of each batch_returns call, in order
-    targets = {"native": (native.BatchStep, "step"), "episodes": (policy_search, "batch_returns")}
-    with tempfile.TemporaryDirectory() as tmp, _Timers(targets) as t:
+    with tempfile.TemporaryDirectory() as tmp, _Timers({"native": (native.BatchStep, "step")}) as t:
         original = policy_search.batch_returns
 
         def counted(*args, **kwargs):
