@@ -232,6 +232,7 @@ def measure(
     # like the search's rate, which leaves its validation out: PPO without its evaluations
     training_s = ppo["wall_s"] - ppo["seconds"]["evaluations"]
     ppo["ratio_without_evaluations"] = ppo["timesteps"] / training_s / ppo["env_steps_per_s"]
+    ppo["ratio_in_run_without_evaluations"] = ppo["timesteps"] / training_s / ppo["env_in_run_per_s"]
     if ppo_overrides:
         ppo["score_yml_changed"] = dict(ppo_overrides)
     return out
@@ -302,7 +303,9 @@ def main(argv: list[str] | None = None) -> int:
             t = r["seconds"]
             print(
                 f"  without its evaluations (as the search's rate leaves its validation out) "
-                f"{r['ratio_without_evaluations']:.2f}x; its {r['wall_s']} s: collection {t['collection']} s "
+                f"{r['ratio_in_run_without_evaluations']:.2f}x in the loop, "
+                f"{r['ratio_without_evaluations']:.2f}x against the env alone; "
+                f"its {r['wall_s']} s: collection {t['collection']} s "
                 f"(the batched env's native steps {t['collection_native_steps']} s), "
                 f"updates {t['updates']} s, evaluations {t['evaluations']} s"
             )

@@ -109,6 +109,7 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     assert ppo["num_envs"] == 16 and ppo["score_yml_changed"] == {"n_envs": 16}  # --ppo-set reached the run
     assert ppo["ratio"] == pytest.approx(ppo["steps_per_s"] / ppo["env_steps_per_s"], rel=1e-3)
     assert ppo["ratio_without_evaluations"] > ppo["ratio"] > 0
+    assert ppo["ratio_in_run_without_evaluations"] > ppo["ratio_in_run"] > 0
     t = ppo["seconds"]
     parts = t["collection"] + t["updates"] + t["evaluations"] + t["other"]
     assert abs(parts - ppo["wall_s"]) < 0.2 and t["evaluations"] > 0
