@@ -8,6 +8,7 @@ the same way.
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import numbers
@@ -30,7 +31,7 @@ from dualarm_gym.agents.agent_files import (
     read_meta,
     read_vec_normalize,
 )
-from dualarm_gym.agents.observations import check_obs
+from dualarm_gym.agents.observations import check_hold, check_obs, held_actions
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.layout import MAX_COLUMNS, ObservationLayout
 
@@ -85,7 +86,8 @@ class ResidualPPOAgent:
         env_id: the env id the policy was trained on.
         env_kwargs: the env kwargs it was trained with.
         meta: the rest of the saved metadata (``agent.json``); its ``frame_stack`` (default 1) is
-            how many observations the policy sees at once (SB3's ``VecFrameStack`` in training).
+            how many observations the policy sees at once (SB3's ``VecFrameStack`` in training),
+            its ``action_hold`` (default 1) how many control cycles each of its actions is held.
         path: where it was loaded from, named in the errors of :meth:`predict` (``None``: not
             loaded from files).
     """
@@ -109,6 +111,7 @@ class ResidualPPOAgent:
         # trained with an asymmetric critic: the model's observation ends with this many entries
         # that only its critic reads (dualarm_gym.agents.privileged); they are given as zeros
         self.n_private = int(self.meta.get("privileged_features", 0))
+        self.hold = check_hold(self.meta.get("action_hold", 1), "a PPO agent")
 
     def normalize_obs(self, obs) -> np.ndarray:
         """Observations as the policy saw them in training (clipped z-scores) [-]."""
@@ -123,12 +126,22 @@ class ResidualPPOAgent:
         With ``frame_stack > 1`` the returned state holds the stack of the last observations
         (SB3's ``StackedObservations``, as in training): pass it back with the next observation,
         and ``episode_start`` true where an episode begins (its history is then zeros, as after a
-        reset in training); ``state=None`` starts every episode anew."""
+        reset in training); ``state=None`` starts every episode anew.
+        With ``action_hold > 1`` the policy decides on an episode's first cycle and every
+        ``action_hold`` cycles after it, as in training, and holds its action between: the state
+        is ``(held actions, cycles since their decision)``, passed back in the same way."""
         stacked = self.model.observation_space.shape
         shape = ((stacked[0] - self.n_private) // self.frame_stack,)
         source = "" if self.path is None else f" {self.path!r}"
         owner = f"agent{source} (trained on {self.env_id}, observation shape {shape})"
         obs = check_obs(obs, shape, owner).astype(np.float32)
+        if self.hold > 1:  # a memoryless policy (frame_stack 1, no LSTM: load and training check it)
+            n_action = int(self.model.action_space.shape[0])
+            decide = functools.partial(self._memoryless, deterministic=deterministic)
+            held, state = held_actions(
+                decide, obs.reshape(-1, shape[0]), self.hold, n_action, state, episode_start
+            )
+            return (held[0] if obs.ndim == 1 else held), state
         if self.n_private:
             zeros = np.zeros((*obs.shape[:-1], self.n_private), np.float32)
             return self.model.predict(
@@ -151,6 +164,12 @@ class ResidualPPOAgent:
             history, _ = state.update(batch, starts, infos)
         action, _ = self.model.predict(self.normalize_obs(history), None, None, deterministic)
         return (action[0] if obs.ndim == 1 else action), state
+
+    def _memoryless(self, rows: np.ndarray, deterministic: bool) -> np.ndarray:
+        """The actions of a memoryless policy for the observation rows ``(n, obs_dim)``."""
+        if self.n_private:
+            rows = np.concatenate([rows, np.zeros((len(rows), self.n_private), np.float32)], -1)
+        return self.model.predict(self.normalize_obs(rows), None, None, deterministic)[0]
 
     @property
     def num_timesteps(self) -> int:
@@ -261,6 +280,14 @@ def load(path: str | Path | AgentSnapshot, device: str = "cpu") -> ResidualPPOAg
     if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or frame_stack < 1:
         raise DamagedAgent(
             f"agent metadata {meta_path!r}: frame_stack must be an int >= 1, got {frame_stack!r}"
+        )
+    hold = meta.get("action_hold", 1)
+    if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
+        raise DamagedAgent(f"agent metadata {meta_path!r}: action_hold must be an int >= 1, got {hold!r}")
+    if hold > 1 and (frame_stack > 1 or meta.get("algo", "PPO") != "PPO"):
+        raise DamagedAgent(
+            f"agent metadata {meta_path!r}: action_hold {hold} is PPO's memoryless MLP policy's, "
+            f"got algo {meta.get('algo', 'PPO')!r} with frame_stack {frame_stack}"
         )
     private = meta.get("privileged_features", 0)
     if isinstance(private, bool) or not isinstance(private, int) or private < 0:

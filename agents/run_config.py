@@ -38,7 +38,7 @@ PRIVILEGED = ("none", "critic", "teacher")  # PPOSettings.privileged
 LR_SCHEDULES = ("constant", "linear")  # PPOSettings.lr_schedule
 # what run folders and hyperparameter files from before these settings ran with
 LEGACY_PPO = {"target_kl": None, "lr_schedule": "constant", "zero_init": False, "critic_burn_in": 0,
-              "fixed_eval_seeds": False, "eval_envs": 1}  # fmt: skip
+              "fixed_eval_seeds": False, "eval_envs": 1, "action_hold": 1}  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,6 +96,14 @@ class PPOSettings:
             to ``n_eval_episodes`` and ``fixed_eval_seeds`` the validation episodes are seeds
             ``VALIDATION_SEED + i``, the policy search's own; in the batched env they are stepped
             together (an evaluation of 8 episodes in about the time of one).
+        action_hold: control cycles each of the policy's actions is held (1: it acts every
+            cycle; ``k``: a decision every ``k`` cycles, a slower residual, as VICES and robosuite
+            run a policy at a few Hz over a faster controller). The batched env steps the ``k``
+            cycles natively and returns their summed reward, so one of SB3's timesteps is then a
+            decision: ``n_timesteps``, ``n_steps``, ``checkpoint_every``, ``eval_every`` and
+            ``critic_burn_in`` count decisions, ``k`` env steps each (``gamma`` discounts per
+            decision), and the saved agent holds its actions the same way when it acts. Batched
+            env only; PPO's memoryless MLP (not with ``frame_stack > 1`` or an LSTM).
     """
 
     n_timesteps: int
@@ -131,6 +139,7 @@ class PPOSettings:
     critic_burn_in: int
     fixed_eval_seeds: bool
     eval_envs: int
+    action_hold: int
 
     def __post_init__(self):
         # Each field checked and stored as a plain Python value (numpy scalars are accepted; a
@@ -138,7 +147,7 @@ class PPOSettings:
         checked: dict[str, Any] = {}
         for name in ("n_timesteps", "n_steps", "n_epochs", "checkpoint_every", "keep_checkpoints",
                      "eval_every", "n_eval_episodes", "n_envs", "torch_threads", "frame_stack",
-                     "eval_envs"):  # fmt: skip
+                     "eval_envs", "action_hold"):  # fmt: skip
             checked[name] = _int_value(name, getattr(self, name), 1)
         if checked["eval_envs"] > checked["n_eval_episodes"]:
             raise DualArmError(
@@ -151,6 +160,17 @@ class PPOSettings:
             raise DualArmError(
                 f"give a policy one memory: frame_stack {checked['frame_stack']} (a window) or "
                 f"lstm_hidden_size {checked['lstm_hidden_size']} (an LSTM), not both"
+            )
+        if checked["action_hold"] > 1 and (checked["lstm_hidden_size"] or checked["frame_stack"] > 1):
+            raise DualArmError(
+                f"action_hold {checked['action_hold']} is built on PPO's memoryless MLP policy: set "
+                f"frame_stack 1 and lstm_hidden_size 0, got frame_stack {checked['frame_stack']} "
+                f"and lstm_hidden_size {checked['lstm_hidden_size']}"
+            )
+        if checked["action_hold"] > 1 and self.privileged == "teacher":
+            raise DualArmError(
+                f"action_hold {checked['action_hold']} is not for an RMA teacher (its student acts every "
+                "cycle): set action_hold 1 or privileged 'none' or 'critic'"
             )
         for name, low, open_low in (("learning_rate", 0, True), ("clip_range", 0, True),
                                     ("vf_coef", 0, True), ("max_grad_norm", 0, True),
@@ -311,6 +331,11 @@ class RunConfig:
         if self.ppo.stagger_starts and self.vec_env != "batch":
             raise DualArmError(
                 f"stagger_starts needs vec_env 'batch' (it steps envs one by one), got {self.vec_env!r}"
+            )
+        if self.ppo.action_hold > 1 and self.vec_env != "batch":
+            raise DualArmError(
+                f"action_hold {self.ppo.action_hold} needs vec_env 'batch' (it holds each env's action "
+                f"until that env's episode ends), got {self.vec_env!r}"
             )
         if self.n_threads is not None and (
             isinstance(self.n_threads, bool) or not isinstance(self.n_threads, int) or self.n_threads < 1

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from dualarm_gym.agents.observations import check_obs
+from dualarm_gym.agents.observations import check_hold, check_obs, held_actions
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.layout import MAX_COLUMNS, ObservationLayout
 
@@ -72,13 +72,6 @@ def actions(params: np.ndarray, obs: np.ndarray, task_force: float) -> np.ndarra
     return np.clip(np.einsum("nij,nj->ni", params[..., :-1], phi) + params[..., -1], -1.0, 1.0)
 
 
-def check_hold(hold: Any) -> int:
-    """``hold`` as the number of control cycles a decision is held, a positive integer."""
-    if isinstance(hold, bool) or not isinstance(hold, (int, np.integer)) or hold < 1:
-        raise DualArmError(f"a schedule's hold is a positive number of control cycles, got {hold!r}")
-    return int(hold)
-
-
 class LinearScheduleAgent:
     """The schedule as an agent with SB3's ``predict`` (deterministic whatever is asked).
 
@@ -105,7 +98,7 @@ class LinearScheduleAgent:
                 f"a linear schedule's params are finite (n_action, {N_FEATURES + 1}) weights, got shape "
                 f"{params.shape}"
             )
-        self.params, self.task_force, self.hold = params, float(task_force), check_hold(hold)
+        self.params, self.task_force, self.hold = params, float(task_force), check_hold(hold, "a schedule")
         self.env_id, self.env_kwargs = env_id, dict(env_kwargs or {})
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
@@ -115,18 +108,13 @@ class LinearScheduleAgent:
         if self.hold == 1:
             out = actions(np.broadcast_to(self.params, (n, *self.params.shape)), flat, self.task_force)
             return out.reshape(shape).astype(np.float32), state
-        if state is None:
-            held, age = np.zeros((n, self.params.shape[0]), np.float32), np.full(n, self.hold)
-        else:
-            held, age = np.array(state[0], np.float32).reshape(n, -1), np.array(state[1]).reshape(n)
-        if episode_start is not None:
-            age[np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))] = self.hold
-        due = age >= self.hold
-        if due.any():
-            rows = np.broadcast_to(self.params, (int(due.sum()), *self.params.shape))
-            held[due] = actions(rows, flat[due], self.task_force).astype(np.float32)
-            age[due] = 0
-        return held.reshape(shape).copy(), (held, age + 1)
+
+        def decide(rows: np.ndarray) -> np.ndarray:
+            every = np.broadcast_to(self.params, (len(rows), *self.params.shape))
+            return actions(every, rows, self.task_force)
+
+        held, state = held_actions(decide, flat, self.hold, self.params.shape[0], state, episode_start)
+        return held.reshape(shape), state
 
     def __repr__(self) -> str:
         held = f", hold {self.hold}" if self.hold > 1 else ""

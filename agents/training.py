@@ -120,8 +120,10 @@ def make_vec_env(config: RunConfig, n_envs: int | None = None, stagger: bool | N
     n = config.n_envs if n_envs is None else n_envs
     if config.vec_env == "batch":
         spread = config.ppo.stagger_starts if stagger is None else stagger
-        kwargs = dict(config.env_kwargs)
-        venv = VecMonitor(BatchedVecEnv(config.env_id, n, kwargs, config.n_threads, stagger=spread))
+        kwargs, hold = dict(config.env_kwargs), config.ppo.action_hold
+        venv = VecMonitor(
+            BatchedVecEnv(config.env_id, n, kwargs, config.n_threads, stagger=spread, hold=hold)
+        )
     else:
         fns: list[Callable[[], gym.Env]] = [
             functools.partial(make_env, config.env_id, dict(config.env_kwargs)) for _ in range(n)
@@ -157,6 +159,7 @@ def agent_meta(config: RunConfig, model, run_dir: Path, **extra) -> dict[str, An
         "num_timesteps": int(model.num_timesteps),
         "seed": config.seed,
         "frame_stack": config.ppo.frame_stack,
+        "action_hold": config.ppo.action_hold,  # control cycles each action is held
         # the trailing observation entries only the critic saw (the drawn conditions)
         "privileged": config.ppo.privileged,
         "privileged_features": 0 if config.ppo.privileged == "none" else int(model.policy.n_private),
@@ -315,10 +318,11 @@ class TrainResult:
 
     Attributes:
         run_dir: the run folder.
-        num_timesteps: env steps trained so far, in all.
+        num_timesteps: SB3's timesteps trained so far, in all: env steps, or the policy's
+            decisions with ``action_hold > 1`` (``action_hold`` env steps each).
         interrupted: the signal that stopped the session (``None``: it reached its total).
         seconds: wall time of this session's ``learn`` [s].
-        steps_per_second: env steps of this session per wall second.
+        steps_per_second: env steps (control cycles) of this session per wall second.
     """
 
     run_dir: Path
@@ -402,16 +406,8 @@ def _new_model(config: RunConfig, run_dir: Path):
     )
     ppo = config.ppo
     cls, policy = algorithm(ppo)
-    lstm = (
-        {
-            "lstm_hidden_size": ppo.lstm_hidden_size,
-            "n_lstm_layers": 1,
-            "shared_lstm": False,
-            "enable_critic_lstm": True,
-        }
-        if ppo.lstm_hidden_size
-        else {}
-    )
+    lstm = {"lstm_hidden_size": ppo.lstm_hidden_size, "n_lstm_layers": 1, "shared_lstm": False,
+            "enable_critic_lstm": True} if ppo.lstm_hidden_size else {}  # fmt: skip
     private = {}
     if ppo.privileged != "none":
         from dualarm_gym.agents.privileged import POLICIES
@@ -580,7 +576,7 @@ def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, comman
         eval_env.close()
     steps = int(model.num_timesteps) - start_steps
     status = "done" if stop.signum is None else f"interrupted ({signal.Signals(stop.signum).name})"
-    rate = steps / max(seconds, 1e-9)
+    rate = steps * config.ppo.action_hold / max(seconds, 1e-9)  # env steps: held cycles too
     entry = {**entry, "status": status, "to_timesteps": int(model.num_timesteps),
              "seconds": round(seconds, 1), "steps_per_second": round(rate, 1)}  # fmt: skip
     record_session(run_dir, config, None, entry)

@@ -7,6 +7,10 @@ same step with its last observation in ``info["terminal_observation"]``,
 ``info["TimeLimit.truncated"]``, one ``info`` dict per env, float32 rewards, seeds from
 :meth:`seed` (env ``i`` gets ``seed + i``) used by the next :meth:`reset`. The tests hold it to a
 ``DummyVecEnv`` step for step. Wrap it in ``VecMonitor`` for episode statistics.
+
+With ``hold = k`` one :meth:`step` holds each env's action for ``k`` control cycles, stepped
+natively in turn, and returns their summed reward (frame skipping, a policy deciding every ``k``
+cycles); an env whose episode ends within them stops there, its last cycle's ``info`` returned.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 import dualarm_gym  # noqa: F401  (registers the env ids)
+from dualarm_gym.agents.observations import check_hold
 from dualarm_gym.envs.vector import DualArmVectorEnv
 
 
@@ -37,6 +42,7 @@ class BatchedVecEnv(VecEnv):
             envs' episodes all last ``max_steps``, so without it every rollout of a few steps
             per env holds N samples of one moment of the task (measured: PPO learns the table task
             much more slowly so). Off: exactly ``DummyVecEnv``'s episodes.
+        hold: control cycles each action is held (1: one cycle per step, ``DummyVecEnv``'s steps).
     """
 
     def __init__(
@@ -47,6 +53,7 @@ class BatchedVecEnv(VecEnv):
         n_threads: int | None = None,
         threading: str = "pool",
         stagger: bool = False,
+        hold: int = 1,
     ):
         venv = gym.make_vec(
             env_id,
@@ -61,6 +68,7 @@ class BatchedVecEnv(VecEnv):
         super().__init__(num_envs, venv.single_observation_space, venv.single_action_space)
         self.metadata = dict(venv.envs[0].metadata)
         self.stagger = stagger
+        self.hold = check_hold(hold, "BatchedVecEnv")
         self._actions: np.ndarray | None = None
 
     @property
@@ -94,8 +102,18 @@ class BatchedVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         venv = self.venv
         venv.step_batch(self._actions)
+        if self.hold == 1:
+            rewards = venv.rewards.astype(np.float32)
+        else:  # the same actions again, each env until its episode ends or the hold is over
+            summed, going = venv.rewards.copy(), ~(venv.terminations | venv.truncations)
+            for _ in range(self.hold - 1):
+                if not going.any():
+                    break
+                venv.step_batch(self._actions, None if going.all() else going)
+                summed[going] += venv.rewards[going]
+                going &= ~(venv.terminations | venv.truncations)
+            rewards = summed.astype(np.float32)
         obs = venv.observations.copy()
-        rewards = venv.rewards.astype(np.float32)
         truncated = venv.truncations
         dones = truncated | venv.terminations
         infos = venv.env_infos()

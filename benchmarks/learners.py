@@ -14,13 +14,15 @@ share of the loop's time the env steps, free of the machine's drift, which moved
 alone by 20-30 % between the measurements before and after one learner.
 PPO runs as long as a shipped run (``score.yml``'s ``n_timesteps``, 600k): a shorter one would be
 its critic burn-in alone (100k), whose updates are cheaper, with an evaluation more per step.
+The slower residual PPO (``ppo_hold``: ``score_hold.yml``, each action held 5 cycles) is timed the
+same way, its 120k decisions the same 600k env steps; its rate counts env steps (control cycles).
 PPO's line also gives its rate without its evaluations (the search's leaves its validation out)
 and where its time goes (:func:`ppo_breakdown`). ``--ppo-set KEY=VALUE`` times PPO with one of
 ``score.yml``'s settings changed in every env's section (``n_envs``, ``n_steps``, ...): a rate
 only, of a configuration that no shipped run was trained with.
 
-    python -m benchmarks.learners [--env-steps 20000] [--ppo-steps N] [--generations 3]
-        [--search-repeats 3] [--ppo-set n_envs=128 --ppo-set n_steps=16]
+    python -m benchmarks.learners [--env-steps 20000] [--ppo-steps N] [--ppo-hold-steps N]
+        [--generations 3] [--search-repeats 3] [--ppo-set n_envs=128 --ppo-set n_steps=16]
 """
 
 from __future__ import annotations
@@ -64,36 +66,42 @@ def env_rate(num_envs: int, steps: int, repeats: int = 3) -> float:
         venv.close()
 
 
-def ppo_config(timesteps: int | None, overrides: dict | None = None, folder: Path | None = None):
-    """The run config of ``train/hyperparams/score.yml`` for ``DualArmTable-v0``, with
-    ``overrides`` set in every env's section of a copy written into ``folder``."""
+def ppo_config(
+    timesteps: int | None, overrides: dict | None = None, folder: Path | None = None, hyper: str = "score.yml"
+):
+    """The run config of ``train/hyperparams/<hyper>`` (``score.yml``, or ``score_hold.yml``'s
+    slower residual) for ``DualArmTable-v0``, with ``overrides`` set in every env's section of a
+    copy written into ``folder``."""
     import yaml
 
     from dualarm_gym.agents import training
     from dualarm_gym.agents.run_config import DEFAULT_HYPERPARAMS
 
-    hyper = DEFAULT_HYPERPARAMS.with_name("score.yml")
+    name = hyper
+    hyper = DEFAULT_HYPERPARAMS.with_name(name)
     if overrides:
         if folder is None:
             raise ValueError("ppo_config: overrides need a folder for the changed copy of score.yml")
         doc = yaml.safe_load(hyper.read_text())
         for section in doc.values():
             section.update(overrides)
-        hyper = folder / "score.yml"
+        hyper = folder / name
         hyper.write_text(yaml.safe_dump(doc))
     return training.make_config("DualArmTable-v0", timesteps=timesteps, hyperparams=hyper)
 
 
-def ppo_rate(timesteps: int | None, overrides: dict | None = None) -> dict:
-    """PPO of ``train/hyperparams/score.yml`` (with ``overrides``) for ``timesteps`` env steps
-    (``None``: its ``n_timesteps``), its own rate."""
+def ppo_rate(timesteps: int | None, overrides: dict | None = None, hyper: str = "score.yml") -> dict:
+    """PPO of ``train/hyperparams/<hyper>`` (with ``overrides``) for ``timesteps`` of SB3's
+    timesteps (``None``: its ``n_timesteps``; decisions of ``action_hold`` env steps), its own rate."""
     from dualarm_gym.agents import training
 
     with tempfile.TemporaryDirectory() as tmp:
-        config = ppo_config(timesteps, overrides, Path(tmp))
+        config = ppo_config(timesteps, overrides, Path(tmp), hyper)
         result = training.train(config, Path(tmp) / "run", progress=False)
-    return {"num_envs": config.n_envs, "timesteps": result.num_timesteps, "wall_s": round(result.seconds, 1),
-            "steps_per_s": result.steps_per_second}  # fmt: skip
+    hold = config.ppo.action_hold
+    return {"num_envs": config.n_envs, "hyperparams": hyper, "action_hold": hold,
+            "timesteps": result.num_timesteps, "env_steps": result.num_timesteps * hold,
+            "wall_s": round(result.seconds, 1), "steps_per_s": result.steps_per_second}  # fmt: skip
 
 
 class _Timers:
@@ -133,8 +141,8 @@ class _Timers:
         return sum(v for (k, o), v in self.seconds.items() if k == key and (outer is None or o == outer))
 
 
-def ppo_breakdown(timesteps: int | None, overrides: dict | None = None) -> dict:
-    """Where PPO's wall time goes, in one run of ``score.yml``: its collection (the rollouts, the
+def ppo_breakdown(timesteps: int | None, overrides: dict | None = None, hyper: str = "score.yml") -> dict:
+    """Where PPO's wall time goes, in one run of ``hyper``: its collection (the rollouts, the
     evaluations that SB3's callbacks run inside them apart), the batched env's native steps in it,
     its updates and its evaluations."""
     from stable_baselines3 import PPO
@@ -147,7 +155,7 @@ def ppo_breakdown(timesteps: int | None, overrides: dict | None = None) -> dict:
                "evaluations": (callbacks, "evaluate_policy"),
                "native": (native.BatchStep, "step")}  # fmt: skip
     with _Timers(targets) as t:
-        rate = ppo_rate(timesteps, overrides)
+        rate = ppo_rate(timesteps, overrides, hyper)
     evaluations = t.total("evaluations")
     seconds = {
         "collection": t.total("rollouts") - t.total("evaluations", {"rollouts"}),
@@ -202,6 +210,7 @@ def measure(
     ppo_overrides: dict | None = None,
     ppo_envs: int = 32,
     search_repeats: int = 3,
+    hold_steps: int | None = None,
 ) -> dict:
     """Every rate and the two ratios (PPO's run with ``ppo_envs`` envs: its config's). The batched
     env's rate is measured right before and right after each learner, at its batch size, and
@@ -211,6 +220,7 @@ def measure(
     out = {}
     for name, num_envs, run, repeats in (
         ("ppo", ppo_envs, lambda: ppo_breakdown(ppo_steps, ppo_overrides), 1),
+        ("ppo_hold", ppo_envs, lambda: ppo_breakdown(hold_steps, ppo_overrides, "score_hold.yml"), 1),
         ("search", 48, lambda: search_rate(generations), search_repeats),
     ):
         tries = []
@@ -219,7 +229,7 @@ def measure(
             learner = run()
             after = env_rate(num_envs, env_steps)
             env = 0.5 * (before + after)
-            steps = learner.get("env_steps", learner.get("timesteps"))
+            steps = learner["env_steps"]
             in_run = steps / learner["native_s"]  # the env's native steps inside the learner's loop
             tries.append({**learner, "env_steps_per_s": round(env, 1), "ratio": learner["steps_per_s"] / env,
                           "env_before_after": [round(before), round(after)],
@@ -228,13 +238,13 @@ def measure(
         ratios = [t["ratio_in_run"] for t in tries]
         kept = tries[ratios.index(statistics.median_low(ratios))]
         out[name] = {**kept, "ratios": [round(r, 3) for r in ratios]}
-    ppo = out["ppo"]
-    # like the search's rate, which leaves its validation out: PPO without its evaluations
-    training_s = ppo["wall_s"] - ppo["seconds"]["evaluations"]
-    ppo["ratio_without_evaluations"] = ppo["timesteps"] / training_s / ppo["env_steps_per_s"]
-    ppo["ratio_in_run_without_evaluations"] = ppo["timesteps"] / training_s / ppo["env_in_run_per_s"]
-    if ppo_overrides:
-        ppo["score_yml_changed"] = dict(ppo_overrides)
+    for ppo in (out["ppo"], out["ppo_hold"]):
+        # like the search's rate, which leaves its validation out: PPO without its evaluations
+        training_s = ppo["wall_s"] - ppo["seconds"]["evaluations"]
+        ppo["ratio_without_evaluations"] = ppo["env_steps"] / training_s / ppo["env_steps_per_s"]
+        ppo["ratio_in_run_without_evaluations"] = ppo["env_steps"] / training_s / ppo["env_in_run_per_s"]
+        if ppo_overrides:
+            ppo["score_yml_changed"] = dict(ppo_overrides)
     return out
 
 
@@ -255,6 +265,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env-steps", type=int, default=20_000, help="env steps per rate measurement")
     parser.add_argument("--ppo-steps", type=int, default=None, help="PPO's env steps (default: score.yml's)")
+    parser.add_argument(
+        "--ppo-hold-steps",
+        type=int,
+        default=None,
+        help="the held PPO's decisions (default: score_hold.yml's)",
+    )
     parser.add_argument("--generations", type=int, default=3, help="the search's generations")
     parser.add_argument("--search-repeats", type=int, default=3, help="the search's measurements (median)")
     parser.add_argument("--out", help="write the results as JSON")
@@ -286,8 +302,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.search_repeats < 1:
         raise SystemExit(f"--search-repeats must be >= 1, got {args.search_repeats}")
-    out = measure(args.env_steps, args.ppo_steps, args.generations, overrides, ppo_envs, args.search_repeats)
-    for name, target in (("ppo", 0.6), ("search", 0.9)):
+    out = measure(
+        args.env_steps, args.ppo_steps, args.generations, overrides, ppo_envs, args.search_repeats,
+        args.ppo_hold_steps,
+    )  # fmt: skip
+    for name, target in (("ppo", 0.6), ("ppo_hold", 0.6), ("search", 0.9)):
         r = out[name]
         verdict = "met" if r["ratio_in_run"] >= target else "NOT MET"
         print(
@@ -299,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
         if len(r["ratios"]) > 1:
             each = ", ".join(f"{x:.2f}x" for x in r["ratios"])
             print(f"  the median of {len(r['ratios'])} measurements: {each}")
-        if name == "ppo":
+        if name.startswith("ppo"):
             t = r["seconds"]
             print(
                 f"  without its evaluations (as the search's rate leaves its validation out) "

@@ -5,11 +5,16 @@
 # best/ chosen on the same 8 validation episodes of the training conditions with the zero action
 # as a candidate; then the seed whose best/ scores best there is shipped as <case>_score
 # (python -m dualarm_gym.experiments.select). Each run skips what is done and resumes what is not.
-#   bash scripts/heldout_score.sh [RUNS_DIR [TIMESTEPS]]   (default runs/heldout_score 600000)
+# HYPER=score_hold.yml SUFFIX=_score_hold: the slower residual (a decision held 5 cycles), shipped
+# as <case>_score_hold.
+#   [HYPER=F SUFFIX=S] bash scripts/heldout_score.sh [RUNS_DIR [TIMESTEPS]]
+#   (defaults: score.yml, _score, runs/heldout<SUFFIX>, the file's n_timesteps)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-runs=${1:-runs/heldout_score}
-steps=${2:-600000}
+hyper=${HYPER:-score.yml}
+suffix=${SUFFIX:-_score}
+runs=${1:-runs/heldout$suffix}
+steps=${2:-}
 dest=agents/pretrained/heldout
 py=.venv/bin/python
 for task in table cabinet; do
@@ -23,11 +28,11 @@ print(json.dumps({'robot': k['robot'], 'gains': k['gains']}))" "$dest/${case}_be
       if [ -f "$run/config.json" ] && [ ! -f "$run/model.zip" ]; then
         .venv/bin/dualarm-train --resume "$run" --no-progress
       elif [ ! -f "$run/model.zip" ]; then
-        .venv/bin/dualarm-train $env_id --hyperparams train/hyperparams/score.yml --jacobian $jac \
-          --env-kwargs "$base" --timesteps "$steps" --seed $seed --run-dir "$run" --no-progress
+        .venv/bin/dualarm-train $env_id --hyperparams train/hyperparams/$hyper --jacobian $jac \
+          --env-kwargs "$base" ${steps:+--timesteps "$steps"} --seed $seed --run-dir "$run" --no-progress
       fi
     done
     $py -m dualarm_gym.experiments.select "$runs/${case}_s0" "$runs/${case}_s1" "$runs/${case}_s2" \
-      --out "$dest/${case}_score"
+      --out "$dest/${case}$suffix"
   done
 done

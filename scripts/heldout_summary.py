@@ -19,6 +19,8 @@ SPLITS = (("indist", "heldout_indist", "In distribution"), ("heldout", "heldout"
 SHORT = {
     "residual_score": "PPO on the score",
     "residual_score_fallback": "PPO on the score, fallback",
+    "residual_hold": "PPO held 5 cycles",
+    "residual_hold_fallback": "PPO held 5 cycles, fallback",
     "search": "policy search",
     "search_fallback": "policy search, fallback",
     "search_constant": "search from the best constant, 32 episodes a candidate",

@@ -15,7 +15,8 @@ for f in "$src"/baselines/constant_*.json "$src"/baselines/oracle_*.json; do
   ln -s "$PWD/$f" "$dir/baselines/"
 done
 # every row trained on the score: PPO's folders and each search's file (not its metrics)
-for p in "$src"/*_score "$src"/*_score_fallback "$src"/*_search*.json; do
+for p in "$src"/*_score "$src"/*_score_fallback "$src"/*_score_hold "$src"/*_score_hold_fallback \
+  "$src"/*_search*.json; do
   case $p in *.metrics.json) continue ;; esac
   [ -e "$p" ] && ln -s "$PWD/$p" "$dir/"
 done

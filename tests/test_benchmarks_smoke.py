@@ -95,13 +95,14 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     pytest.importorskip("cma")
     out = tmp_path / "learners.json"
     args = ["--env-steps", "64", "--ppo-steps", "2048", "--generations", "1", "--out", str(out),
-            "--ppo-set", "n_envs=16", "--search-repeats", "2"]  # fmt: skip
+            "--ppo-set", "n_envs=16", "--search-repeats", "2", "--ppo-hold-steps", "1024"]  # fmt: skip
     proc = subprocess.run(
         [sys.executable, "-m", "benchmarks.learners", *args],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert [ln.split(":")[0] for ln in proc.stdout.splitlines() if "target >=" in ln] == ["ppo", "search"]
+    named = [ln.split(":")[0] for ln in proc.stdout.splitlines() if "target >=" in ln]
+    assert named == ["ppo", "ppo_hold", "search"]
     assert "without its evaluations" in proc.stdout
     doc = json.loads(out.read_text())
     ppo = doc["ppo"]
@@ -113,9 +114,12 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     t = ppo["seconds"]
     parts = t["collection"] + t["updates"] + t["evaluations"] + t["other"]
     assert abs(parts - ppo["wall_s"]) < 0.2 and t["evaluations"] > 0
+    held = doc["ppo_hold"]  # the slower residual: 1024 decisions of 5 env steps
+    assert held["timesteps"] == 1024 and held["env_steps"] == 5 * 1024 and held["num_envs"] == 16
+    assert held["env_in_run_per_s"] == pytest.approx(held["env_steps"] / held["native_s"], rel=1e-3)
     search = doc["search"]  # two measurements, the lower median's kept
     assert len(search["ratios"]) == 2 and round(search["ratio_in_run"], 3) == min(search["ratios"])
-    for r in (ppo, search):  # the env's native steps take a share of the loop's own time
+    for r in (ppo, held, search):  # the env's native steps take a share of the loop's own time
         assert 0 < r["ratio_in_run"] <= 1  # (wall_s is rounded to 0.1 s)
         assert r["ratio_in_run"] == pytest.approx(r["native_s"] / r["wall_s"], rel=0.15)
 

@@ -68,7 +68,7 @@ def test_the_card_states_both_splits_against_the_zero_action(tmp_path):
     assert "| in distribution (split indist) | 2000-2029 |" in text
     assert "| extrapolation (split heldout) | 1000-1029 |" in text
     assert "+20.0 %" in text and "-10.0 %" in text
-    assert "seed 0 at step 300000" in text
+    assert "seed 0 at env step 300000" in text
 
 
 def test_a_report_of_another_split_is_refused(tmp_path):

@@ -112,8 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     except DualArmError as e:
         parser.error(str(e))
     say(
-        f"{result.num_timesteps} steps in {result.run_dir} "
-        f"({result.seconds:.0f} s this session, {result.steps_per_second:.0f} steps/s)"
+        f"{result.num_timesteps} timesteps in {result.run_dir} "
+        f"({result.seconds:.0f} s this session, {result.steps_per_second:.0f} env steps/s)"
     )
     if result.interrupted is not None:
         say(f"interrupted: checkpoint saved; continue with: dualarm-train --resume {result.run_dir}")

@@ -145,7 +145,7 @@ def card_text(
         "",
         f"- env: `{env_id}`, kwargs `{json.dumps(meta['env_kwargs'], sort_keys=True)}`",
         f"- command: `{command}`",
-        f"- budget: {meta['num_timesteps']} env steps"
+        f"- budget: {meta['num_timesteps'] * meta.get('action_hold', 1)} env steps"
         + (
             f", {budget['wall_seconds']:.0f} s wall time on 2 CPU cores shared with other jobs"
             if "wall_seconds" in budget

@@ -329,7 +329,7 @@ def _budget(path: str | None) -> dict[str, Any]:
             "wall_seconds": sum(r["seconds"] for r in runs),
         }
     meta = json.loads((p / "agent.json").read_text())
-    out: dict[str, Any] = {"env_steps": int(meta["num_timesteps"])}
+    out: dict[str, Any] = {"env_steps": int(meta["num_timesteps"]) * int(meta.get("action_hold", 1))}
     config = p / "config.json"
     if "wall_seconds" in meta:  # an RMA student: its teacher's training and its own
         out["wall_seconds"] = float(meta["wall_seconds"])

@@ -30,6 +30,15 @@ ROWS: dict[str, tuple[str, str]] = {
         "residual PPO on the best analytic row, trained on the score, with its fallback",
         "learned",
     ),
+    "residual_hold": (
+        "residual PPO on the best analytic row, trained on the score, a decision held 5 cycles (25 Hz)",
+        "learned",
+    ),
+    "residual_hold_fallback": (
+        "residual PPO on the best analytic row, trained on the score, a decision held 5 cycles, with its "
+        "fallback",
+        "learned",
+    ),
     "search": ("policy search on the score on the best analytic row (CMA-ES, linear schedule)", "learned"),
     "search_fallback": ("policy search on the score on the best analytic row, with its fallback", "learned"),
     "search_constant": (
@@ -87,10 +96,14 @@ FOLDER_SUFFIX = {
     "rma_best": "_best_rma",
     "residual_score": "_score",
     "residual_score_fallback": "_score_fallback",
+    "residual_hold": "_score_hold",  # train/hyperparams/score_hold.yml
+    "residual_hold_fallback": "_score_hold_fallback",
 }
 OWN_CARDS = {
     "residual_score",
     "residual_score_fallback",
+    "residual_hold",
+    "residual_hold_fallback",
     "search",
     "search_constant",
     "search_constant_fallback",

@@ -44,8 +44,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dualarm_gym.agents.observations import check_hold
 from dualarm_gym.agents.residual_setup import VALIDATION_SEED
-from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, actions, check_hold, write_schedule
+from dualarm_gym.agents.schedule import N_FEATURES, LinearScheduleAgent, actions, write_schedule
 from dualarm_gym.console import say
 from dualarm_gym.errors import DualArmError
 from dualarm_gym.storage import atomic_write_bytes
@@ -159,7 +160,7 @@ def search(
     import cma
 
     cvar(np.zeros(1), cvar_alpha)  # the share's check, before anything runs
-    hold = check_hold(hold)
+    hold = check_hold(hold, "a schedule")
     kwargs = {**TRAINING_ENV, **env_kwargs}
     if kwargs.get("split") != "train":
         raise DualArmError(f"the policy search trains on split 'train', got {kwargs.get('split')!r}")

@@ -49,9 +49,9 @@ def search_flags(rec: dict[str, Any]) -> str:
     return out
 
 
-SCORE_ROWS = ("residual_score", "residual_score_fallback", "search", "search_fallback", "search_constant",
-              "search_constant_fallback", "search_cvar", "search_cvar_fallback", "search_hold",
-              "search_hold_fallback")  # fmt: skip
+SCORE_ROWS = ("residual_score", "residual_score_fallback", "residual_hold", "residual_hold_fallback",
+              "search", "search_fallback", "search_constant", "search_constant_fallback", "search_cvar",
+              "search_cvar_fallback", "search_hold", "search_hold_fallback")  # fmt: skip
 SPLIT_NAMES = {"indist": "in distribution (split indist)", "heldout": "extrapolation (split heldout)"}
 _METRICS = ("force_rmse", "reading_rmse", "out_of_contact", "err_x", "err_z")
 
@@ -177,20 +177,24 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         runs = sel["runs"]
         seconds = [r["seconds"] for r in runs]
         base = {k: kwargs[k] for k in ("robot", "gains")}
+        hyper = Path(config.get("hyperparams_file", "score.yml")).name
         made = [
-            f"- command (per seed): `dualarm-train {env_id} --hyperparams train/hyperparams/score.yml "
+            f"- command (per seed): `dualarm-train {env_id} --hyperparams train/hyperparams/{hyper} "
             f"--jacobian {jac} --env-kwargs '{json.dumps(base)}' --timesteps {config['total_timesteps']} "
             f"--seed S` for S in {[r['seed'] for r in runs]}, then `experiments.select`",
             f"- budget: {sum(r['env_steps'] for r in runs)} env steps ({len(runs)} seeds), "
             f"{sum(seconds):.0f} s of training on 2 CPU cores shared with other jobs",
-            f"- choice: seed {sel['selected_seed']} at step {sel['selected_step']} (step 0 is the zero "
+            f"- choice: seed {sel['selected_seed']} at env step {sel['selected_step']} (step 0 is the zero "
             f"action); every seed's validation return (8 episodes of the training conditions):",
             "",
-            "| seed | zero action | best | at step |",
+            "| seed | zero action | best | at env step |",
             "|---|---|---|---|",
             *[f"| {r['seed']} | {r['zero_action']:.1f} | {r['best']:.1f} | {r['best_step']} |" for r in runs],
         ]
         what = 'A residual PPO policy trained on the score (`reward="score"`, zero-initialised)'
+        hold = int(config.get("ppo", {}).get("action_hold", 1))
+        if hold > 1:
+            what += f", each of its decisions held for {hold} control cycles (`action_hold`)"
         if (path / "fallback.json").is_file():
             fb = json.loads((path / "fallback.json").read_text())
             made += [

@@ -87,6 +87,7 @@ def run_record(run: Path) -> dict[str, Any]:
     if len(steps) == 0 or int(steps[0]) != 0:
         raise DualArmError(f"{run}: its first evaluation is not at step 0 (the zero action)")
     means = results.mean(axis=1)
+    hold = int(ppo.get("action_hold", 1))  # SB3's timesteps are decisions of that many env steps
     return {
         "run": str(run),
         "seed": int(config["seed"]),
@@ -94,11 +95,13 @@ def run_record(run: Path) -> dict[str, Any]:
         "env_kwargs": config["env_kwargs"],
         "n_eval_episodes": int(results.shape[1]),
         "eval_envs": int(ppo.get("eval_envs", 1)),
-        "evaluations": {int(s): float(m) for s, m in zip(steps, means, strict=True)},
+        "action_hold": hold,
+        "evaluations": {int(s) * hold: float(m) for s, m in zip(steps, means, strict=True)},
         "zero_action": float(means[0]),
         "best": float(best["eval_mean_reward"]),
-        "best_step": int(best["num_timesteps"]),
-        "env_steps": int(max((s.get("to_timesteps", 0) for s in config.get("sessions", [])), default=0)),
+        "best_step": int(best["num_timesteps"]) * hold,
+        "env_steps": int(max((s.get("to_timesteps", 0) for s in config.get("sessions", [])), default=0))
+        * hold,
         "seconds": round(float(sum(s.get("seconds", 0.0) for s in config.get("sessions", []))), 1),
     }
 

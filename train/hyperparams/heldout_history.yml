@@ -47,6 +47,7 @@ DualArmTable-v0:
   critic_burn_in: 0
   fixed_eval_seeds: false
   eval_envs: 1
+  action_hold: 1
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -83,4 +84,5 @@ DualArmCabinet-v0:
   critic_burn_in: 0
   fixed_eval_seeds: false
   eval_envs: 1
+  action_hold: 1
   torch_threads: 1

@@ -49,6 +49,7 @@ DualArmTable-v0:
   critic_burn_in: 0
   fixed_eval_seeds: false
   eval_envs: 1
+  action_hold: 1
 
 DualArmCabinet-v0:
   env_kwargs:
@@ -89,6 +90,7 @@ DualArmCabinet-v0:
   critic_burn_in: 0
   fixed_eval_seeds: false
   eval_envs: 1
+  action_hold: 1
 
 DualArmMobileTable-v0:
   env_kwargs:
@@ -129,3 +131,4 @@ DualArmMobileTable-v0:
   critic_burn_in: 0
   fixed_eval_seeds: false
   eval_envs: 1
+  action_hold: 1

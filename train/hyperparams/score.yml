@@ -54,6 +54,7 @@ DualArmTable-v0:
   critic_burn_in: 100000
   fixed_eval_seeds: true
   eval_envs: 8
+  action_hold: 1
 
 DualArmCabinet-v0:
   env_kwargs: *score_env
@@ -92,3 +93,4 @@ DualArmCabinet-v0:
   critic_burn_in: 100000
   fixed_eval_seeds: true
   eval_envs: 8
+  action_hold: 1
