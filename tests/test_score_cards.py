@@ -77,12 +77,13 @@ def test_a_report_of_another_split_is_refused(tmp_path):
         score_cards.write_cards({"indist": report})
 
 
-# (task, Jacobian, row): a row's files are <task>_<Jacobian>_<row minus "residual_">
+# (task, Jacobian, row): a row's files are <task>_<Jacobian><its folder suffix> or <task>_<Jacobian>_<row>
 SHIPPED = [
     *[(task, jac, row) for task, jac in (("table", "JR"), ("cabinet", "JR_prime"))
       for row in ("residual_score_fallback", "search_fallback")],
     ("cabinet", "JR", "search_constant_fallback"),
     ("cabinet", "JR_prime", "search_cvar_fallback"),
+    ("table", "JR", "residual_hold_fallback"),  # the slower residual: its decisions held 5 cycles
 ]  # fmt: skip
 
 
@@ -100,7 +101,9 @@ def test_shipped_score_rows_reproduce_their_cards_on_both_splits(task, jac, row)
     from dualarm_gym.evaluation.runner import run_contender
     from dualarm_gym.experiments import heldout
 
-    name = f"{task}_{jac}_{row.removeprefix('residual_')}"
+    from dualarm_gym.experiments.heldout_rows import FOLDER_SUFFIX
+
+    name = f"{task}_{jac}{FOLDER_SUFFIX[row]}" if row in FOLDER_SUFFIX else f"{task}_{jac}_{row}"
     folder = PRETRAINED_DIR / "heldout"
     metrics_file = (
         folder / name / "split_metrics.json" if "score" in name else folder / f"{name}.metrics.json"

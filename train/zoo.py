@@ -25,7 +25,8 @@ shipped file is what ``ppo.yml`` generates.) What maps where:
   starts every env at the episode's beginning;
 * ``privileged`` is ours alone too (the conditions appended for the critic): a file with it
   on has no Zoo form, and is an error; so are ``lr_schedule: linear``, ``zero_init``,
-  ``critic_burn_in`` and ``fixed_eval_seeds`` (our trainer's), and a per-entry ``log_std_init``;
+  ``critic_burn_in``, ``fixed_eval_seeds`` and ``action_hold`` (our trainer's; the hold is the
+  batched env's, which the Zoo does not step), and a per-entry ``log_std_init``;
   ``target_kl`` is PPO's own and maps as it is.
 """
 
@@ -67,7 +68,8 @@ ZOO_CLI_ONLY = (
 # its envs spread over the episode as the batched env does.
 NOT_IN_ZOO = ("stagger_starts", "privileged")
 # Our trainer's alone, with the value a Zoo run has: any other has no Zoo form (an error).
-OURS_ONLY = {"lr_schedule": "constant", "zero_init": False, "critic_burn_in": 0, "fixed_eval_seeds": False}
+OURS_ONLY = {"lr_schedule": "constant", "zero_init": False, "critic_burn_in": 0, "fixed_eval_seeds": False,
+             "action_hold": 1}  # fmt: skip
 # The Zoo's own optional hyperparameters, written only where they differ from its default.
 ZOO_OPTIONAL = {"frame_stack": 1, "target_kl": None}
 ACTIVATION_CLASSES = {"tanh": "nn.Tanh", "relu": "nn.ReLU"}

@@ -136,6 +136,7 @@ def search_selection_lines(sel: dict[str, Any], searched: str) -> list[str]:
 def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: dict[str, list[int]]) -> str:
     """The card of ``row`` of case ``key`` (``"<task> <jacobian>"``), its file or folder ``path``."""
     task, jac = key.split()
+    hold = 1  # control cycles a PPO row's decision is held (its config's action_hold)
     if row.startswith("search"):
         doc = json.loads(path.read_text())
         searched = path.name.replace("_fallback", "")  # the search's own file
@@ -219,6 +220,14 @@ def card_text(row: str, key: str, path: Path, splits: dict[str, dict], seeds: di
         f'agent = agents.load(agents.PRETRAINED_DIR / "heldout" / "{path.name}")'
         if not row.startswith("search")
         else f'agent, env_id, kw = agents.load_constant(agents.PRETRAINED_DIR / "heldout" / "{path.name}")',
+        *(
+            [
+                f"# it holds each decision for {hold} control cycles in its state",
+                "action, state = agent.predict(obs, episode_start=[True])  # then pass state back each step",
+            ]
+            if hold > 1
+            else []
+        ),
         "```",
         "",
         "## Training",
