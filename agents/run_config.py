@@ -334,8 +334,8 @@ class RunConfig:
             )
         if self.ppo.action_hold > 1 and self.vec_env != "batch":
             raise DualArmError(
-                f"action_hold {self.ppo.action_hold} needs vec_env 'batch' (it holds each env's action "
-                f"until that env's episode ends), got {self.vec_env!r}"
+                f"action_hold {self.ppo.action_hold} needs vec_env 'batch' (only the batched env can stop "
+                f"an env whose episode ends inside a hold), got {self.vec_env!r}"
             )
         if self.n_threads is not None and (
             isinstance(self.n_threads, bool) or not isinstance(self.n_threads, int) or self.n_threads < 1

@@ -15,7 +15,7 @@ alone by 20-30 % between the measurements before and after one learner.
 PPO runs as long as a shipped run (``score.yml``'s ``n_timesteps``, 600k): a shorter one would be
 its critic burn-in alone (100k), whose updates are cheaper, with an evaluation more per step.
 The slower residual PPO (``ppo_hold``: ``score_hold.yml``, each action held 5 cycles) is timed the
-same way, its 120k decisions the same 600k env steps; its rate counts env steps (control cycles).
+same way, for its file's 360k decisions (1.8M env steps); its rate counts env steps (control cycles).
 PPO's line also gives its rate without its evaluations (the search's leaves its validation out)
 and where its time goes (:func:`ppo_breakdown`). ``--ppo-set KEY=VALUE`` times PPO with one of
 ``score.yml``'s settings changed in every env's section (``n_envs``, ``n_steps``, ...): a rate
@@ -77,17 +77,16 @@ def ppo_config(
     from dualarm_gym.agents import training
     from dualarm_gym.agents.run_config import DEFAULT_HYPERPARAMS
 
-    name = hyper
-    hyper = DEFAULT_HYPERPARAMS.with_name(name)
+    path = DEFAULT_HYPERPARAMS.with_name(hyper)
     if overrides:
         if folder is None:
-            raise ValueError("ppo_config: overrides need a folder for the changed copy of score.yml")
-        doc = yaml.safe_load(hyper.read_text())
+            raise ValueError(f"ppo_config: overrides need a folder for the changed copy of {hyper}")
+        doc = yaml.safe_load(path.read_text())
         for section in doc.values():
             section.update(overrides)
-        hyper = folder / name
-        hyper.write_text(yaml.safe_dump(doc))
-    return training.make_config("DualArmTable-v0", timesteps=timesteps, hyperparams=hyper)
+        path = folder / hyper
+        path.write_text(yaml.safe_dump(doc))
+    return training.make_config("DualArmTable-v0", timesteps=timesteps, hyperparams=path)
 
 
 def ppo_rate(timesteps: int | None, overrides: dict | None = None, hyper: str = "score.yml") -> dict:
