@@ -107,13 +107,8 @@ $py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$lo" --tasks ta
 # fallback, the policy search; each split's oracle; both tables; the rows' cards from both
 bash scripts/heldout_score.sh
 HYPER=score_hold.yml SUFFIX=_score_hold bash scripts/heldout_score.sh  # the slower residual PPO
-for case in table_JR table_JR_prime cabinet_JR cabinet_JR_prime; do
-  for row in score score_hold; do
-    [ -d "$dest/${case}_${row}_fallback" ] || $py -m dualarm_gym.experiments.fallback "$dest/${case}_$row" \
-      --out "$dest/${case}_${row}_fallback"
-  done
-done
 bash scripts/heldout_search.sh "$dest"
+bash scripts/heldout_fallbacks.sh "$dest"  # every row's fallback, the searches' too
 bash scripts/heldout_splits.sh "$dest"
 bash scripts/heldout_tables.sh results
 $py -m dualarm_gym.experiments.score_cards results/heldout/report.json results/heldout_indist/report.json
