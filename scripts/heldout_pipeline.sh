@@ -108,6 +108,7 @@ $py -m dualarm_gym.experiments.heldout --diagnostic $diag --dir "$lo" --tasks ta
 bash scripts/heldout_score.sh
 HYPER=score_hold.yml SUFFIX=_score_hold bash scripts/heldout_score.sh  # the slower residual PPO
 bash scripts/heldout_search.sh "$dest"
+bash scripts/heldout_search_seeds.sh  # a case's best search on seeds 0-2 and the choice
 bash scripts/heldout_fallbacks.sh "$dest"  # every row's fallback, the searches' too
 bash scripts/heldout_splits.sh "$dest"
 bash scripts/heldout_tables.sh results
