@@ -714,6 +714,8 @@ LEARNING: dict[str, Mutation] = {
     "fallback: the probe's ranges on the policy's few episodes": _layer(("tests/test_fallback.py",),
         ("agents/fallback.py", "for k in range(episodes, max(episodes, probe_episodes) if probe else 0):",
          "for k in range(0):")),
+    "fallback: its bound changed, the shipped fallbacks not fitted again": _layer(("tests/test_fallback.py",),
+        ("agents/fallback.py", "OSCILLATION = 2.0\n", "OSCILLATION = 2.5\n")),
     "fallback: the oscillation not watched": _layer(("tests/test_fallback.py",),
         ("agents/fallback.py", "float(np.std(self._errors)) > self._max_std", "False")),
     "fallback: its file not read with the agent": _layer(("tests/test_fallback.py",),

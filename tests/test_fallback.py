@@ -278,3 +278,29 @@ def test_the_probe_is_kept_only_where_it_costs_little_on_the_validation_episodes
         assert ("probe_low" in bounds) is kept
         np.testing.assert_allclose(choice["validation_force_rmse"]["with"], with_probe, rtol=1e-9)
         np.testing.assert_allclose(choice["validation_force_rmse"]["without"], without, rtol=1e-9)
+
+
+@pytest.mark.recorded
+def test_a_shipped_fallback_is_what_the_fit_gives_now(tmp_path):
+    """The shipped table `J_R` search's fallback, fitted again from its schedule by today's code,
+    gives the bounds it ships with (a fallback changed without `scripts/heldout_fallbacks.sh`
+    would leave every shipped fallback row stale): the same steps and choice, the ranges and the
+    scores to a tolerance far above other CPUs' rounding (measured: identical on AMD EPYC)."""
+    from dualarm_gym.agents import PRETRAINED_DIR
+
+    folder = PRETRAINED_DIR / "heldout"
+    shipped = json.loads((folder / "table_JR_search_fallback.json").read_text())["fallback"]
+    again = fallback.make(folder / "table_JR_search.json", tmp_path / "again.json")
+    assert sorted(again) == sorted(shipped)
+    for key in ("format", "episodes", "validation_seed", "probe_steps", "probe_episodes", "window_steps",
+                "ramp_steps"):  # fmt: skip
+        assert again[key] == shipped[key], key
+    for key in ("low", "high", "probe_low", "probe_high"):
+        np.testing.assert_allclose(again[key], shipped[key], rtol=1e-4, atol=1e-6, err_msg=key)
+    np.testing.assert_allclose(again["max_force_error_std"], shipped["max_force_error_std"], rtol=1e-3)
+    mine, theirs = again["probe_choice"], shipped["probe_choice"]
+    assert mine["kept"] is theirs["kept"] is True and mine["tolerance"] == theirs["tolerance"]
+    for key in ("with", "without"):
+        np.testing.assert_allclose(
+            mine["validation_force_rmse"][key], theirs["validation_force_rmse"][key], rtol=1e-3
+        )
