@@ -27,9 +27,10 @@ from dualarm_gym.storage import atomic_write_json
 PROBE_TOLERANCE = 0.02
 
 
-def validation_rmse(agent, env_id: str, env_kwargs: dict[str, Any], bounds: dict[str, Any]) -> float:
+def validation_rmse(agent, env_id: str, env_kwargs: dict[str, Any], bounds: dict[str, Any]) -> float | None:
     """Mean force RMSE [N] of ``agent`` with the fallback ``bounds`` on the validation episodes
-    they were fitted on, scored as the evaluation scores (``run_episode``, the contact force)."""
+    they were fitted on, scored as the evaluation scores (``run_episode``, the contact force);
+    None where one of them diverged."""
     import gymnasium as gym
 
     from dualarm_gym.evaluation.metrics import episode_metrics
@@ -44,7 +45,7 @@ def validation_rmse(agent, env_id: str, env_kwargs: dict[str, Any], bounds: dict
             rmse.append(episode_metrics(episode.log, episode.diverged)["force_rmse"])
     finally:
         env.close()
-    return float(np.mean(rmse))  # nan where one diverged: then the probe is not taken
+    return float(np.mean(rmse)) if np.all(np.isfinite(rmse)) else None
 
 
 def fit_with_probe_choice(
@@ -63,7 +64,10 @@ def fit_with_probe_choice(
     without = fit(agent, env_id, env_kwargs, episodes, 0.0)
     rmse = {"with": validation_rmse(agent, env_id, env_kwargs, bounds)}
     rmse["without"] = validation_rmse(agent, env_id, env_kwargs, without)
-    kept = bool(rmse["with"] <= (1.0 + tolerance) * rmse["without"])
+    if rmse["with"] is None or rmse["without"] is None:  # diverged: kept only where it diverged without
+        kept = rmse["without"] is None
+    else:
+        kept = bool(rmse["with"] <= (1.0 + tolerance) * rmse["without"])
     choice = {"probe_seconds": probe_seconds, "tolerance": tolerance, "validation_force_rmse": rmse,
               "kept": kept}  # fmt: skip
     return {**(bounds if kept else without), "probe_choice": choice}
@@ -123,13 +127,11 @@ def main(argv: list[str] | None = None) -> int:
     bounds = make(args.source, args.out, args.episodes, args.probe)
     where = args.out if str(args.out).endswith(".json") else f"{args.out}/{FALLBACK_FILE}"
     choice = bounds.get("probe_choice")
-    why = (
-        ""
-        if choice is None
-        else " (validation force RMSE with the probe {with:.4f} N, without {without:.4f} N)".format(
-            **choice["validation_force_rmse"]
-        )
-    )
+    why = ""
+    if choice is not None:
+        rmse = choice["validation_force_rmse"]
+        with_, without = ("diverged" if v is None else f"{v:.4f} N" for v in (rmse["with"], rmse["without"]))
+        why = f" (validation force RMSE with the probe {with_}, without {without})"
     print(
         f"wrote {where}: a probe of {bounds['probe_steps']} steps{why}, "
         f"window std bound {bounds['max_force_error_std']:.3f} N"
