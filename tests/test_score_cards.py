@@ -100,7 +100,6 @@ def test_shipped_score_rows_reproduce_their_cards_on_both_splits(task, jac, row)
     from dualarm_gym.evaluation.metrics import episode_metrics
     from dualarm_gym.evaluation.runner import run_contender
     from dualarm_gym.experiments import heldout
-
     from dualarm_gym.experiments.heldout_rows import FOLDER_SUFFIX
 
     name = f"{task}_{jac}{FOLDER_SUFFIX[row]}" if row in FOLDER_SUFFIX else f"{task}_{jac}_{row}"
