@@ -12,19 +12,25 @@ from its report (results/heldout{,_indist}/report.json, scripts/heldout_tables.s
 import argparse
 import json
 import sys
+from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
-import dualarm_gym  # noqa: F401  (registers the envs)
-from dualarm_gym import agents
-from dualarm_gym.agents.constant import load_constant
 from dualarm_gym.agents.fallback import FallbackAgent, fit
 from dualarm_gym.evaluation import stats
 from dualarm_gym.evaluation.metrics import episode_metrics, reduction
-from dualarm_gym.evaluation.runner import agent_settings, run_episode
+from dualarm_gym.evaluation.runner import load_agent, make_env, run_episode
+from dualarm_gym.experiments import heldout
 
 REPORTS = {"heldout": "results/heldout/report.json", "indist": "results/heldout_indist/report.json"}
+
+
+def table_rows(split: str) -> list:
+    """The tables' rows on ``split`` (``heldout.contenders``: each row's env kwargs as they run it)."""
+    rows, _ = heldout.contenders(
+        Path("agents/pretrained/heldout"), env={**heldout.HELDOUT_ENV, "split": split}
+    )
+    return rows
 
 
 def main(argv: list[str]) -> int:
@@ -39,10 +45,8 @@ def main(argv: list[str]) -> int:
     report = json.load(open(REPORTS[args.split]))
     case = report["cases"][args.case]
     fixed = {e["seed"]: e["force_rmse"] for e in case["per_seed"][case["best_fixed"]]}
-    env_id, kwargs = agent_settings(args.policy)
-    kwargs.pop("action_mode", None)
-    policy = load_constant(args.policy)[0] if args.policy.endswith(".json") else agents.load(args.policy)
-    env = gym.make(env_id, **{**kwargs, "split": args.split})
+    (row,) = [c for c in table_rows(args.split) if c.agent_path == str(Path(args.policy).resolve())]
+    policy, env = load_agent(row.agent_path), make_env(row)
     seeds = report["seeds"]
     mean_fixed = np.mean([fixed[s] for s in seeds])
     print(f"{args.case}, split {args.split}, best fixed {case['best_fixed']}: {mean_fixed:.3f} N")
@@ -50,7 +54,7 @@ def main(argv: list[str]) -> int:
     print("|---|---|---|---|---|")
     for spec in args.probe:
         seconds, episodes = float(spec.split(":")[0]), int(spec.split(":")[1])
-        bounds = fit(policy, env_id, kwargs, probe_seconds=seconds, probe_episodes=episodes)
+        bounds = fit(policy, row.env_id, row.env_kwargs, probe_seconds=seconds, probe_episodes=episodes)
         agent = FallbackAgent(policy, bounds)
         rmse, inside, after = [], [], []
         for seed in seeds:

@@ -1,6 +1,6 @@
-"""Where every shipped fallback hands over (docs/fallback_probe.md): each row with a fallback in
-agents/pretrained/heldout/, loaded as a user loads it, on both test splits' 30 seeds (the tables'
-episodes: its own env kwargs on the split). Prints, per row and split, the episodes it handed to
+"""Where every shipped fallback hands over (docs/fallback_probe.md): each of the tables' rows with
+a fallback (agents/pretrained/heldout/), loaded and run as the tables run it, on both test
+splits' 30 seeds. Prints, per row and split, the episodes it handed to
 the analytic controller in the probe, right at its end (before the policy's first action) and
 later, with the seeds of the in-distribution ones.
 
@@ -11,28 +11,16 @@ import sys
 from multiprocessing import Pool
 from pathlib import Path
 
-import gymnasium as gym
+from fallback_probe import table_rows
 
-import dualarm_gym  # noqa: F401  (registers the envs)
-from dualarm_gym import agents
-from dualarm_gym.agents.constant import load_constant
-from dualarm_gym.evaluation.runner import agent_settings, run_episode
+from dualarm_gym.evaluation.runner import load_agent, make_env, run_episode
 from dualarm_gym.experiments.heldout import INDIST_SEEDS, SEEDS
 
-HELDOUT = Path("agents/pretrained/heldout")
 
-
-def rows() -> list[Path]:
-    folders = sorted(p for p in HELDOUT.glob("*_fallback") if (p / "fallback.json").is_file())
-    return folders + sorted(HELDOUT.glob("*_fallback.json"))
-
-
-def switches(job: tuple[Path, str]) -> tuple[str, str, list[int], list[int], list[int]]:
+def switches(job: tuple[str, str]) -> tuple[str, str, list[int], list[int], list[int]]:
     path, split = job
-    agent = load_constant(path)[0] if path.suffix == ".json" else agents.load(path)
-    env_id, kwargs = agent_settings(path)
-    kwargs.pop("action_mode", None)
-    env = gym.make(env_id, **{**kwargs, "split": split})
+    (row,) = [c for c in table_rows(split) if c.agent_path == path]
+    agent, env = load_agent(path), make_env(row)
     probe = int(agent.bounds.get("probe_steps", 0))
     inside, at_end, later = [], [], []
     for seed in INDIST_SEEDS if split == "indist" else SEEDS:
@@ -41,11 +29,12 @@ def switches(job: tuple[Path, str]) -> tuple[str, str, list[int], list[int], lis
         if step is not None:
             (inside if step < probe else at_end if step == probe else later).append(seed)
     env.close()
-    return path.name, split, inside, at_end, later
+    return Path(path).name, split, inside, at_end, later
 
 
 def main() -> int:
-    jobs = [(p, split) for p in rows() for split in ("indist", "heldout")]
+    paths = [c.agent_path for c in table_rows("indist") if c.kind.endswith("_fallback") and c.agent_path]
+    jobs = [(p, split) for p in paths for split in ("indist", "heldout")]
     with Pool(2) as pool:
         found = pool.map(switches, jobs)
     print("| row | split | in the probe | at its end | later | in distribution: seeds |")
