@@ -36,9 +36,10 @@ ENV_KWARG_OPTIONS = ("jacobian", "control_hz", "gains", "episode_seconds")
 VEC_ENVS = ("batch", "subproc", "dummy")
 PRIVILEGED = ("none", "critic", "teacher")  # PPOSettings.privileged
 LR_SCHEDULES = ("constant", "linear")  # PPOSettings.lr_schedule
+ROLLOUTS = ("sb3", "batched")  # PPOSettings.rollouts (dualarm_gym.agents.batched_rollouts)
 # what run folders and hyperparameter files from before these settings ran with
 LEGACY_PPO = {"target_kl": None, "lr_schedule": "constant", "zero_init": False, "critic_burn_in": 0,
-              "fixed_eval_seeds": False, "eval_envs": 1, "action_hold": 1}  # fmt: skip
+              "fixed_eval_seeds": False, "eval_envs": 1, "action_hold": 1, "rollouts": "sb3"}  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,6 +105,11 @@ class PPOSettings:
             ``critic_burn_in`` count decisions, ``k`` env steps each (``gamma`` discounts per
             decision), and the saved agent holds its actions the same way when it acts. Batched
             env only; PPO's memoryless MLP (not with ``frame_stack > 1`` or an LSTM).
+        rollouts: how PPO collects its rollouts. ``"sb3"``: SB3's ``collect_rollouts``, the
+            policy's forward pass in torch once per step; ``"batched"``: the same rollouts, the
+            action's mean in numpy, the values and log-probabilities in one pass over the
+            rollout (:mod:`dualarm_gym.agents.batched_rollouts`). Batched env only; PPO's
+            memoryless MLP (not with ``frame_stack > 1``, an LSTM or a privileged critic).
     """
 
     n_timesteps: int
@@ -140,6 +146,7 @@ class PPOSettings:
     fixed_eval_seeds: bool
     eval_envs: int
     action_hold: int
+    rollouts: str
 
     def __post_init__(self):
         # Each field checked and stored as a plain Python value (numpy scalars are accepted; a
@@ -190,6 +197,17 @@ class PPOSettings:
         )
         if self.lr_schedule not in LR_SCHEDULES:
             raise choice_error("lr_schedule", self.lr_schedule, LR_SCHEDULES)
+        if self.rollouts not in ROLLOUTS:
+            raise choice_error("rollouts", self.rollouts, ROLLOUTS)
+        if self.rollouts == "batched" and (
+            checked["lstm_hidden_size"] or checked["frame_stack"] > 1 or self.privileged != "none"
+        ):
+            raise DualArmError(
+                f"rollouts 'batched' is built on PPO's memoryless MLP policy: set frame_stack 1, "
+                f"lstm_hidden_size 0 and privileged 'none', got frame_stack {checked['frame_stack']}, "
+                f"lstm_hidden_size {checked['lstm_hidden_size']} and privileged {self.privileged!r}"
+            )
+        checked["rollouts"] = str(self.rollouts)
         checked["critic_burn_in"] = _int_value("critic_burn_in", self.critic_burn_in, 0)
         for name in ("zero_init", "fixed_eval_seeds"):
             checked[name] = _bool_value(name, getattr(self, name))
@@ -336,6 +354,10 @@ class RunConfig:
             raise DualArmError(
                 f"action_hold {self.ppo.action_hold} needs vec_env 'batch' (only the batched env can stop "
                 f"an env whose episode ends inside a hold), got {self.vec_env!r}"
+            )
+        if self.ppo.rollouts == "batched" and self.vec_env != "batch":
+            raise DualArmError(
+                f"rollouts 'batched' needs vec_env 'batch' (its infos and its steps), got {self.vec_env!r}"
             )
         if self.n_threads is not None and (
             isinstance(self.n_threads, bool) or not isinstance(self.n_threads, int) or self.n_threads < 1

@@ -121,8 +121,9 @@ def make_vec_env(config: RunConfig, n_envs: int | None = None, stagger: bool | N
     if config.vec_env == "batch":
         spread = config.ppo.stagger_starts if stagger is None else stagger
         kwargs, hold = dict(config.env_kwargs), config.ppo.action_hold
+        infos = "ends" if config.ppo.rollouts == "batched" else "all"
         venv = VecMonitor(
-            BatchedVecEnv(config.env_id, n, kwargs, config.n_threads, stagger=spread, hold=hold)
+            BatchedVecEnv(config.env_id, n, kwargs, config.n_threads, stagger=spread, hold=hold, infos=infos)
         )
     else:
         fns: list[Callable[[], gym.Env]] = [
@@ -382,12 +383,16 @@ def train(
 
 
 def algorithm(ppo: PPOSettings):
-    """``(the SB3 algorithm class, its policy's name)`` of the settings: PPO's MLP, or
-    sb3-contrib's RecurrentPPO where ``lstm_hidden_size > 0``."""
+    """``(the SB3 algorithm class, its policy's name)``: PPO's MLP (``rollouts: batched``: its
+    :mod:`~dualarm_gym.agents.batched_rollouts`), or RecurrentPPO where ``lstm_hidden_size > 0``."""
     if ppo.lstm_hidden_size:
         from sb3_contrib import RecurrentPPO
 
         return RecurrentPPO, "MlpLstmPolicy"
+    if ppo.rollouts == "batched":
+        from dualarm_gym.agents.batched_rollouts import ppo_class
+
+        return ppo_class(), "MlpPolicy"
     from stable_baselines3 import PPO
 
     return PPO, "MlpPolicy"

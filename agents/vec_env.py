@@ -11,6 +11,9 @@ same step with its last observation in ``info["terminal_observation"]``,
 With ``hold = k`` one :meth:`step` holds each env's action for ``k`` control cycles, stepped
 natively in turn, and returns their summed reward (frame skipping, a policy deciding every ``k``
 cycles); an env whose episode ends within them stops there, its last cycle's ``info`` returned.
+
+With ``infos="ends"`` only the envs whose episode ended get their ``info`` (the others an empty
+dict): PPO's batched rollouts (:mod:`dualarm_gym.agents.batched_rollouts`) read nothing else.
 """
 
 from __future__ import annotations
@@ -25,6 +28,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 import dualarm_gym  # noqa: F401  (registers the env ids)
 from dualarm_gym.agents.observations import check_hold
 from dualarm_gym.envs.vector import DualArmVectorEnv
+from dualarm_gym.errors import choice_error
+
+INFOS = ("all", "ends")  # BatchedVecEnv's infos
 
 
 class BatchedVecEnv(VecEnv):
@@ -43,6 +49,8 @@ class BatchedVecEnv(VecEnv):
             per env holds N samples of one moment of the task (measured: PPO learns the table task
             much more slowly so). Off: exactly ``DummyVecEnv``'s episodes.
         hold: control cycles each action is held (1: one cycle per step, ``DummyVecEnv``'s steps).
+        infos: ``"all"``, an ``info`` per env per step (``DummyVecEnv``'s); ``"ends"``, only for
+            the envs whose episode ended in the step, an empty dict for the others.
     """
 
     def __init__(
@@ -54,6 +62,7 @@ class BatchedVecEnv(VecEnv):
         threading: str = "pool",
         stagger: bool = False,
         hold: int = 1,
+        infos: str = "all",
     ):
         venv = gym.make_vec(
             env_id,
@@ -69,6 +78,9 @@ class BatchedVecEnv(VecEnv):
         self.metadata = dict(venv.envs[0].metadata)
         self.stagger = stagger
         self.hold = check_hold(hold, "BatchedVecEnv")
+        if infos not in INFOS:
+            raise choice_error("BatchedVecEnv infos", infos, INFOS)
+        self.infos = infos
         self._actions: np.ndarray | None = None
 
     @property
@@ -116,11 +128,17 @@ class BatchedVecEnv(VecEnv):
         obs = venv.observations.copy()
         truncated = venv.truncations
         dones = truncated | venv.terminations
-        infos = venv.env_infos()
-        for i, info in enumerate(infos):
-            # SB3 bootstraps the value of a time limit's last state, not of a terminated one
-            info["TimeLimit.truncated"] = bool(truncated[i])
+        if self.infos == "all":
+            infos = venv.env_infos()
+            for i, info in enumerate(infos):
+                # SB3 bootstraps the value of a time limit's last state, not of a terminated one
+                info["TimeLimit.truncated"] = bool(truncated[i])
+        else:
+            infos = [{} for _ in range(self.num_envs)]
         for i in map(int, np.flatnonzero(dones)):
+            if self.infos != "all":
+                infos[i] = venv.env_info(i)
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i])
             infos[i]["terminal_observation"] = obs[i].copy()
             self.reset_infos[i] = venv.reset_env(i)
             obs[i] = venv.observations[i]

@@ -149,16 +149,19 @@ def ppo_breakdown(timesteps: int | None, overrides: dict | None = None, hyper: s
     from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
     from dualarm_gym import native
+    from dualarm_gym.agents import batched_rollouts
 
-    targets = {"rollouts": (OnPolicyAlgorithm, "collect_rollouts"), "updates": (PPO, "train"),
-               "evaluations": (callbacks, "evaluate_policy"),
+    # SB3's collection, or (rollouts: batched) the module's, which its PPO subclass calls instead
+    targets = {"rollouts": (OnPolicyAlgorithm, "collect_rollouts"), "batched": (batched_rollouts, "collect"),
+               "updates": (PPO, "train"), "evaluations": (callbacks, "evaluate_policy"),
                "native": (native.BatchStep, "step")}  # fmt: skip
     with _Timers(targets) as t:
         rate = ppo_rate(timesteps, overrides, hyper)
     evaluations = t.total("evaluations")
+    collection = t.total("rollouts") + t.total("batched", set())
     seconds = {
-        "collection": t.total("rollouts") - t.total("evaluations", {"rollouts"}),
-        "collection_native_steps": t.total("native", {"rollouts"}),
+        "collection": collection - t.total("evaluations", {"rollouts"}) - t.total("evaluations", {"batched"}),
+        "collection_native_steps": t.total("native", {"rollouts"}) + t.total("native", {"batched"}),
         "updates": t.total("updates"),
         "evaluations": evaluations,
     }

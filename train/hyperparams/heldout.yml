@@ -51,6 +51,7 @@ DualArmTable-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -88,4 +89,5 @@ DualArmCabinet-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3
   torch_threads: 1

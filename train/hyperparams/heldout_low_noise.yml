@@ -54,6 +54,7 @@ DualArmTable-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -91,4 +92,5 @@ DualArmCabinet-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3
   torch_threads: 1

@@ -48,6 +48,7 @@ DualArmTable-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3
   torch_threads: 1
 
 DualArmCabinet-v0:
@@ -85,4 +86,5 @@ DualArmCabinet-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3
   torch_threads: 1

@@ -50,6 +50,7 @@ DualArmTable-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3
 
 DualArmCabinet-v0:
   env_kwargs:
@@ -91,6 +92,7 @@ DualArmCabinet-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3
 
 DualArmMobileTable-v0:
   env_kwargs:
@@ -132,3 +134,4 @@ DualArmMobileTable-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3

@@ -49,4 +49,5 @@ DualArmTable-v0:
   fixed_eval_seeds: false
   eval_envs: 1
   action_hold: 1
+  rollouts: sb3
   torch_threads: 1        # the updates' (rollouts run on one: there 2 fought the env's threads)

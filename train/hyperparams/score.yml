@@ -55,6 +55,7 @@ DualArmTable-v0:
   fixed_eval_seeds: true
   eval_envs: 8
   action_hold: 1
+  rollouts: sb3
 
 DualArmCabinet-v0:
   env_kwargs: *score_env
@@ -94,3 +95,4 @@ DualArmCabinet-v0:
   fixed_eval_seeds: true
   eval_envs: 8
   action_hold: 1
+  rollouts: sb3

@@ -54,6 +54,7 @@ DualArmTable-v0:
   fixed_eval_seeds: true
   eval_envs: 8
   action_hold: 5
+  rollouts: sb3
 
 DualArmCabinet-v0:
   env_kwargs: *score_env
@@ -93,3 +94,4 @@ DualArmCabinet-v0:
   fixed_eval_seeds: true
   eval_envs: 8
   action_hold: 5
+  rollouts: sb3
