@@ -9,6 +9,8 @@
 # run at once on 8 batched envs (eval_envs), seeds 20000-20007: the policy search's validation episodes;
 # while the policy is still the zero action (the burn-in) its evaluation is skipped (step 0's score).
 # The base: each case's best analytic row (--env-kwargs: scripts/heldout_score.sh).
+# rollouts: batched collects SB3's rollouts with one critic pass per rollout (agents/batched_rollouts.py):
+# 0.56x the env's rate in the loop against 0.48x with SB3's collect_rollouts (docs/training_rates.md).
 
 DualArmTable-v0:
   env_kwargs: &score_env
@@ -55,7 +57,7 @@ DualArmTable-v0:
   fixed_eval_seeds: true
   eval_envs: 8
   action_hold: 1
-  rollouts: sb3
+  rollouts: batched
 
 DualArmCabinet-v0:
   env_kwargs: *score_env
@@ -95,4 +97,4 @@ DualArmCabinet-v0:
   fixed_eval_seeds: true
   eval_envs: 8
   action_hold: 1
-  rollouts: sb3
+  rollouts: batched
