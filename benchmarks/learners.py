@@ -23,6 +23,7 @@ only, of a configuration that no shipped run was trained with.
 
     python -m benchmarks.learners [--env-steps 20000] [--ppo-steps N] [--ppo-hold-steps N]
         [--generations 3] [--search-repeats 3] [--ppo-set n_envs=128 --ppo-set n_steps=16]
+    python -m benchmarks.learners --breakdown [--ppo-set rollouts=sb3]   # every-cycle PPO alone
 """
 
 from __future__ import annotations
@@ -293,7 +294,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.breakdown:
         b = ppo_breakdown(args.ppo_steps, overrides)
         t = b["seconds"]
-        print(f"PPO: {b['timesteps']} env steps in {b['wall_s']} s ({b['steps_per_s']:.0f}/s)")
+        b["ratio_in_run"] = b["steps_per_s"] / (b["env_steps"] / b["native_s"])
+        print(
+            f"PPO: {b['timesteps']} env steps in {b['wall_s']} s ({b['steps_per_s']:.0f}/s), "
+            f"{b['ratio_in_run']:.2f}x its env's native steps in the same loop"
+        )
         print(
             f"  collection {t['collection']} s, of which the batched env's native steps "
             f"{t['collection_native_steps']} s; updates {t['updates']} s; evaluations "
