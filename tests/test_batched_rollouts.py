@@ -28,19 +28,20 @@ def _config(tmp_path, rollouts: str, **changes):
     entry["env_kwargs"]["episode_seconds"] = 1.3
     entry.update(n_envs=N_ENVS, n_steps=N_STEPS, batch_size=64, n_epochs=1, rollouts=rollouts)
     entry.update(critic_burn_in=0, eval_every=10**6, n_eval_episodes=1, eval_envs=1, **changes)
+    tmp_path.mkdir(parents=True, exist_ok=True)
     path = tmp_path / f"score_{rollouts}.yml"
     path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))
     return training.make_config("DualArmTable-v0", seed=7, timesteps=2 * N_STEPS * N_ENVS, hyperparams=path)
 
 
-def _model(tmp_path, rollouts: str):
+def _model(tmp_path, rollouts: str, **changes):
     """A new PPO of the run config, its actor's last layer set to random weights (the same for
     either collection), ready to collect its first rollout."""
     import torch
 
     from dualarm_gym.agents import training
 
-    config = _config(tmp_path, rollouts)
+    config = _config(tmp_path, rollouts, **changes)
     model, _ = training._new_model(config, tmp_path / rollouts)
     torch.manual_seed(11)
     with torch.no_grad():
@@ -100,14 +101,17 @@ def test_the_numpy_actor_is_the_policys_mean(tmp_path):
     np.testing.assert_allclose(actor.std, model.policy.log_std.exp().detach().numpy(), rtol=1e-6)
 
 
-def test_batched_rollouts_collect_what_sb3_collects(tmp_path, monkeypatch):
+@pytest.mark.parametrize("hold", [1, 3])
+def test_batched_rollouts_collect_what_sb3_collects(tmp_path, monkeypatch, hold):
     """Two rollouts, with PPO's update between them: the batched collection's buffer (observations,
     actions, rewards with the time limit's bootstrapped value, episode starts: to the bit; values,
     log-probabilities, advantages, returns: to float32 rounding), the normaliser's statistics and
-    the episodes the monitor counted equal SB3's own collect_rollouts with the same noise."""
+    the episodes the monitor counted equal SB3's own collect_rollouts with the same noise; with
+    each action held 3 cycles too (action_hold: the batched env steps the hold)."""
     from dualarm_gym.agents.batched_rollouts import ppo_class
 
-    (ours, ours_cb), (sb3, sb3_cb) = _model(tmp_path, "batched"), _model(tmp_path, "sb3")
+    ours, ours_cb = _model(tmp_path / "ours", "batched", action_hold=hold)
+    sb3, sb3_cb = _model(tmp_path / "sb3", "sb3", action_hold=hold)
     assert type(ours) is ppo_class() and type(sb3) is not ppo_class()
     for k, seed in enumerate((3, 4)):
         a, b = _collect(ours, ours_cb, seed, monkeypatch), _collect(sb3, sb3_cb, seed, monkeypatch)
@@ -125,7 +129,7 @@ def test_batched_rollouts_collect_what_sb3_collects(tmp_path, monkeypatch):
             np.testing.assert_array_equal(x.var, y.var, err_msg=name)
             assert x.count == y.count
         np.testing.assert_array_equal(ours.env.returns, sb3.env.returns)
-        assert ours.num_timesteps == sb3.num_timesteps == (k + 1) * N_STEPS * N_ENVS
+        assert ours.num_timesteps == sb3.num_timesteps == (k + 1) * N_STEPS * N_ENVS  # decisions
         assert [e["l"] for e in ours.ep_info_buffer] == [e["l"] for e in sb3.ep_info_buffer]
         assert [e["r"] for e in ours.ep_info_buffer] == [e["r"] for e in sb3.ep_info_buffer]
         # PPO's update of the buffer (SB3's own, either way); then one policy for both again: the
