@@ -24,12 +24,12 @@ paid on cold caches between two native steps.
   operations as SB3's ``RunningMeanStd.update`` (the same numbers to the bit, without its
   Python layers).
 
-Everything else is SB3's: the ``VecNormalize`` and ``VecMonitor`` wrappers step as before, the
-callbacks see each step, time limits are bootstrapped with the critic's value of the last
-observation (SB3's issue #633), the buffer's returns and advantages are SB3's GAE, and the
-updates are PPO's ``train``. The rollout is the one SB3 would collect for the same noise draws,
-to float32 rounding (``tests/test_batched_rollouts.py`` holds it to SB3's own
-``collect_rollouts`` step by step). Built for PPO's memoryless MLP policy with a Gaussian action
+Everything else is SB3's: the callbacks see each step, time limits are bootstrapped with the
+critic's value of the last observation (SB3's issue #633), the buffer's returns and advantages
+are SB3's GAE, and the updates are PPO's ``train``. The draws are SB3's own too: for a seed,
+``torch.randn`` over the rollout gives the stream that SB3's ``Normal`` samples draw step by
+step. The rollout is the one SB3 would collect for the same draws, to float32 rounding
+(``tests/test_batched_rollouts.py`` holds it to SB3's own ``collect_rollouts`` step by step). Built for PPO's memoryless MLP policy with a Gaussian action
 (no gSDE, no window, no LSTM, no privileged critic) over the batched env.
 """
 
@@ -40,8 +40,6 @@ import time
 import numpy as np
 
 from dualarm_gym.errors import DualArmError
-
-ROLLOUTS = ("sb3", "batched")  # PPOSettings.rollouts
 
 
 def _ppo_class():
@@ -164,8 +162,8 @@ def collect(model, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         buffer.log_probs[:] = log_probs.numpy().reshape(n_steps, n_envs)
         if ends:
             last = torch.as_tensor(np.stack([o for _, _, o in ends]))
-            for (step, i, _), value in zip(ends, policy.predict_values(last).numpy()[:, 0], strict=True):
-                buffer.rewards[step, i] += model.gamma * value
+            for (k, i, _), value in zip(ends, policy.predict_values(last).numpy()[:, 0], strict=True):
+                buffer.rewards[k, i] += model.gamma * value
         last_values = policy.predict_values(torch.as_tensor(new_obs))
     buffer.pos, buffer.full = buffer.buffer_size, True
     buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)

@@ -775,7 +775,7 @@ LEARNING: dict[str, Mutation] = {
         ("agents/training.py", "    rate = steps * config.ppo.action_hold / max(seconds, 1e-9)",
          "    rate = steps / max(seconds, 1e-9)")),
     "batched rollouts: no time limit bootstrapped": _layer(("tests/test_batched_rollouts.py",),
-        ("agents/batched_rollouts.py", "                buffer.rewards[step, i] += model.gamma * value",
+        ("agents/batched_rollouts.py", "                buffer.rewards[k, i] += model.gamma * value",
          "                pass")),
     "batched rollouts: the episode starts one step late": _layer(("tests/test_batched_rollouts.py",),
         ("agents/batched_rollouts.py", "        buffer.episode_starts[n_steps] = model._last_episode_starts",
