@@ -29,8 +29,9 @@ critic's value of the last observation (SB3's issue #633), the buffer's returns 
 are SB3's GAE, and the updates are PPO's ``train``. The draws are SB3's own too: for a seed,
 ``torch.randn`` over the rollout gives the stream that SB3's ``Normal`` samples draw step by
 step. The rollout is the one SB3 would collect for the same draws, to float32 rounding
-(``tests/test_batched_rollouts.py`` holds it to SB3's own ``collect_rollouts`` step by step). Built for PPO's memoryless MLP policy with a Gaussian action
-(no gSDE, no window, no LSTM, no privileged critic) over the batched env.
+(``tests/test_batched_rollouts.py`` holds it to SB3's own ``collect_rollouts`` step by step).
+Built for PPO's memoryless MLP policy with a Gaussian action (no gSDE, no window, no LSTM, no
+privileged critic) over the batched env.
 """
 
 from __future__ import annotations
