@@ -794,6 +794,15 @@ LEARNING: dict[str, Mutation] = {
          "        actions = actor.mean(model._last_obs) + actor.std * noise[0]")),
     "batched rollouts: an ended episode without its info": _layer(("tests/test_batched_rollouts.py",),
         ("agents/vec_env.py", "                infos[i] = venv.env_info(i)\n", "")),
+    "worker pool: the stop signal raised in its handler": _layer(("tests/test_interrupts.py",),
+        ("dualarm_gym/evaluation/workers.py", "            pool.signum = signum\n            return",
+         "            pool.signum = signum\n            raise _stop_error(signum)")),
+    "worker pool: a second signal recorded, not acted on": _layer(("tests/test_interrupts.py",),
+        ("dualarm_gym/evaluation/workers.py", "        if pool.signum is None:", "        if True:")),
+    "worker pool: a signal after the last result forgotten": _layer(("tests/test_interrupts.py",),
+        ("dualarm_gym/evaluation/workers.py", "            pool.check_stop()  # a signal after", "            pass  # a signal after")),
+    "worker pool: an ignored SIGHUP taken over": _layer(("tests/test_interrupts.py",),
+        ("dualarm_gym/evaluation/workers.py", "if any(h is d for d in defaults)}", "if h is not None}")),
 }  # fmt: skip
 
 MUTATIONS: dict[str, Mutation] = (

@@ -269,3 +269,65 @@ def test_a_run_whose_output_pipe_is_gone_still_saves_its_checkpoint(tmp_path, sl
         proc.wait(timeout=30)
     assert status == 128 + signal.SIGTERM, err_path.read_text()
     assert agents.load(training.latest_checkpoint(run)).num_timesteps > 0
+
+
+# -- the pool itself -----------------------------------------------------------------------
+
+_POOL_SCRIPT = """
+import os, signal, sys, time
+from dualarm_gym.evaluation.workers import worker_pool
+signals = [getattr(signal, name) for name in sys.argv[1:]]
+try:
+    with worker_pool(2, "kept.") as pool:
+        print(sorted(pool.imap_unordered(abs, [-1, -2])), flush=True)
+        for signum in signals:
+            os.kill(os.getpid(), signum)
+        time.sleep(0.3)  # a handler that raised would end the block here
+        print("the block went on to its next poll", flush=True)
+        if os.environ.get("POLL_AGAIN", "1") == "1":
+            for _ in pool.imap_unordered(abs, range(-4, 0)):
+                print("a result after the signal", flush=True)
+except KeyboardInterrupt:
+    print("KeyboardInterrupt", flush=True)
+    sys.exit(130)
+"""
+
+
+def _pool_script(*signals: str, **popen) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", _POOL_SCRIPT, *signals], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60, **popen)  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "status"), [("SIGTERM", 143), ("SIGINT", 130), ("SIGHUP", 129)])
+def test_a_stop_signal_in_the_pool_is_raised_at_its_next_poll_not_in_the_handler(name, status):
+    """The handler only records the signal: an exception raised in it could land just after the
+    main thread took one of the pool's locks, and the pool's manager thread would then wait for
+    that lock forever (a hang at exit). The pool raises it where it waits, holding no lock."""
+    done = _pool_script(name)
+    assert done.returncode == status, done.stdout + done.stderr
+    assert done.stdout.splitlines() == ["[1, 2]", "the block went on to its next poll"] + (
+        ["KeyboardInterrupt"] if name == "SIGINT" else []
+    ), done.stdout
+    stopped = "Ctrl-C" if name == "SIGINT" else name
+    assert f"{stopped}: stopped the workers. kept." in done.stderr and "Traceback" not in done.stderr
+
+
+def test_a_stop_signal_after_the_last_result_still_stops_the_job():
+    """No poll after the signal: leaving the pool's block raises it."""
+    done = _pool_script("SIGTERM", env={**os.environ, "POLL_AGAIN": "0"})
+    assert done.returncode == 143, done.stdout + done.stderr
+    assert done.stdout.splitlines() == ["[1, 2]", "the block went on to its next poll"], done.stdout
+
+
+def test_a_second_stop_signal_acts_at_once():
+    """Two SIGTERMs: the second one takes Python's default action, as a stuck job needs."""
+    done = _pool_script("SIGTERM", "SIGTERM")
+    assert done.returncode == -signal.SIGTERM, done.stdout + done.stderr
+    assert done.stdout.splitlines() == ["[1, 2]"], done.stdout
+
+
+def test_a_signal_the_process_ignores_stays_ignored():
+    """``nohup``: SIGHUP ignored from the start is not taken over by the pool."""
+    done = _pool_script("SIGHUP", preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.stdout.splitlines()[-1] == "a result after the signal", done.stdout

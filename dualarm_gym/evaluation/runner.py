@@ -397,7 +397,7 @@ def _run_all(out_dir, contenders, seeds, workers, progress, ray_address, kind) -
         else:
             note = f"The finished episodes stay in {out_dir / 'episodes'}; rerun the same command to resume."
             with worker_pool(n_workers, note) as pool:
-                for _ in pool.map(_work, todo):
+                for _ in pool.imap_unordered(_work, todo):
                     bar.update()
         bar.close()
     return keys

@@ -1,13 +1,16 @@
-"""Worker processes that end with the job that started them.
+"""Worker processes that end with the job that started them, and stop at a signal without a hang.
 
-A ``concurrent.futures.ProcessPoolExecutor`` alone has two ways to leave processes behind or to
+A ``concurrent.futures.ProcessPoolExecutor`` alone has three ways to leave processes behind or to
 stall: when its main process is killed (SIGKILL, or SIGTERM with Python's default action), its
 workers wait on their task queue forever, since with ``fork`` each of them holds that queue's
-write end open itself; and on Ctrl-C its ``with`` block waits for every queued task to finish.
-:func:`worker_pool` fixes both: each worker watches its parent and exits when it is gone, and an
-exception in the block (KeyboardInterrupt, or the SystemExit that a SIGTERM becomes while the pool
-runs) cancels what has not started and kills the workers at once. Whatever the tasks wrote
-atomically before that is kept.
+write end open itself; on Ctrl-C its ``with`` block waits for every queued task to finish; and an
+exception raised by a signal handler can land in the main thread just after it took one of the
+pool's locks (a future's condition, entered but not yet in its ``with`` block), so that the
+pool's manager thread waits for that lock forever and the process never exits.
+:func:`worker_pool` fixes the three: each worker watches its parent and exits when it is gone; a
+stop signal (SIGINT, SIGTERM, SIGHUP) only records itself, and :meth:`WorkerPool.imap_unordered`
+raises it at its next poll, where no lock is held; and any exception in the block cancels what has
+not started and kills the workers at once. Whatever the tasks wrote atomically before that is kept.
 """
 
 from __future__ import annotations
@@ -19,18 +22,22 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 from dualarm_gym.console import say
 
 WATCH_SECONDS = 0.5  # how often a worker checks that its parent is still there [s]
+POLL_SECONDS = 0.2  # how often the main process looks for a stop signal while it waits [s]
+# SIGHUP: the terminal or ssh session the job was started from closed (not on Windows)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
 
 
 def _watch_parent(parent_pid: int, start_method: str) -> None:
     """Worker initializer: ignore the stop signals (the main process stops the pool itself) and
     exit as soon as the process that made this worker has ended."""
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in STOP_SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
     # fork and spawn workers are children of the main process; forkserver ones are children of
     # the fork server, which exits when the main process does.
@@ -52,30 +59,73 @@ class _Stop(SystemExit):
         self.signum = signum
 
 
+def _stop_error(signum: int) -> BaseException:
+    """What a stop signal becomes: Ctrl-C the ``KeyboardInterrupt`` Python users expect."""
+    return KeyboardInterrupt() if signum == signal.SIGINT else _Stop(signum)
+
+
+class WorkerPool:
+    """The pool of :func:`worker_pool`: runs functions in its workers, and raises a stop signal
+    received meanwhile at a point where it is safe to (:meth:`imap_unordered`)."""
+
+    def __init__(self, executor: concurrent.futures.ProcessPoolExecutor):
+        self.executor = executor
+        self.signum: int | None = None  # the first stop signal received, set by the handler
+
+    def check_stop(self) -> None:
+        """Raise the stop signal received, if any (``KeyboardInterrupt`` for SIGINT, else
+        ``SystemExit(128 + signal)``)."""
+        if self.signum is not None:
+            raise _stop_error(self.signum)
+
+    def imap_unordered(self, fn: Callable[[Any], Any], jobs: Iterable[Any]) -> Iterator[Any]:
+        """``fn(job)`` for every job in the workers, each result as soon as it is ready (a failed
+        job's exception is raised when its turn comes). Between results it waits at most
+        :data:`POLL_SECONDS` at a time, and raises a stop signal as soon as one has arrived."""
+        pending = {self.executor.submit(fn, job) for job in jobs}
+        while pending:
+            self.check_stop()
+            done, pending = concurrent.futures.wait(
+                pending, timeout=POLL_SECONDS, return_when=concurrent.futures.FIRST_COMPLETED
+            )
+            for future in done:
+                yield future.result()
+        self.check_stop()
+
+
 @contextmanager
-def _sigterm_raises() -> Iterator[None]:
-    """While the block runs in the main thread with SIGTERM's default action, SIGTERM raises
-    :class:`_Stop` (so that cleanup runs) instead of ending the process on the spot."""
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
-    ):
+def _signals_recorded(pool: WorkerPool) -> Iterator[None]:
+    """While the block runs in the main thread, a stop signal is recorded in ``pool.signum``
+    instead of acting at once; a second one acts as it did before (its previous handler, raised
+    again), so that a stuck job can still be stopped. Only signals with Python's default action
+    are taken: one the process was started to ignore (``nohup``: SIGHUP) stays ignored, and a
+    caller's own handler (a training run's checkpoint on SIGTERM) keeps its signal."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
+    defaults = (signal.SIG_DFL, signal.default_int_handler)
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    previous = {s: h for s, h in previous.items() if any(h is d for d in defaults)}
 
-    def handler(signum, frame):
-        raise _Stop(signum)
+    def handler(signum, frame):  # no output and no exception here: either could land mid-write
+        if pool.signum is None:
+            pool.signum = signum
+            return
+        signal.signal(signum, previous[signum])
+        signal.raise_signal(signum)
 
-    signal.signal(signal.SIGTERM, handler)
+    for s in previous:
+        signal.signal(s, handler)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 @contextmanager
-def worker_pool(n_workers: int, stopped_note: str = "") -> Iterator[concurrent.futures.ProcessPoolExecutor]:
-    """A ``ProcessPoolExecutor`` of ``n_workers`` that never outlives its main process.
+def worker_pool(n_workers: int, stopped_note: str = "") -> Iterator[WorkerPool]:
+    """A pool of ``n_workers`` processes that never outlives its main process.
 
     Args:
         n_workers: worker processes.
@@ -83,22 +133,25 @@ def worker_pool(n_workers: int, stopped_note: str = "") -> Iterator[concurrent.f
             how to go on).
 
     Raises:
-        SystemExit: with status 128 + 15 when SIGTERM arrived while the pool ran; other exceptions
-            of the block (KeyboardInterrupt included) pass through, after the workers are stopped.
+        SystemExit: with status 128 + the signal when SIGTERM or SIGHUP arrived while the pool ran;
+            KeyboardInterrupt for Ctrl-C; other exceptions of the block pass through, after the
+            workers are stopped.
     """
     context = multiprocessing.get_context()
-    pool = concurrent.futures.ProcessPoolExecutor(
+    executor = concurrent.futures.ProcessPoolExecutor(
         n_workers,
         mp_context=context,
         initializer=_watch_parent,
         initargs=(os.getpid(), context.get_start_method()),
     )
-    with _sigterm_raises():
+    pool = WorkerPool(executor)
+    with _signals_recorded(pool):
         try:
             yield pool
+            pool.check_stop()  # a signal after the last result still stops the job
         except BaseException as e:
-            workers = list((getattr(pool, "_processes", None) or {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
+            workers = list((getattr(executor, "_processes", None) or {}).values())
+            executor.shutdown(wait=False, cancel_futures=True)
             for w in workers:  # their running tasks would otherwise be waited for at exit
                 w.kill()
             for w in workers:
@@ -107,4 +160,4 @@ def worker_pool(n_workers: int, stopped_note: str = "") -> Iterator[concurrent.f
                 name = signal.Signals(e.signum).name if isinstance(e, _Stop) else "Ctrl-C"
                 say(f"\n{name}: stopped the workers. {stopped_note}".rstrip(), sys.stderr)
             raise
-        pool.shutdown(wait=True)
+        executor.shutdown(wait=True)
