@@ -801,6 +801,9 @@ LEARNING: dict[str, Mutation] = {
         ("dualarm_gym/evaluation/workers.py", "        if pool.signum is None:", "        if True:")),
     "worker pool: a signal after the last result forgotten": _layer(("tests/test_interrupts.py",),
         ("dualarm_gym/evaluation/workers.py", "            pool.check_stop()  # a signal after", "            pass  # a signal after")),
+    "worker pool: the exit waits for a stuck manager thread": _layer(("tests/test_interrupts.py",),
+        ("dualarm_gym/evaluation/workers.py", "    if not manager.is_alive():\n        return",
+         "    if True:\n        return")),
     "worker pool: an ignored SIGHUP taken over": _layer(("tests/test_interrupts.py",),
         ("dualarm_gym/evaluation/workers.py", "if any(h is d for d in defaults)}", "if h is not None}")),
 }  # fmt: skip

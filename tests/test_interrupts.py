@@ -280,6 +280,8 @@ signals = [getattr(signal, name) for name in sys.argv[1:]]
 try:
     with worker_pool(2, "kept.") as pool:
         print(sorted(pool.imap_unordered(abs, [-1, -2])), flush=True)
+        if os.environ.get("HOLD_LOCK") == "1":  # what an exception raised just after
+            pool.executor.submit(time.sleep, 1)._condition.acquire()  # Condition.__enter__ leaves
         for signum in signals:
             os.kill(os.getpid(), signum)
         time.sleep(0.3)  # a handler that raised would end the block here
@@ -317,6 +319,18 @@ def test_a_stop_signal_after_the_last_result_still_stops_the_job():
     done = _pool_script("SIGTERM", env={**os.environ, "POLL_AGAIN": "0"})
     assert done.returncode == 143, done.stdout + done.stderr
     assert done.stdout.splitlines() == ["[1, 2]", "the block went on to its next poll"], done.stdout
+
+
+def test_a_lock_left_taken_in_the_main_thread_does_not_hang_the_exit():
+    """A future's condition left taken (as an exception from a caller's own signal handler can
+    leave it): the pool's manager thread waits for it forever, and Python's exit would wait for
+    that thread. The pool exits with the stop's status once the thread has had its time."""
+    env = {**os.environ, "HOLD_LOCK": "1"}
+    started = time.monotonic()
+    done = _pool_script("SIGTERM", env=env)
+    assert done.returncode == 143, done.stdout + done.stderr
+    assert "manager thread did not end within 5 s; exiting without it" in done.stderr, done.stderr
+    assert time.monotonic() - started < 30
 
 
 def test_a_second_stop_signal_acts_at_once():

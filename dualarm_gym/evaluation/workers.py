@@ -11,6 +11,8 @@ pool's manager thread waits for that lock forever and the process never exits.
 stop signal (SIGINT, SIGTERM, SIGHUP) only records itself, and :meth:`WorkerPool.imap_unordered`
 raises it at its next poll, where no lock is held; and any exception in the block cancels what has
 not started and kills the workers at once. Whatever the tasks wrote atomically before that is kept.
+Should a lock still be left taken (by a caller's own handler), a stopped pool whose manager thread
+has not ended within :data:`MANAGER_SECONDS` exits the process rather than wait for it at exit.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import signal
 import sys
 import threading
 import time
+import traceback
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -30,6 +33,7 @@ from dualarm_gym.console import say
 
 WATCH_SECONDS = 0.5  # how often a worker checks that its parent is still there [s]
 POLL_SECONDS = 0.2  # how often the main process looks for a stop signal while it waits [s]
+MANAGER_SECONDS = 5.0  # how long a stopped pool's manager thread may take to end [s]
 # SIGHUP: the terminal or ssh session the job was started from closed (not on Windows)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
 
@@ -123,6 +127,26 @@ def _signals_recorded(pool: WorkerPool) -> Iterator[None]:
             signal.signal(s, h)
 
 
+def _exit_if_stuck(manager: threading.Thread, error: BaseException) -> None:
+    """Python's exit waits for the pool's manager thread without a limit. If it has not ended
+    :data:`MANAGER_SECONDS` after the workers were killed (a lock left taken: a signal handler of
+    the caller's that raised in the main thread), exit now with the status ``error`` would give,
+    rather than hang."""
+    manager.join(timeout=MANAGER_SECONDS)
+    if not manager.is_alive():
+        return
+    if not isinstance(error, (KeyboardInterrupt, SystemExit)):
+        traceback.print_exception(error)
+    status = 128 + signal.SIGINT if isinstance(error, KeyboardInterrupt) else 1
+    if isinstance(error, SystemExit):
+        status = error.code if isinstance(error.code, int) else 1
+    say(f"the worker pool's manager thread did not end within {MANAGER_SECONDS:g} s; exiting without it",
+        sys.stderr)  # fmt: skip
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
+
+
 @contextmanager
 def worker_pool(n_workers: int, stopped_note: str = "") -> Iterator[WorkerPool]:
     """A pool of ``n_workers`` processes that never outlives its main process.
@@ -151,6 +175,7 @@ def worker_pool(n_workers: int, stopped_note: str = "") -> Iterator[WorkerPool]:
             pool.check_stop()  # a signal after the last result still stops the job
         except BaseException as e:
             workers = list((getattr(executor, "_processes", None) or {}).values())
+            manager = getattr(executor, "_executor_manager_thread", None)
             executor.shutdown(wait=False, cancel_futures=True)
             for w in workers:  # their running tasks would otherwise be waited for at exit
                 w.kill()
@@ -159,5 +184,7 @@ def worker_pool(n_workers: int, stopped_note: str = "") -> Iterator[WorkerPool]:
             if isinstance(e, (KeyboardInterrupt, _Stop)):
                 name = signal.Signals(e.signum).name if isinstance(e, _Stop) else "Ctrl-C"
                 say(f"\n{name}: stopped the workers. {stopped_note}".rstrip(), sys.stderr)
+            if manager is not None:
+                _exit_if_stuck(manager, e)
             raise
         executor.shutdown(wait=True)
