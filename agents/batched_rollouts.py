@@ -24,6 +24,10 @@ paid on cold caches between two native steps.
   operations as SB3's ``RunningMeanStd.update`` (the same numbers to the bit, without its
   Python layers).
 
+The deterministic action of a batch (``predict(obs, deterministic=True)``, what the evaluations
+of the model selection ask for at each step of their batched envs) is the same numpy mean,
+clipped to the action space as SB3 clips it; any other ``predict`` is SB3's.
+
 Everything else is SB3's: the callbacks see each step, time limits are bootstrapped with the
 critic's value of the last observation (SB3's issue #633), the buffer's returns and advantages
 are SB3's GAE, and the updates are PPO's ``train``. The draws are SB3's own too: for a seed,
@@ -51,6 +55,16 @@ def _ppo_class():
 
         def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
             return collect(self, env, callback, rollout_buffer, n_rollout_steps)
+
+        def predict(self, observation, state=None, episode_start=None, deterministic=False):
+            """SB3's ``predict``; a deterministic action for a batch of observations (the
+            evaluations' model selection) is the actor's mean in numpy, clipped to the action
+            space as SB3 clips it."""
+            batch = isinstance(observation, np.ndarray) and observation.ndim == 2
+            if deterministic and state is None and batch:
+                actions = NumpyActor(self.policy).mean(observation)
+                return np.clip(actions, self.action_space.low, self.action_space.high), None
+            return super().predict(observation, state, episode_start, deterministic)
 
     return BatchedRolloutPPO
 
@@ -142,8 +156,10 @@ def collect(model, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         callback.update_locals(locals())
         if not callback.on_step():
             return False
-        model._update_info_buffer(infos, dones)
-        for i in map(int, np.flatnonzero(dones)):
+        ended = np.flatnonzero(dones)
+        if ended.size:  # only an ended episode's info holds anything (infos="ends")
+            model._update_info_buffer([infos[i] for i in ended], dones[ended])
+        for i in map(int, ended):
             last = infos[i].get("terminal_observation")
             if last is not None and infos[i].get("TimeLimit.truncated", False):
                 ends.append((n_steps, i, last))

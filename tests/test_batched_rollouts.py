@@ -101,6 +101,32 @@ def test_the_numpy_actor_is_the_policys_mean(tmp_path):
     np.testing.assert_allclose(actor.std, model.policy.log_std.exp().detach().numpy(), rtol=1e-6)
 
 
+def test_a_batched_ppos_deterministic_action_is_sb3s(tmp_path):
+    """The evaluations' model selection calls ``model.predict(obs, deterministic=True)`` on the
+    eval envs' batch: the numpy mean, clipped to the action space as SB3 clips it, equals SB3's
+    PPO.predict of the same policy to float32 rounding; a stochastic action and a single
+    observation are SB3's own."""
+    import torch
+    from stable_baselines3 import PPO
+
+    model, _ = _model(tmp_path, "batched")
+    with torch.no_grad():
+        model.policy.action_net.weight.mul_(5.0)  # some actions beyond the Box, to be clipped
+    obs = np.random.default_rng(1).normal(size=(8, model.observation_space.shape[0])).astype(np.float32)
+    ours, state = model.predict(obs, deterministic=True)
+    sb3, _ = PPO.predict(model, obs, deterministic=True)
+    assert state is None and ours.shape == sb3.shape == (8, 6)
+    assert (np.abs(sb3) == 1.0).any() and (np.abs(sb3) < 1.0).any()
+    # float32 sums in another order: 3.5e-6 measured at these weights; room for other CPUs
+    np.testing.assert_allclose(ours, sb3, rtol=0, atol=2e-5)
+    single, _ = model.predict(obs[0], deterministic=True)
+    np.testing.assert_array_equal(single, PPO.predict(model, obs[0], deterministic=True)[0])
+    torch.manual_seed(5)
+    stochastic, _ = model.predict(obs, deterministic=False)
+    torch.manual_seed(5)
+    np.testing.assert_array_equal(stochastic, PPO.predict(model, obs, deterministic=False)[0])
+
+
 @pytest.mark.parametrize("hold", [1, 3])
 def test_batched_rollouts_collect_what_sb3_collects(tmp_path, monkeypatch, hold):
     """Two rollouts, with PPO's update between them: the batched collection's buffer (observations,

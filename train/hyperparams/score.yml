@@ -11,6 +11,7 @@
 # The base: each case's best analytic row (--env-kwargs: scripts/heldout_score.sh).
 # rollouts: batched collects SB3's rollouts with one critic pass per rollout (agents/batched_rollouts.py):
 # 0.56x the env's rate in the loop against 0.48x with SB3's collect_rollouts (docs/training_rates.md).
+# torch_threads: 2 for the updates (the rollouts keep one thread: the env's native steps use the cores).
 
 DualArmTable-v0:
   env_kwargs: &score_env
@@ -49,7 +50,7 @@ DualArmTable-v0:
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
-  torch_threads: 1
+  torch_threads: 2
   target_kl: 0.01
   lr_schedule: linear
   zero_init: true
@@ -89,7 +90,7 @@ DualArmCabinet-v0:
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
-  torch_threads: 1
+  torch_threads: 2
   target_kl: 0.01
   lr_schedule: linear
   zero_init: true
