@@ -10,8 +10,8 @@
 # while the policy is still the zero action (the burn-in) its evaluation is skipped (step 0's score).
 # The base: each case's best analytic row (--env-kwargs: scripts/heldout_score.sh).
 # rollouts: batched collects SB3's rollouts with one critic pass per rollout (agents/batched_rollouts.py):
-# 0.56x the env's rate in the loop against 0.48x with SB3's collect_rollouts (docs/training_rates.md).
-# torch_threads: 2 for the updates (the rollouts keep one thread: the env's native steps use the cores).
+# 0.55x the env's rate in the loop against 0.48x with SB3's collect_rollouts; with torch_threads: 2 for
+# the updates (the rollouts keep one thread: the env's native steps use the cores) 0.59x (docs/training_rates.md).
 
 DualArmTable-v0:
   env_kwargs: &score_env
