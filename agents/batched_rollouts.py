@@ -62,9 +62,25 @@ def _ppo_class():
             space as SB3 clips it."""
             batch = isinstance(observation, np.ndarray) and observation.ndim == 2
             if deterministic and state is None and batch:
-                actions = NumpyActor(self.policy).mean(observation)
+                actions = self._numpy_actor().mean(observation)
                 return np.clip(actions, self.action_space.low, self.action_space.high), None
             return super().predict(observation, state, episode_start, deterministic)
+
+        def _excluded_save_params(self) -> list[str]:
+            return [*super()._excluded_save_params(), "_numpy_actor_cache"]  # a copy of the policy
+
+        def _numpy_actor(self) -> NumpyActor:
+            """The policy's :class:`NumpyActor`, copied again only once its weights have changed
+            (an update, a load, an edit in place: each bumps a tensor's version) or the policy is
+            another: an evaluation's 1250 steps copy it once, not 1250 times."""
+            policy = self.policy
+            net = policy.mlp_extractor.policy_net
+            params = (*net.parameters(), *policy.action_net.parameters(), policy.log_std)
+            key = (id(policy), tuple((p.data_ptr(), p._version) for p in params))
+            cached = getattr(self, "_numpy_actor_cache", None)
+            if cached is None or cached[0] != key:
+                cached = self._numpy_actor_cache = (key, NumpyActor(policy))
+            return cached[1]
 
     return BatchedRolloutPPO
 

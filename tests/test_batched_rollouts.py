@@ -106,6 +106,9 @@ def test_a_batched_ppos_deterministic_action_is_sb3s(tmp_path):
     eval envs' batch: the numpy mean, clipped to the action space as SB3 clips it, equals SB3's
     PPO.predict of the same policy to float32 rounding; a stochastic action and a single
     observation are SB3's own."""
+    import io
+    import zipfile
+
     import torch
     from stable_baselines3 import PPO
 
@@ -119,6 +122,13 @@ def test_a_batched_ppos_deterministic_action_is_sb3s(tmp_path):
     assert (np.abs(sb3) == 1.0).any() and (np.abs(sb3) < 1.0).any()
     # float32 sums in another order: 3.5e-6 measured at these weights; room for other CPUs
     np.testing.assert_allclose(ours, sb3, rtol=0, atol=2e-5)
+    with torch.no_grad():  # a changed policy is acted on as it is now (the actor is copied again)
+        model.policy.action_net.bias.add_(0.5)
+    np.testing.assert_allclose(model.predict(obs, deterministic=True)[0],
+                               PPO.predict(model, obs, deterministic=True)[0], rtol=0, atol=2e-5)  # fmt: skip
+    saved = io.BytesIO()  # the copy is not saved with the model (a checkpoint after an evaluation)
+    model.save(saved)
+    assert "_numpy_actor_cache" not in zipfile.ZipFile(saved).read("data").decode()
     single, _ = model.predict(obs[0], deterministic=True)
     np.testing.assert_array_equal(single, PPO.predict(model, obs[0], deterministic=True)[0])
     torch.manual_seed(5)
