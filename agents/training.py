@@ -67,7 +67,7 @@ from dualarm_gym.agents.run_folder import (
     record_session,
     remove_stale_temp_files,
 )
-from dualarm_gym.console import say
+from dualarm_gym.console import STOP_SIGNALS, say
 from dualarm_gym.errors import DualArmError
 
 __all__ = [
@@ -102,7 +102,7 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
         # A terminal's Ctrl-C and a job scheduler's SIGTERM signal the whole process group; the main
         # process saves a checkpoint and then closes the workers itself, so they must not die first
         # (they still end when the main process dies: their pipe to it closes).
-        for signum in _STOP_SIGNALS:
+        for signum in STOP_SIGNALS:
             signal.signal(signum, signal.SIG_IGN)
     return Monitor(gym.make(env_id, **env_kwargs))
 
@@ -278,10 +278,6 @@ class _StopRequest:
     signum: int | None = None
 
 
-# SIGHUP: the terminal or ssh session the run was started from closed (not on Windows)
-_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
-
-
 @contextmanager
 def _stop_on_signals() -> Iterator[_StopRequest]:
     """SIGINT / SIGTERM / SIGHUP ask training to stop after the current env step; a second one
@@ -290,7 +286,7 @@ def _stop_on_signals() -> Iterator[_StopRequest]:
     if threading.current_thread() is not threading.main_thread():
         yield request
         return
-    previous = {s: signal.getsignal(s) for s in _STOP_SIGNALS}
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
     previous = {s: h for s, h in previous.items() if h is not signal.SIG_IGN}
 
     def handler(signum, frame):

@@ -1,13 +1,19 @@
 """What a command says and reads: :func:`say`, a note to the user that cannot fail a job whose
-output is gone, and :func:`int_at_least`, an argparse ``type`` that names a wrong value."""
+output is gone, :func:`int_at_least`, an argparse ``type`` that names a wrong value, and
+:data:`STOP_SIGNALS`, the signals that ask a long job to stop."""
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from collections.abc import Callable
 from typing import TextIO
+
+# Ctrl-C, a scheduler's or `kill`'s SIGTERM, and SIGHUP: the terminal or ssh session the job was
+# started from closed (not on Windows)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
 
 
 def say(text: str, stream: TextIO | None = None) -> None:

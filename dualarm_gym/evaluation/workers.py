@@ -29,13 +29,11 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from dualarm_gym.console import say
+from dualarm_gym.console import STOP_SIGNALS, say
 
 WATCH_SECONDS = 0.5  # how often a worker checks that its parent is still there [s]
 POLL_SECONDS = 0.2  # how often the main process looks for a stop signal while it waits [s]
 MANAGER_SECONDS = 5.0  # how long a stopped pool's manager thread may take to end [s]
-# SIGHUP: the terminal or ssh session the job was started from closed (not on Windows)
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, *((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ()))
 
 
 def _watch_parent(parent_pid: int, start_method: str) -> None:
@@ -137,9 +135,10 @@ def _exit_if_stuck(manager: threading.Thread, error: BaseException) -> None:
         return
     if not isinstance(error, (KeyboardInterrupt, SystemExit)):
         traceback.print_exception(error)
-    status = 128 + signal.SIGINT if isinstance(error, KeyboardInterrupt) else 1
-    if isinstance(error, SystemExit):
-        status = error.code if isinstance(error.code, int) else 1
+    if isinstance(error, SystemExit) and isinstance(error.code, int):
+        status = error.code
+    else:
+        status = 128 + signal.SIGINT if isinstance(error, KeyboardInterrupt) else 1
     say(f"the worker pool's manager thread did not end within {MANAGER_SECONDS:g} s; exiting without it",
         sys.stderr)  # fmt: skip
     sys.stdout.flush()
