@@ -18,11 +18,9 @@ import json
 import multiprocessing
 import pickle
 import signal
-import threading
 import time
 import warnings
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -67,7 +65,7 @@ from dualarm_gym.agents.run_folder import (
     record_session,
     remove_stale_temp_files,
 )
-from dualarm_gym.console import STOP_SIGNALS, say
+from dualarm_gym.console import STOP_SIGNALS, StopRequest, say, stop_signals_recorded
 from dualarm_gym.errors import DualArmError
 
 __all__ = [
@@ -184,7 +182,7 @@ def save_checkpoint(run_dir: Path, config: RunConfig, model, keep: int) -> Path:
     return folder
 
 
-def _callbacks(config: RunConfig, run_dir: Path, stop: _StopRequest, progress: bool, eval_env):
+def _callbacks(config: RunConfig, run_dir: Path, stop: StopRequest, progress: bool, eval_env):
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     class Progress(BaseCallback):
@@ -237,7 +235,10 @@ def _callbacks(config: RunConfig, run_dir: Path, stop: _StopRequest, progress: b
 
     class StopOnSignal(BaseCallback):
         def _on_step(self):
-            return stop.signum is None
+            if stop.signum is None:
+                return True
+            _announce(stop)
+            return False
 
     evaluation = residual_setup.evaluation_callback(
         config.ppo,
@@ -273,37 +274,11 @@ def _best_so_far(meta_path: Path) -> float:
 # -- signals -------------------------------------------------------------------------------
 
 
-@dataclasses.dataclass
-class _StopRequest:
-    signum: int | None = None
-
-
-@contextmanager
-def _stop_on_signals() -> Iterator[_StopRequest]:
-    """SIGINT / SIGTERM / SIGHUP ask training to stop after the current env step; a second one
-    aborts. A signal the process was started to ignore (``nohup``: SIGHUP) stays ignored."""
-    request = _StopRequest()
-    if threading.current_thread() is not threading.main_thread():
-        yield request
-        return
-    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
-    previous = {s: h for s, h in previous.items() if h is not signal.SIG_IGN}
-
-    def handler(signum, frame):
-        if request.signum is not None:
-            signal.signal(signum, previous[signum])
-            signal.raise_signal(signum)
-            return
-        request.signum = signum
-        say(f"\n{signal.Signals(signum).name}: saving a checkpoint after this step (again to abort)")
-
-    for s in previous:
-        signal.signal(s, handler)
-    try:
-        yield request
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
+def _announce(stop: StopRequest) -> None:
+    """The stop's note, printed once, from outside the signal handler."""
+    if stop.signum is not None and not stop.noted:
+        stop.noted = True
+        say(f"\n{signal.Signals(stop.signum).name}: saving a checkpoint after this step (again to abort)")
 
 
 # -- training ------------------------------------------------------------------------------
@@ -557,7 +532,7 @@ def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, comman
     remaining = config.total_timesteps - start_steps
     t0 = time.perf_counter()
     try:
-        with _stop_on_signals() as stop:
+        with stop_signals_recorded() as stop:
             if remaining > 0:
                 model.learn(
                     total_timesteps=remaining,
@@ -566,6 +541,7 @@ def _learn(model, venv, config: RunConfig, run_dir: Path, progress: bool, comman
                     tb_log_name="PPO",
                 )
             seconds = time.perf_counter() - t0
+            _announce(stop)  # a signal that came after the last step's callback
             save_checkpoint(run_dir, config, model, config.ppo.keep_checkpoints)
             if stop.signum is None:
                 write_agent_files(run_dir, model, venv, agent_meta(config, model, run_dir))

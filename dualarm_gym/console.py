@@ -1,14 +1,18 @@
 """What a command says and reads: :func:`say`, a note to the user that cannot fail a job whose
-output is gone, :func:`int_at_least`, an argparse ``type`` that names a wrong value, and
-:data:`STOP_SIGNALS`, the signals that ask a long job to stop."""
+output is gone, :func:`int_at_least`, an argparse ``type`` that names a wrong value,
+:data:`STOP_SIGNALS`, the signals that ask a long job to stop, and :func:`stop_signals_recorded`,
+which records them for the job to act on at a safe point."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import signal
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TextIO
 
 # Ctrl-C, a scheduler's or `kill`'s SIGTERM, and SIGHUP: the terminal or ssh session the job was
@@ -48,3 +52,55 @@ def int_at_least(low: int) -> Callable[[str], int]:
         return value
 
     return parse
+
+
+@dataclasses.dataclass
+class StopRequest:
+    """The first stop signal received (``None``: none yet), set by :func:`stop_signals_recorded`;
+    ``noted``: the job has told the user it is stopping (it says so once)."""
+
+    signum: int | None = None
+    noted: bool = False
+
+
+@contextmanager
+def stop_signals_recorded(only_defaults: bool = False) -> Iterator[StopRequest]:
+    """While the block runs in the main thread, the first stop signal is only recorded in the
+    request it yields; the job checks it where it is safe to stop. A second one acts as before (its
+    previous handler, raised again), so that a stuck job can still be stopped.
+
+    The handler neither prints nor raises: a print landing inside another print to the same stream
+    raises ``RuntimeError: reentrant call``, and an exception can land just after the main thread
+    took a lock (a future's condition) that another thread then waits for forever.
+
+    Args:
+        only_defaults: take only the signals with Python's default action, leaving a caller's own
+            handler (a training run's checkpoint on SIGTERM) its signal. A signal the process was
+            started to ignore (``nohup``: SIGHUP) stays ignored either way.
+    """
+    request = StopRequest()
+    if threading.current_thread() is not threading.main_thread():  # signals reach the main thread
+        yield request
+        return
+    defaults = (signal.SIG_DFL, signal.default_int_handler)
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    previous = {
+        s: h
+        for s, h in previous.items()
+        if (any(h is d for d in defaults) if only_defaults else h is not signal.SIG_IGN)
+    }
+
+    def handler(signum, frame):
+        if request.signum is None:
+            request.signum = signum
+            return
+        signal.signal(signum, previous[signum])
+        signal.raise_signal(signum)
+
+    for s in previous:
+        signal.signal(s, handler)
+    try:
+        yield request
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import io
 import json
 import os
 import pickle
@@ -20,6 +21,7 @@ pytest.importorskip("stable_baselines3")
 
 from dualarm_gym import agents  # noqa: E402
 from dualarm_gym.agents import training  # noqa: E402
+from dualarm_gym.console import stop_signals_recorded  # noqa: E402
 from dualarm_gym.errors import DualArmError  # noqa: E402
 from dualarm_gym.storage import atomic_write_json  # noqa: E402
 from dualarm_gym.train import train as train_cli  # noqa: E402
@@ -236,6 +238,7 @@ def test_a_stop_signal_saves_checkpoint_and_resume_reaches_total(tmp_path, fast_
             proc.kill()
     assert proc.returncode == 128 + signum, err
     assert "Traceback" not in err and "--resume" in out
+    assert out.count(f"{signal.Signals(signum).name}: saving a checkpoint after this step") == 1, out
     assert not (run / "model.zip").exists(), "an interrupted run must not look finished"
     latest = training.latest_checkpoint(run)
     stopped_at = agents.load(latest).num_timesteps
@@ -264,10 +267,47 @@ def test_resume_past_a_damaged_best_agent_json_names_it_and_goes_on(tmp_path, fa
     assert "eval_mean_reward" in json.loads(meta.read_text())  # the next best replaced it
 
 
+class _OneWriterStream(io.StringIO):
+    """A stream that fails, as Python's buffered writers do, when a write starts inside another
+    (a signal handler's print landing in the main thread's), and that sends this process SIGTERM
+    from inside its first write."""
+
+    def __init__(self):
+        super().__init__()
+        self.writing = self.signalled = False
+
+    def write(self, text):
+        if self.writing:
+            raise RuntimeError("reentrant call inside the stream")
+        self.writing = True
+        try:
+            if not self.signalled:
+                self.signalled = True
+                signal.raise_signal(signal.SIGTERM)  # its handler runs here, inside this write
+            return super().write(text)
+        finally:
+            self.writing = False
+
+
+def test_a_stop_signal_inside_a_print_stops_the_run_and_says_so_once(tmp_path, fast_hyperparams, monkeypatch):
+    """The user's path, in this process: a SIGTERM that arrives while the run is printing (its
+    progress bar) is recorded by the handler, which prints nothing; the run then saves a checkpoint,
+    says why once, and returns interrupted, rather than fail with ``reentrant call``."""
+    stream = _OneWriterStream()
+    monkeypatch.setattr(sys, "stdout", stream)
+    monkeypatch.setattr(sys, "stderr", stream)
+    config = training.make_config("DualArmTable-v0", timesteps=4096, hyperparams=fast_hyperparams)
+    result = training.train(config, tmp_path / "run", progress=True)
+    assert stream.signalled
+    assert result.interrupted == signal.SIGTERM and result.num_timesteps < 4096
+    assert stream.getvalue().count("SIGTERM: saving a checkpoint after this step") == 1
+    assert training.latest_checkpoint(tmp_path / "run") is not None
+
+
 def test_a_run_started_under_nohup_keeps_ignoring_sighup():
     previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
     try:
-        with training._stop_on_signals():
+        with stop_signals_recorded():
             assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
             assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL  # the others are caught
         assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN

@@ -29,7 +29,7 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from dualarm_gym.console import STOP_SIGNALS, say
+from dualarm_gym.console import STOP_SIGNALS, StopRequest, say, stop_signals_recorded
 
 WATCH_SECONDS = 0.5  # how often a worker checks that its parent is still there [s]
 POLL_SECONDS = 0.2  # how often the main process looks for a stop signal while it waits [s]
@@ -70,9 +70,13 @@ class WorkerPool:
     """The pool of :func:`worker_pool`: runs functions in its workers, and raises a stop signal
     received meanwhile at a point where it is safe to (:meth:`imap_unordered`)."""
 
-    def __init__(self, executor: concurrent.futures.ProcessPoolExecutor):
+    def __init__(self, executor: concurrent.futures.ProcessPoolExecutor, stop: StopRequest):
         self.executor = executor
-        self.signum: int | None = None  # the first stop signal received, set by the handler
+        self.stop = stop  # the first stop signal received, recorded by the handler
+
+    @property
+    def signum(self) -> int | None:
+        return self.stop.signum
 
     def check_stop(self) -> None:
         """Raise the stop signal received, if any (``KeyboardInterrupt`` for SIGINT, else
@@ -93,36 +97,6 @@ class WorkerPool:
             for future in done:
                 yield future.result()
         self.check_stop()
-
-
-@contextmanager
-def _signals_recorded(pool: WorkerPool) -> Iterator[None]:
-    """While the block runs in the main thread, a stop signal is recorded in ``pool.signum``
-    instead of acting at once; a second one acts as it did before (its previous handler, raised
-    again), so that a stuck job can still be stopped. Only signals with Python's default action
-    are taken: one the process was started to ignore (``nohup``: SIGHUP) stays ignored, and a
-    caller's own handler (a training run's checkpoint on SIGTERM) keeps its signal."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    defaults = (signal.SIG_DFL, signal.default_int_handler)
-    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
-    previous = {s: h for s, h in previous.items() if any(h is d for d in defaults)}
-
-    def handler(signum, frame):  # no output and no exception here: either could land mid-write
-        if pool.signum is None:
-            pool.signum = signum
-            return
-        signal.signal(signum, previous[signum])
-        signal.raise_signal(signum)
-
-    for s in previous:
-        signal.signal(s, handler)
-    try:
-        yield
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
 
 
 def _exit_if_stuck(manager: threading.Thread, error: BaseException) -> None:
@@ -167,8 +141,8 @@ def worker_pool(n_workers: int, stopped_note: str = "") -> Iterator[WorkerPool]:
         initializer=_watch_parent,
         initargs=(os.getpid(), context.get_start_method()),
     )
-    pool = WorkerPool(executor)
-    with _signals_recorded(pool):
+    with stop_signals_recorded(only_defaults=True) as stop:
+        pool = WorkerPool(executor, stop)
         try:
             yield pool
             pool.check_stop()  # a signal after the last result still stops the job
