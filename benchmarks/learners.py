@@ -19,10 +19,11 @@ same way, for its file's 360k decisions (1.8M env steps); its rate counts env st
 PPO's line also gives its rate without its evaluations (the search's leaves its validation out)
 and where its time goes (:func:`ppo_breakdown`). ``--ppo-set KEY=VALUE`` times PPO with one of
 ``score.yml``'s settings changed in every env's section (``n_envs``, ``n_steps``, ...): a rate
-only, of a configuration that no shipped run was trained with.
+only, of a configuration that no shipped run was trained with. Every learner is measured three
+times (``--search-repeats``, ``--ppo-repeats``), and its run of the median ratio is kept.
 
     python -m benchmarks.learners [--env-steps 20000] [--ppo-steps N] [--ppo-hold-steps N]
-        [--generations 3] [--search-repeats 3] [--ppo-set n_envs=128 --ppo-set n_steps=16]
+        [--generations 3] [--search-repeats 3] [--ppo-repeats 3] [--ppo-set n_envs=128 --ppo-set n_steps=16]
     python -m benchmarks.learners --breakdown [--ppo-set rollouts=sb3]   # every-cycle PPO alone
 """
 
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import functools
 import json
 import statistics
 import tempfile
@@ -214,16 +216,19 @@ def measure(
     ppo_envs: int = 32,
     search_repeats: int = 3,
     hold_steps: int | None = None,
+    ppo_repeats: int = 3,
 ) -> dict:
     """Every rate and the two ratios (PPO's run with ``ppo_envs`` envs: its config's). The batched
     env's rate is measured right before and right after each learner, at its batch size, and
     averaged: this machine's speed drifts within minutes; ``ratio_in_run`` is against the env's
-    native steps inside the learner's loop. The search, a short run, is measured
-    ``search_repeats`` times and the run of the median ``ratio_in_run`` kept (each in ``"ratios"``)."""
+    native steps inside the learner's loop. Each learner is measured several times (the search
+    ``search_repeats``, each PPO ``ppo_repeats``) and the run of the median ``ratio_in_run`` kept
+    (each in ``"ratios"``): one run of either moves by 0.01-0.02 with the machine."""
     out = {}
+    held = functools.partial(ppo_breakdown, hold_steps, ppo_overrides, "score_hold.yml")
     for name, num_envs, run, repeats in (
-        ("ppo", ppo_envs, lambda: ppo_breakdown(ppo_steps, ppo_overrides), 1),
-        ("ppo_hold", ppo_envs, lambda: ppo_breakdown(hold_steps, ppo_overrides, "score_hold.yml"), 1),
+        ("ppo", ppo_envs, lambda: ppo_breakdown(ppo_steps, ppo_overrides), ppo_repeats),
+        ("ppo_hold", ppo_envs, held, ppo_repeats),
         ("search", 48, lambda: search_rate(generations), search_repeats),
     ):
         tries = []
@@ -276,6 +281,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--generations", type=int, default=3, help="the search's generations")
     parser.add_argument("--search-repeats", type=int, default=3, help="the search's measurements (median)")
+    parser.add_argument("--ppo-repeats", type=int, default=3, help="each PPO's measurements (median)")
     parser.add_argument("--out", help="write the results as JSON")
     parser.add_argument(
         "--ppo-set", action="append", default=[], metavar="KEY=VALUE",
@@ -307,11 +313,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.out:
             Path(args.out).write_text(json.dumps(b, indent=2) + "\n")
         return 0
-    if args.search_repeats < 1:
-        raise SystemExit(f"--search-repeats must be >= 1, got {args.search_repeats}")
+    for flag, value in (("--search-repeats", args.search_repeats), ("--ppo-repeats", args.ppo_repeats)):
+        if value < 1:
+            raise SystemExit(f"{flag} must be >= 1, got {value}")
     out = measure(
         args.env_steps, args.ppo_steps, args.generations, overrides, ppo_envs, args.search_repeats,
-        args.ppo_hold_steps,
+        args.ppo_hold_steps, args.ppo_repeats,
     )  # fmt: skip
     for name, target in (("ppo", 0.6), ("ppo_hold", 0.6), ("search", 0.9)):
         r = out[name]

@@ -95,7 +95,8 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     pytest.importorskip("cma")
     out = tmp_path / "learners.json"
     args = ["--env-steps", "64", "--ppo-steps", "2048", "--generations", "1", "--out", str(out),
-            "--ppo-set", "n_envs=16", "--search-repeats", "2", "--ppo-hold-steps", "1024"]  # fmt: skip
+            "--ppo-set", "n_envs=16", "--search-repeats", "2", "--ppo-hold-steps", "1024",
+            "--ppo-repeats", "2"]  # fmt: skip
     proc = subprocess.run(
         [sys.executable, "-m", "benchmarks.learners", *args],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=600,
@@ -117,8 +118,9 @@ def test_learners_benchmark_prints_both_ratios_and_ppos_breakdown(tmp_path):
     held = doc["ppo_hold"]  # the slower residual: 1024 decisions of 5 env steps
     assert held["timesteps"] == 1024 and held["env_steps"] == 5 * 1024 and held["num_envs"] == 16
     assert held["env_in_run_per_s"] == pytest.approx(held["env_steps"] / held["native_s"], rel=1e-3)
-    search = doc["search"]  # two measurements, the lower median's kept
-    assert len(search["ratios"]) == 2 and round(search["ratio_in_run"], 3) == min(search["ratios"])
+    for r in (ppo, held, doc["search"]):  # two measurements each, the lower median's kept
+        assert len(r["ratios"]) == 2 and round(r["ratio_in_run"], 3) == min(r["ratios"])
+    search = doc["search"]
     for r in (ppo, held, search):  # the env's native steps take a share of the loop's own time
         assert 0 < r["ratio_in_run"] <= 1  # (wall_s is rounded to 0.1 s)
         assert r["ratio_in_run"] == pytest.approx(r["native_s"] / r["wall_s"], rel=0.15)
