@@ -295,7 +295,15 @@ except KeyboardInterrupt:
 """
 
 
+def _default_stop_signals() -> None:
+    """The child's stop signals start at their default action, even where the tests run under
+    ``nohup`` (whose ignored SIGHUP the child would inherit and, by design, keep ignoring)."""
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, signal.SIG_DFL)
+
+
 def _pool_script(*signals: str, **popen) -> subprocess.CompletedProcess:
+    popen.setdefault("preexec_fn", _default_stop_signals)
     return subprocess.run([sys.executable, "-c", _POOL_SCRIPT, *signals], cwd=ROOT, capture_output=True,
                           text=True, timeout=60, **popen)  # fmt: skip
 
