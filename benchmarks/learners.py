@@ -225,11 +225,15 @@ def measure(
     ``search_repeats``, each PPO ``ppo_repeats``) and the run of the median ``ratio_in_run`` kept
     (each in ``"ratios"``): one run of either moves by 0.01-0.02 with the machine."""
     out = {}
-    held = functools.partial(ppo_breakdown, hold_steps, ppo_overrides, "score_hold.yml")
     for name, num_envs, run, repeats in (
-        ("ppo", ppo_envs, lambda: ppo_breakdown(ppo_steps, ppo_overrides), ppo_repeats),
-        ("ppo_hold", ppo_envs, held, ppo_repeats),
-        ("search", 48, lambda: search_rate(generations), search_repeats),
+        ("ppo", ppo_envs, functools.partial(ppo_breakdown, ppo_steps, ppo_overrides), ppo_repeats),
+        (
+            "ppo_hold",
+            ppo_envs,
+            functools.partial(ppo_breakdown, hold_steps, ppo_overrides, "score_hold.yml"),
+            ppo_repeats,
+        ),
+        ("search", 48, functools.partial(search_rate, generations), search_repeats),
     ):
         tries = []
         for _ in range(repeats):
