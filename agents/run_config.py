@@ -37,9 +37,11 @@ VEC_ENVS = ("batch", "subproc", "dummy")
 PRIVILEGED = ("none", "critic", "teacher")  # PPOSettings.privileged
 LR_SCHEDULES = ("constant", "linear")  # PPOSettings.lr_schedule
 ROLLOUTS = ("sb3", "batched")  # PPOSettings.rollouts (dualarm_gym.agents.batched_rollouts)
+STAGGER_MODES = ("ahead", "cut")  # PPOSettings.stagger_mode (BatchedVecEnv's stagger)
 # what run folders and hyperparameter files from before these settings ran with
 LEGACY_PPO = {"target_kl": None, "lr_schedule": "constant", "zero_init": False, "critic_burn_in": 0,
-              "fixed_eval_seeds": False, "eval_envs": 1, "action_hold": 1, "rollouts": "sb3"}  # fmt: skip
+              "fixed_eval_seeds": False, "eval_envs": 1, "action_hold": 1, "rollouts": "sb3",
+              "stagger_mode": "ahead"}  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,6 +64,11 @@ class PPOSettings:
         n_envs: default number of parallel envs (``--n-envs`` overrides it).
         stagger_starts: spread the batched envs over the episode at the start of a session
             (:class:`~dualarm_gym.agents.vec_env.BatchedVecEnv`'s ``stagger``; batched env only).
+        stagger_mode: how ``stagger_starts`` spreads them: ``"ahead"``, env ``i`` first takes
+            ``i/N`` of an episode of zero-action steps that PPO does not see (env steps that are
+            not trained on, about 3 % of a 600k-step run of 32 envs); ``"cut"``, env ``i``'s first
+            episode is cut short by as much (a time limit, bootstrapped as one), so every env step
+            is a training step. Read only with ``stagger_starts``.
         torch_threads: torch threads for PPO's updates; the rollouts and the evaluations run on
             one, beside the env's native threads (the policy is built on one thread whatever
             this says, so that a seed gives one initial policy on any machine).
@@ -147,6 +154,7 @@ class PPOSettings:
     eval_envs: int
     action_hold: int
     rollouts: str
+    stagger_mode: str
 
     def __post_init__(self):
         # Each field checked and stored as a plain Python value (numpy scalars are accepted; a
@@ -217,6 +225,9 @@ class PPOSettings:
             checked[name] = _float_value(name, getattr(self, name), 0, True, high=1)
         for name in ("norm_obs", "norm_reward", "stagger_starts"):
             checked[name] = _bool_value(name, getattr(self, name))
+        if self.stagger_mode not in STAGGER_MODES:
+            raise choice_error("stagger_mode", self.stagger_mode, STAGGER_MODES)
+        checked["stagger_mode"] = str(self.stagger_mode)
         if self.privileged not in PRIVILEGED:
             raise choice_error("privileged", self.privileged, PRIVILEGED)
         if self.privileged != "none" and (checked["lstm_hidden_size"] or checked["frame_stack"] > 1):

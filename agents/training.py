@@ -118,6 +118,7 @@ def make_vec_env(config: RunConfig, n_envs: int | None = None, stagger: bool | N
     n = config.n_envs if n_envs is None else n_envs
     if config.vec_env == "batch":
         spread = config.ppo.stagger_starts if stagger is None else stagger
+        spread = config.ppo.stagger_mode if spread else False
         kwargs, hold = dict(config.env_kwargs), config.ppo.action_hold
         infos = "ends" if config.ppo.rollouts == "batched" else "all"
         venv = VecMonitor(

@@ -28,9 +28,10 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 import dualarm_gym  # noqa: F401  (registers the env ids)
 from dualarm_gym.agents.observations import check_hold
 from dualarm_gym.envs.vector import DualArmVectorEnv
-from dualarm_gym.errors import choice_error
+from dualarm_gym.errors import ConfigError, choice_error
 
 INFOS = ("all", "ends")  # BatchedVecEnv's infos
+STAGGERS = ("ahead", "cut")  # BatchedVecEnv's stagger (False: none; True: "ahead")
 
 
 class BatchedVecEnv(VecEnv):
@@ -42,12 +43,15 @@ class BatchedVecEnv(VecEnv):
         env_kwargs: the env's keyword arguments (``gym.make(env_id, **env_kwargs)``).
         n_threads: native threads (default: the usable cores, at most ``num_envs``).
         threading: ``"pool"`` or ``"spawn"`` (:class:`dualarm_gym.native.BatchStep`).
-        stagger: after each :meth:`reset`, advance env ``i`` by ``i * max_steps // num_envs``
-            steps of the analytic controller (zero action) that the caller does not see, so that
-            the envs are spread over the episode instead of all at the same instant of it. The
-            envs' episodes all last ``max_steps``, so without it every rollout of a few steps
+        stagger: spread the envs over the episode after each :meth:`reset`, env ``i`` by
+            ``a_i = i * max_steps // num_envs`` steps, instead of all at the same instant of it.
+            The envs' episodes all last ``max_steps``, so without it every rollout of a few steps
             per env holds N samples of one moment of the task (measured: PPO learns the table task
-            much more slowly so). Off: exactly ``DummyVecEnv``'s episodes.
+            much more slowly so). ``"ahead"`` (or ``True``): env ``i`` first takes ``a_i`` steps
+            of the analytic controller (zero action) that the caller does not see. ``"cut"``: env
+            ``i``'s first episode is cut short after ``max_steps - a_i`` steps, a time limit
+            (``TimeLimit.truncated``), so the spread costs no steps the caller does not see. Off
+            (``False``): exactly ``DummyVecEnv``'s episodes.
         hold: control cycles each action is held (1: one cycle per step, ``DummyVecEnv``'s steps).
         infos: ``"all"``, an ``info`` per env per step (``DummyVecEnv``'s); ``"ends"``, only for
             the envs whose episode ended in the step, an empty dict for the others.
@@ -60,7 +64,7 @@ class BatchedVecEnv(VecEnv):
         env_kwargs: dict[str, Any] | None = None,
         n_threads: int | None = None,
         threading: str = "pool",
-        stagger: bool = False,
+        stagger: bool | str = False,
         hold: int = 1,
         infos: str = "all",
     ):
@@ -76,7 +80,15 @@ class BatchedVecEnv(VecEnv):
         self.venv = venv
         super().__init__(num_envs, venv.single_observation_space, venv.single_action_space)
         self.metadata = dict(venv.envs[0].metadata)
+        if stagger is True:
+            stagger = "ahead"
+        if stagger is not False and stagger not in STAGGERS:
+            raise ConfigError(
+                f"unknown BatchedVecEnv stagger {stagger!r}; valid choices: False, True (= 'ahead'), "
+                f"{', '.join(map(repr, STAGGERS))}"
+            )
         self.stagger = stagger
+        self._cut_at = np.full(num_envs, np.iinfo(np.int64).max)  # each env's first episode's cut
         self.hold = check_hold(hold, "BatchedVecEnv")
         if infos not in INFOS:
             raise choice_error("BatchedVecEnv infos", infos, INFOS)
@@ -94,8 +106,12 @@ class BatchedVecEnv(VecEnv):
             self.reset_infos[i] = self.venv.reset_env(i, seed=self._seeds[i], options=options)
         self._reset_seeds()
         self._reset_options()
-        if self.stagger:
+        if self.stagger == "ahead":
             self._spread_over_the_episode()
+        elif self.stagger == "cut":
+            for i, env in enumerate(self.venv.envs):
+                ahead = i * env.max_steps // self.num_envs
+                self._cut_at[i] = env.max_steps - ahead if ahead else np.iinfo(np.int64).max
         return self.venv.observations.copy()
 
     def _spread_over_the_episode(self) -> None:
@@ -114,19 +130,26 @@ class BatchedVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         venv = self.venv
         venv.step_batch(self._actions)
+        cut = self._cut_at
         if self.hold == 1:
             rewards = venv.rewards.astype(np.float32)
-        else:  # the same actions again, each env until its episode ends or the hold is over
+        else:  # the same actions again, each env until its episode ends (or is cut) or the hold is over
             summed, going = venv.rewards.copy(), ~(venv.terminations | venv.truncations)
+            going &= venv.step_counts < cut
             for _ in range(self.hold - 1):
                 if not going.any():
                     break
                 venv.step_batch(self._actions, None if going.all() else going)
                 summed[going] += venv.rewards[going]
-                going &= ~(venv.terminations | venv.truncations)
+                going &= ~(venv.terminations | venv.truncations) & (venv.step_counts < cut)
             rewards = summed.astype(np.float32)
         obs = venv.observations.copy()
         truncated = venv.truncations
+        if self.stagger == "cut":  # a first episode cut short: a time limit of its own
+            cutting = venv.step_counts >= cut
+            if cutting.any():
+                truncated = truncated | (cutting & ~venv.terminations)
+                cut[cutting] = np.iinfo(np.int64).max
         dones = truncated | venv.terminations
         if self.infos == "all":
             infos = venv.env_infos()

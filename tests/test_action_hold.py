@@ -21,23 +21,28 @@ from dualarm_gym.errors import DualArmError  # noqa: E402
 from dualarm_gym.evaluation.runner import run_episode  # noqa: E402
 
 
-def _held_single(env_id, kwargs, seed, actions, hold, ahead):
+def _held_single(env_id, kwargs, seed, actions, hold, ahead, cut=None):
     """One ``gym.make`` env under SB3's conventions with each action held for ``hold`` cycles,
-    after ``ahead`` zero-action cycles (the adapter's staggered start): the cycles' rewards summed,
-    an ended episode stops the hold, is reset (no seed: its generator goes on) and gives its last
-    observation as the terminal one and its decisions as the episode's length."""
+    after ``ahead`` zero-action cycles (the adapter's staggered start ``"ahead"``), or with its
+    first episode ended as a time limit after ``cut`` cycles (``"cut"``): the cycles' rewards
+    summed, an ended episode stops the hold, is reset (no seed: its generator goes on) and gives
+    its last observation as the terminal one and its decisions as the episode's length."""
     env = gym.make(env_id, **kwargs)
     obs, _ = env.reset(seed=seed)
     for _ in range(ahead):
         obs = env.step(np.zeros(6, np.float32))[0]
-    out, decisions = [], 0
+    out, decisions, cycles = [], 0, 0
     for action in actions:
         total, done, decisions = 0.0, False, decisions + 1
         for _ in range(hold):
             obs, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
+            cycles += 1
+            if cut is not None and cycles == cut and not terminated:
+                truncated, cut = True, None
             done = terminated or truncated
             if done:
+                cut = None  # only the first episode is cut
                 break
         terminal, length = obs, decisions
         if done:
@@ -48,25 +53,37 @@ def _held_single(env_id, kwargs, seed, actions, hold, ahead):
     return out
 
 
-def test_the_held_adapter_is_a_gym_make_env_stepped_k_times():
+@pytest.mark.parametrize(
+    "stagger, hold, expected_ends",
+    [
+        ("ahead", 4, [(0, 2), (0, 5), (1, 1), (1, 4), (1, 7), (2, 0), (2, 3), (2, 6)]),
+        # the first episodes cut after 10, 7 and 4 cycles: in a hold's third cycle, at its end
+        ("cut", 4, [(0, 2), (0, 5), (1, 1), (1, 4), (1, 7), (2, 0), (2, 3), (2, 6)]),
+        ("cut", 1, [(0, 9), (0, 19), (1, 6), (1, 16), (2, 3), (2, 13)]),
+    ],
+)
+def test_the_held_adapter_is_a_gym_make_env_stepped_k_times(stagger, hold, expected_ends):
     """Observations, summed rewards, dones, ``TimeLimit.truncated``, ``terminal_observation``,
     the last cycle's info and the episode's length in decisions: 10-cycle episodes with a hold of
     4 and staggered starts (0, 3, 6 cycles in) end in the second cycle of a hold, in its third and
-    at its end, each env stopping there while the others go on."""
+    at its end, each env stopping there while the others go on. With the stagger ``"cut"`` the
+    envs start at the episode's beginning and their first episodes end as time limits after 10,
+    7 and 4 cycles, which spreads them as far apart."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from dualarm_gym.agents.vec_env import BatchedVecEnv
 
-    env_id, kwargs, n, hold = "DualArmTable-v0", {"episode_seconds": 0.08}, 3, 4
-    vec = VecMonitor(BatchedVecEnv(env_id, n, kwargs, n_threads=2, stagger=True, hold=hold))
+    env_id, kwargs, n = "DualArmTable-v0", {"episode_seconds": 0.08}, 3
+    vec = VecMonitor(BatchedVecEnv(env_id, n, kwargs, n_threads=2, stagger=stagger, hold=hold))
     vec.seed(31)
     vec.reset()
     rng = np.random.default_rng(5)
-    actions = rng.uniform(-1.0, 1.0, (8, n, 6)).astype(np.float32)
+    actions = rng.uniform(-1.0, 1.0, (8 if hold > 1 else 20, n, 6)).astype(np.float32)
     steps = [vec.step(a) for a in actions]
     ends = []
     for i, ahead in enumerate((0, 3, 6)):
-        single = _held_single(env_id, kwargs, 31 + i, actions[:, i], hold, ahead)
+        shift = {"ahead": {"ahead": ahead}, "cut": {"ahead": 0, "cut": 10 - ahead if ahead else None}}
+        single = _held_single(env_id, kwargs, 31 + i, actions[:, i], hold, **shift[stagger])
         for k, ((obs, rewards, dones, infos), s) in enumerate(zip(steps, single, strict=True)):
             s_obs, s_reward, s_done, s_trunc, s_terminal, s_info, s_length = s
             where = f"env {i} decision {k}"
@@ -79,10 +96,12 @@ def test_the_held_adapter_is_a_gym_make_env_stepped_k_times():
                 np.testing.assert_array_equal(infos[i]["terminal_observation"], s_terminal, err_msg=where)
                 assert infos[i]["episode"]["l"] == s_length, where
                 ends.append((i, k))
-    assert ends == [(0, 2), (0, 5), (1, 1), (1, 4), (1, 7), (2, 0), (2, 3), (2, 6)]
+    assert ends == expected_ends
     vec.close()
     with pytest.raises(DualArmError, match="hold is a positive number of control cycles"):
         BatchedVecEnv(env_id, 1, kwargs, hold=0)
+    with pytest.raises(DualArmError, match="unknown BatchedVecEnv stagger 'late'"):
+        BatchedVecEnv(env_id, 1, kwargs, stagger="late")
 
 
 TINY = dict(n_steps=32, batch_size=64, n_epochs=2, checkpoint_every=128, keep_checkpoints=2,

@@ -27,7 +27,10 @@ def _config(tmp_path, rollouts: str, **changes):
     # score's window: nonzero rewards) and one reaches its time limit (the bootstrapped value)
     entry["env_kwargs"]["episode_seconds"] = 1.3
     entry.update(n_envs=N_ENVS, n_steps=N_STEPS, batch_size=64, n_epochs=1, rollouts=rollouts)
-    entry.update(critic_burn_in=0, eval_every=10**6, n_eval_episodes=1, eval_envs=1, **changes)
+    # the envs spread by zero-action steps ahead (not by cut first episodes, score.yml's), so that
+    # the first rollout already holds the score's window
+    entry.update(critic_burn_in=0, eval_every=10**6, n_eval_episodes=1, eval_envs=1, stagger_mode="ahead")
+    entry.update(changes)
     tmp_path.mkdir(parents=True, exist_ok=True)
     path = tmp_path / f"score_{rollouts}.yml"
     path.write_text(yaml.safe_dump({"DualArmTable-v0": entry}))
@@ -193,6 +196,21 @@ def test_a_batched_run_is_repeated_by_its_seed(tmp_path):
         np.testing.assert_array_equal(p0[k], p1[k], err_msg=k)
     np.testing.assert_array_equal(m0, m1)
     assert np.abs(p0["action_net.weight"]).max() > 0  # it trained: the policy left the zero action
+
+
+def test_a_run_cut_staggered_trains_on_every_env_step(tmp_path):
+    """``stagger_mode: cut`` (score.yml's): PPO's envs start at the episode's beginning, none
+    stepped ahead, and env ``i``'s first episode ends as a time limit after ``(1 - i/4)`` of an
+    episode (1.3 s, 162 cycles: 41 cycles for env 3, within the first rollout), its last value
+    bootstrapped; every env step of the rollout is one PPO trains on."""
+    model, callback = _model(tmp_path, "batched", stagger_mode="cut")
+    raw = model.env.venv.venv
+    assert raw.stagger == "cut" and list(raw.venv.step_counts) == [0, 0, 0, 0]
+    assert model.collect_rollouts(model.env, callback, model.rollout_buffer, N_STEPS)
+    starts = model.rollout_buffer.episode_starts
+    assert [np.flatnonzero(starts[1:, i]).tolist() for i in range(N_ENVS)] == [[], [], [], [40]]
+    assert [e["l"] for e in model.ep_info_buffer] == [41]
+    assert list(raw.venv.step_counts) == [64, 64, 64, 64 - 41]
 
 
 @pytest.mark.parametrize(

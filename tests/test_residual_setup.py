@@ -161,6 +161,7 @@ def test_the_new_settings_are_checked():
         ({"log_std_init": []}, "log_std_init"),
         ({"eval_envs": 0}, "eval_envs must be a positive int"),
         ({"eval_envs": ppo["n_eval_episodes"] + 1}, "eval_envs .* must be at most n_eval_episodes"),
+        ({"stagger_mode": "late"}, "unknown stagger_mode 'late'; valid choices: \\['ahead', 'cut'\\]"),
     )
     for bad, match in bad_values:
         with pytest.raises(DualArmError, match=match):

@@ -21,9 +21,10 @@ shipped file is what ``ppo.yml`` generates.) What maps where:
   ``n_eval_episodes``, ``eval_envs``) and ``torch_threads`` have no place in a Zoo file: they are
   the Zoo's ``--save-freq``, ``--eval-freq``, ``--eval-episodes``, ``--n-eval-envs`` and
   ``--num-threads`` options;
-* ``stagger_starts`` is ours alone (the batched env's staggered starts); the Zoo's own vector env
-  starts every env at the episode's beginning; so is ``rollouts`` (the Zoo collects with SB3's
-  own ``collect_rollouts``, which ``rollouts: batched`` reproduces faster);
+* ``stagger_starts`` and ``stagger_mode`` are ours alone (the batched env's staggered starts);
+  the Zoo's own vector env starts every env at the episode's beginning; so is ``rollouts``
+  (the Zoo collects with SB3's own ``collect_rollouts``, which ``rollouts: batched`` reproduces
+  faster);
 * ``privileged`` is ours alone too (the conditions appended for the critic): a file with it
   on has no Zoo form, and is an error; so are ``lr_schedule: linear``, ``zero_init``,
   ``critic_burn_in``, ``fixed_eval_seeds`` and ``action_hold`` (our trainer's; the hold is the
@@ -68,7 +69,7 @@ ZOO_CLI_ONLY = (
 # Ours only: the Zoo steps its own vector env (DummyVecEnv or SubprocVecEnv), which cannot start
 # its envs spread over the episode as the batched env does; it collects its rollouts with SB3's own
 # collect_rollouts, whose rollouts ``rollouts: batched`` collects faster (the same algorithm).
-NOT_IN_ZOO = ("stagger_starts", "privileged", "rollouts")
+NOT_IN_ZOO = ("stagger_starts", "stagger_mode", "privileged", "rollouts")
 # Our trainer's alone, with the value a Zoo run has: any other has no Zoo form (an error).
 OURS_ONLY = {"lr_schedule": "constant", "zero_init": False, "critic_burn_in": 0, "fixed_eval_seeds": False,
              "action_hold": 1}  # fmt: skip

@@ -399,6 +399,11 @@ class DualArmVectorEnv(VectorEnv):
         """(num_envs,) bool: the last step diverged."""
         return self._diverged
 
+    @property
+    def step_counts(self) -> np.ndarray:
+        """(num_envs,) int: each env's control cycles since its reset (a view; copy to keep)."""
+        return self._step_counts
+
     def _check_open(self) -> None:
         if self.closed:
             raise StateError("the vector env is closed; make a new one")

@@ -44,6 +44,7 @@ DualArmTable-v0:
   eval_every: 10000000
   n_eval_episodes: 1
   stagger_starts: true
+  stagger_mode: ahead
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
@@ -82,6 +83,7 @@ DualArmCabinet-v0:
   eval_every: 10000000
   n_eval_episodes: 1
   stagger_starts: true
+  stagger_mode: ahead
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none

@@ -38,6 +38,7 @@ DualArmTable-v0:
   eval_every: 10000000
   n_eval_episodes: 1
   stagger_starts: true
+  stagger_mode: ahead
   frame_stack: 1
   lstm_hidden_size: 64
   privileged: none
@@ -76,6 +77,7 @@ DualArmCabinet-v0:
   eval_every: 10000000
   n_eval_episodes: 1
   stagger_starts: true
+  stagger_mode: ahead
   frame_stack: 1
   lstm_hidden_size: 64
   privileged: none

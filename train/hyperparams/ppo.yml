@@ -40,6 +40,7 @@ DualArmTable-v0:
   n_envs: 1              # --n-envs overrides; the envs run batched (--vec-env batch) by default
   torch_threads: 1
   stagger_starts: false
+  stagger_mode: ahead
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
@@ -82,6 +83,7 @@ DualArmCabinet-v0:
   n_envs: 1              # --n-envs overrides; the envs run batched (--vec-env batch) by default
   torch_threads: 1
   stagger_starts: false
+  stagger_mode: ahead
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
@@ -124,6 +126,7 @@ DualArmMobileTable-v0:
   n_envs: 1              # --n-envs overrides; the envs run batched (--vec-env batch) by default
   torch_threads: 1
   stagger_starts: false
+  stagger_mode: ahead
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none

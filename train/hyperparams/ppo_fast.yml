@@ -39,6 +39,7 @@ DualArmTable-v0:
   eval_every: 1000000     # no evaluation inside the run: it would cost more than it tells here
   n_eval_episodes: 1
   stagger_starts: true    # the envs spread over the episode, not all at one instant of it
+  stagger_mode: ahead
   frame_stack: 1          # the current observation only (a memoryless policy)
   lstm_hidden_size: 0          # no LSTM (PPO); > 0: sb3-contrib's RecurrentPPO
   privileged: none         # critic: the critic also sees the drawn conditions; teacher: the policy too

@@ -11,7 +11,9 @@
 # The base: each case's best analytic row (--env-kwargs: scripts/heldout_score.sh).
 # rollouts: batched collects SB3's rollouts with one critic pass per rollout (agents/batched_rollouts.py):
 # 0.55x the env's rate in the loop against 0.48x with SB3's collect_rollouts; with torch_threads: 2 for
-# the updates (the rollouts keep one thread: the env's native steps use the cores) 0.59x (docs/training_rates.md).
+# the updates (the rollouts keep one thread: the env's native steps use the cores) 0.59x (docs/training_rates.md);
+# stagger_mode: cut spreads the envs by cutting their first episodes short, not by zero-action steps ahead
+# that PPO never trains on: 0.62x.
 
 DualArmTable-v0:
   env_kwargs: &score_env
@@ -47,6 +49,7 @@ DualArmTable-v0:
   eval_every: 100000
   n_eval_episodes: 8
   stagger_starts: true
+  stagger_mode: cut
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
@@ -87,6 +90,7 @@ DualArmCabinet-v0:
   eval_every: 100000
   n_eval_episodes: 8
   stagger_starts: true
+  stagger_mode: cut
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none

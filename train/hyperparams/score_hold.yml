@@ -43,6 +43,7 @@ DualArmTable-v0:
   eval_every: 20000
   n_eval_episodes: 8
   stagger_starts: true
+  stagger_mode: ahead
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
@@ -83,6 +84,7 @@ DualArmCabinet-v0:
   eval_every: 20000
   n_eval_episodes: 8
   stagger_starts: true
+  stagger_mode: ahead
   frame_stack: 1
   lstm_hidden_size: 0
   privileged: none
