@@ -13,7 +13,7 @@
 # 0.55x the env's rate in the loop against 0.48x with SB3's collect_rollouts; with torch_threads: 2 for
 # the updates (the rollouts keep one thread: the env's native steps use the cores) 0.59x (docs/training_rates.md);
 # stagger_mode: cut spreads the envs by cutting their first episodes short, not by zero-action steps ahead
-# that PPO never trains on: 0.62x.
+# that PPO never trains on (about 1 s of a run; still 0.59x in the benchmark).
 
 DualArmTable-v0:
   env_kwargs: &score_env
