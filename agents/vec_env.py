@@ -32,6 +32,7 @@ from dualarm_gym.errors import ConfigError, choice_error
 
 INFOS = ("all", "ends")  # BatchedVecEnv's infos
 STAGGERS = ("ahead", "cut")  # BatchedVecEnv's stagger (False: none; True: "ahead")
+_NO_CUT = np.iinfo(np.int64).max  # the step count of an episode that is not cut short
 
 
 class BatchedVecEnv(VecEnv):
@@ -88,7 +89,7 @@ class BatchedVecEnv(VecEnv):
                 f"{', '.join(map(repr, STAGGERS))}"
             )
         self.stagger = stagger
-        self._cut_at = np.full(num_envs, np.iinfo(np.int64).max)  # each env's first episode's cut
+        self._cut_at = np.full(num_envs, _NO_CUT)  # each env's first episode's cut
         self.hold = check_hold(hold, "BatchedVecEnv")
         if infos not in INFOS:
             raise choice_error("BatchedVecEnv infos", infos, INFOS)
@@ -109,14 +110,19 @@ class BatchedVecEnv(VecEnv):
         if self.stagger == "ahead":
             self._spread_over_the_episode()
         elif self.stagger == "cut":
-            for i, env in enumerate(self.venv.envs):
-                ahead = i * env.max_steps // self.num_envs
-                self._cut_at[i] = env.max_steps - ahead if ahead else np.iinfo(np.int64).max
+            ahead, max_steps = self._offsets()
+            self._cut_at[:] = np.where(ahead > 0, max_steps - ahead, _NO_CUT)
         return self.venv.observations.copy()
+
+    def _offsets(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each env's place in the episode after the stagger, ``i * max_steps // N`` steps, and
+        each env's ``max_steps``."""
+        max_steps = np.array([env.max_steps for env in self.venv.envs])
+        return np.arange(self.num_envs) * max_steps // self.num_envs, max_steps
 
     def _spread_over_the_episode(self) -> None:
         venv = self.venv
-        ahead = np.array([i * env.max_steps // self.num_envs for i, env in enumerate(venv.envs)])
+        ahead = self._offsets()[0]
         zero = np.zeros((self.num_envs, *self.action_space.shape))
         for k in range(int(ahead.max())):
             venv.step_batch(zero, k < ahead)
@@ -149,7 +155,7 @@ class BatchedVecEnv(VecEnv):
             cutting = venv.step_counts >= cut
             if cutting.any():
                 truncated = truncated | (cutting & ~venv.terminations)
-                cut[cutting] = np.iinfo(np.int64).max
+                cut[cutting] = _NO_CUT
         dones = truncated | venv.terminations
         if self.infos == "all":
             infos = venv.env_infos()

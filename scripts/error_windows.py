@@ -7,6 +7,7 @@ episode's conditions (as the env draws them for that split and seed).
         adaptive residual_score 2027
 """
 
+import json
 import sys
 from pathlib import Path
 
@@ -42,7 +43,7 @@ def main(argv: list[str]) -> int:
     print(f"{task} {jac}, seed {seed}: squared contact-force errors [N²] summed per {WINDOW_S} s from 1 s")
     for row, s in sums.items():
         print(f"  {row:28s} total {s.sum():7.1f}: " + " ".join(f"{x:6.1f}" for x in s))
-    split = "indist" if "indist" in Path(root).name else "heldout"
+    split = json.loads((Path(root) / "report.json").read_text())["env"]["split"]  # the table's own
     env_id = "DualArmTable-v0" if task == "table" else "DualArmCabinet-v0"
     env = gym.make(env_id, **{**HELDOUT_ENV, "jacobian": jac, "split": split})
     _, info = env.reset(seed=int(seed))
