@@ -45,24 +45,20 @@ _SCALE_POS, _SCALE_SPEED = 0.01, 0.05  # [m], [m/s]
 _E_X, _E_Z, _V_Y, _F_Y, _F_DES, _SIN, _COS, _FRACTION = 0, 2, 7, 13, 18, 19, 20, 21
 
 
+_GATHER = np.array([_F_DES, _F_DES, _E_X, _E_Z, _V_Y, _SIN, _COS, _FRACTION])  # φ's entries, before scaling
+
+
 def features(obs: np.ndarray, task_force: float) -> np.ndarray:
     """φ of observations ``(..., n_obs)``: ``(..., N_FEATURES)``."""
-    obs = np.asarray(obs, dtype=float)  # float64 arithmetic, whatever the observation's type
-    scale = max(abs(task_force), 1.0)
-    f_des = obs[..., _F_DES]
-    return np.stack(
-        [
-            (f_des - obs[..., _F_Y]) / scale,
-            f_des / task_force if task_force else np.zeros_like(f_des),
-            obs[..., _E_X] / _SCALE_POS,
-            obs[..., _E_Z] / _SCALE_POS,
-            obs[..., _V_Y] / _SCALE_SPEED,
-            obs[..., _SIN],
-            obs[..., _COS],
-            obs[..., _FRACTION],
-        ],
-        axis=-1,
-    )
+    obs = np.asarray(obs)
+    # float64 arithmetic, whatever the observation's type; one gather, one subtraction and one
+    # division by each entry's scale (by 1 where there is none, which is exact)
+    phi = obs[..., _GATHER].astype(float)
+    phi[..., 0] -= obs[..., _F_Y]
+    phi /= (max(abs(task_force), 1.0), task_force or 1.0, _SCALE_POS, _SCALE_POS, _SCALE_SPEED, 1, 1, 1)
+    if not task_force:
+        phi[..., 1] = 0.0
+    return phi
 
 
 def actions(params: np.ndarray, obs: np.ndarray, task_force: float) -> np.ndarray:

@@ -251,6 +251,22 @@ def test_bad_input_and_state_errors():
         vec.step(np.zeros((2, 6), np.float32))
 
 
+def test_a_batch_with_one_env_closed_refuses_to_step():
+    """Closing one env frees its compiled context: the batch it belongs to then refuses every step
+    (a StateError, not a step on freed memory), also after steps that found every env open."""
+    vec = DualArmVectorEnv(3, n_threads=1, task="table", episode_seconds=0.1)
+    vec.reset(seed=0)
+    for _ in range(2):
+        vec.step(np.zeros((3, 6), np.float32))
+    other = DualArmVectorEnv(1, n_threads=1, task="table", episode_seconds=0.1)
+    other.close()  # a close elsewhere: this batch checks its envs again and steps on
+    vec.step(np.zeros((3, 6), np.float32))
+    vec.envs[1].close()
+    with pytest.raises(StateError, match="closed"):
+        vec.step(np.zeros((3, 6), np.float32))
+    vec.close()
+
+
 def test_numpy_backend_steps_the_same_episodes():
     """Where no compiler exists the class steps its envs one by one on the numpy path."""
     kwargs = {"episode_seconds": 0.05, "task": "table"}

@@ -253,7 +253,7 @@ class DualArmEnv(CopiedWithItsStep, gym.Env):
         self._target: Target | None = None
         self._targets = np.zeros((1, layout.N_TARGET))  # the episode's target table (reset's)
         self._tau = np.zeros(self.cols.n)
-        self._step_count = 0
+        self._counter = np.zeros(1, dtype=np.int64)  # _step_count's; a batched env's envs share its counts
         self._loss_count = 0  # the numpy step's steps out of contact in the scored window
         self._fresh = False
         self._rel: RelativeState | None = None
@@ -334,6 +334,14 @@ class DualArmEnv(CopiedWithItsStep, gym.Env):
     def time(self) -> float:
         return self._step_count * self.dt
 
+    @property
+    def _step_count(self) -> int:  # control cycles since the reset
+        return int(self._counter[0])
+
+    @_step_count.setter
+    def _step_count(self, value: int) -> None:
+        self._counter[0] = value
+
     # -- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -404,10 +412,11 @@ class DualArmEnv(CopiedWithItsStep, gym.Env):
         nat.action[:] = action
         return self._finish_native_step(nat.step())
 
-    def _finish_native_step(self, status: int) -> tuple[float, bool, np.ndarray]:
+    def _finish_native_step(self, status: int, count: bool = True) -> tuple[float, bool, np.ndarray]:
         """What follows a compiled step that returned ``status`` (here, and for each env of the
-        batched :class:`~dualarm_gym.envs.vector.DualArmVectorEnv`): a used-up noise block is
-        refilled and the step made again; returns ``(reward, diverged, step outputs)``."""
+        batched :class:`~dualarm_gym.envs.vector.DualArmVectorEnv`, which counts the step itself:
+        ``count=False``): a used-up noise block is refilled and the step made again; returns
+        ``(reward, diverged, step outputs)``."""
         nat = self._native
         assert nat is not None
         if status == layout.NEED_NOISE:
@@ -415,7 +424,7 @@ class DualArmEnv(CopiedWithItsStep, gym.Env):
             status = nat.step()
         if status == layout.BAD_ACTION:
             raise InvalidAction(f"action must be finite, got {nat.action}")
-        self._step_count += 1
+        self._step_count += count
         if status == layout.DIVERGED:
             return self.diverged_reward(), True, nat.out
         return float(nat.out[_OUT_REWARD]), False, nat.out

@@ -157,7 +157,9 @@ class DualArmVectorEnv(VectorEnv):
         self._has_success = self.envs[0].task.success is not None  # info has is_success
         self._diverged = np.zeros(num_envs, dtype=bool)
         self._times = np.zeros(num_envs)
-        self._step_counts = np.zeros(num_envs, dtype=np.int64)  # each env's _step_count, mirrored
+        self._step_counts = np.zeros(num_envs, dtype=np.int64)  # each env's _step_count (shared below)
+        for i, env in enumerate(self.envs):
+            env._counter = self._step_counts[i : i + 1]  # one increment here counts every env's step
         self._dt, self._max_steps = first.dt, first.max_steps
         self._tare = first.config.robot.ft_tare_seconds  # the F/T tare window, checked each step
         self._autoreset_envs = np.zeros(num_envs, dtype=bool)
@@ -293,27 +295,24 @@ class DualArmVectorEnv(VectorEnv):
         if self._batch is not None:
             self._batch.actions[:] = actions
             status = self._batch.step(None if every else stepped)
+            self._step_counts[stepped] += 1  # each env's _step_count too: they share it
             if every and not status.any():  # the usual case: every env stepped, status OK (0)
-                for env in self.envs:
-                    env._step_count += 1
                 rewards[:] = self._out[:, _REWARD]
                 diverged[:] = False
             else:
                 for i in indices:
                     env, code = self.envs[i], int(status[i])
                     if code == layout.OK:  # as DualArmEnv._finish_native_step for OK
-                        env._step_count += 1
                         rewards[i], diverged[i] = self._out[i, _REWARD], False
                         continue
-                    rewards[i], diverged[i], out = env._finish_native_step(code)
+                    rewards[i], diverged[i], out = env._finish_native_step(code, count=False)
                     if code == layout.NEED_NOISE:  # refilled and stepped again, on its own
                         self._obs[i], self._out[i] = env.native.obs, out  # type: ignore[union-attr]
         else:
             for i in indices:
                 env = self.envs[i]
-                rewards[i], diverged[i], self._out[i] = env._step_numpy(actions[i])
+                rewards[i], diverged[i], self._out[i] = env._step_numpy(actions[i])  # counts its step
                 self._obs[i] = env._last_obs
-        self._step_counts[stepped] += 1
         np.multiply(self._step_counts, self._dt, out=self._times)  # DualArmEnv.time, env by env
         if self._tare > 0 and self._times[stepped].min() < self._tare:  # within the tare window only
             contact = ~diverged & (self._out[:, _CONTACT] < layout.IN_CONTACT_FORCE)

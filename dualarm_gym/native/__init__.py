@@ -49,6 +49,9 @@ class NativeStep:
             error, :mod:`dualarm_gym.conditions`), or ``None``: the physics model's.
     """
 
+    # contexts closed in this process so far: a batch checks its own only when this moves
+    closes = [0]
+
     def __init__(self, model, data, spec, robot, kinematics=None):
         self.ptr = 0  # nothing to free until dag_init has run
         lib = load()
@@ -177,6 +180,7 @@ class NativeStep:
             self._lib.dag_free(self.ptr)
             self.ptr = 0
             self.step = _closed
+            self.closes[0] += 1  # through self: __del__ may run after the module's names are gone
 
     def __del__(self):
         self.close()
@@ -229,6 +233,7 @@ class BatchStep:
         self.n_threads = n_threads
         self.threading = threading
         self._ptrs = np.array([s.ptr for s in steps], dtype=np.uintp)
+        self._closes_seen = -1  # the first step checks every context
         self._active = self._ptrs.copy()
         n_actions = {s.action.size for s in steps}
         if len(n_actions) != 1:
@@ -255,8 +260,8 @@ class BatchStep:
     def step(self, mask: np.ndarray | None = None) -> np.ndarray:
         """Step every environment (``mask`` None) or those where ``mask`` is true; returns
         :attr:`status` (rows of skipped environments keep their previous values)."""
-        if not self._ptrs[0] or not all(s.ptr for s in self._steps):  # closed, or an env closed
-            _closed()
+        if not self._ptrs[0] or (NativeStep.closes[0] != self._closes_seen and not self._all_open()):
+            _closed()  # closed, or an env closed
         if mask is None:
             self._active[:] = self._ptrs
         else:
@@ -266,6 +271,14 @@ class BatchStep:
         else:
             self._lib.dag_step_batch(*self._args, self.n_threads)
         return self.status
+
+    def _all_open(self) -> bool:
+        """Whether every env's context is still open (then no close since is one of them)."""
+        closes = NativeStep.closes[0]
+        if all(s.ptr for s in self._steps):
+            self._closes_seen = closes
+            return True
+        return False
 
     def close(self) -> None:
         if self._pool:
