@@ -15,18 +15,19 @@ import gymnasium as gym
 import numpy as np
 
 import dualarm_gym  # noqa: F401  (registers the envs)
-from dualarm_gym.evaluation.metrics import LOG_COLUMNS
+from dualarm_gym.evaluation.metrics import LOG_COLUMNS, SETTLE_SECONDS
 from dualarm_gym.experiments.heldout import HELDOUT_ENV
+from dualarm_gym.tasks import env_id_of
 
-WINDOW_S, SCORED_FROM_S = 0.5, 1.0
+WINDOW_S = 0.5
 
 
 def windows(path: Path) -> np.ndarray:
     log = np.load(path)["log"]
     t = log[:, LOG_COLUMNS.index("time")]
     error = log[:, LOG_COLUMNS.index("contact_normal_force")] - log[:, LOG_COLUMNS.index("desired_force")]
-    scored = t > SCORED_FROM_S
-    k = ((t[scored] - SCORED_FROM_S) // WINDOW_S).astype(int)
+    scored = t > SETTLE_SECONDS  # the metrics' window
+    k = ((t[scored] - SETTLE_SECONDS) // WINDOW_S).astype(int)
     return np.bincount(k, weights=error[scored] ** 2)
 
 
@@ -40,12 +41,12 @@ def main(argv: list[str]) -> int:
         if not path.is_file():
             raise SystemExit(f"no episode {path}: run the split's table first (scripts/heldout_tables.sh)")
         sums[row] = windows(path)
-    print(f"{task} {jac}, seed {seed}: squared contact-force errors [N²] summed per {WINDOW_S} s from 1 s")
+    print(f"{task} {jac}, seed {seed}: squared contact-force errors [N²] summed per {WINDOW_S} s "
+          f"from {SETTLE_SECONDS} s")  # fmt: skip
     for row, s in sums.items():
         print(f"  {row:28s} total {s.sum():7.1f}: " + " ".join(f"{x:6.1f}" for x in s))
     split = json.loads((Path(root) / "report.json").read_text())["env"]["split"]  # the table's own
-    env_id = "DualArmTable-v0" if task == "table" else "DualArmCabinet-v0"
-    env = gym.make(env_id, **{**HELDOUT_ENV, "jacobian": jac, "split": split})
+    env = gym.make(env_id_of(task), **{**HELDOUT_ENV, "jacobian": jac, "split": split})
     _, info = env.reset(seed=int(seed))
     drawn = {k: round(float(v), 4) for k, v in info["conditions"].items() if np.ndim(v) == 0}
     print(f"  conditions (split {split}): {drawn}")

@@ -326,8 +326,7 @@ class DualArmVectorEnv(VectorEnv):
     ) -> dict[str, Any]:
         """Reset env ``i`` alone (its observation row is updated); returns its reset ``info``."""
         obs, info = self.envs[i].reset(seed=seed, options=options)
-        self._obs[i] = obs
-        self._step_counts[i] = 0
+        self._obs[i] = obs  # its step count, shared, is 0 again
         self._times[i] = 0.0
         self._was_reset[i] = True
         self._truncations[i] = self._terminations[i] = self._diverged[i] = False
